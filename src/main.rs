@@ -1,0 +1,3 @@
+fn main() {
+    println!("pfem {}", env!("CARGO_PKG_VERSION"));
+}
