@@ -20,3 +20,8 @@ pub type Mat2 = nalgebra::Matrix2<f64>;
 pub mod state;
 pub mod vtkhdf;
 pub mod schema;
+pub mod diff;
+pub mod provenance;
+pub mod error;
+pub use error::{Error, Result};
+pub mod cli;

@@ -1,3 +1,17 @@
-fn main() {
-    println!("pfem {}", env!("CARGO_PKG_VERSION"));
+//! The `pfem` binary: parse the command line, run it, map errors to one line
+//! on stderr and a documented exit code (see `pfem::error`).
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let cli = pfem::cli::Cli::parse();
+    match pfem::cli::run(cli) {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            let code = e.exit_code();
+            eprintln!("pfem: error: {:#}", anyhow::Error::from(e));
+            ExitCode::from(code)
+        }
+    }
 }

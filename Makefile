@@ -1,0 +1,53 @@
+# pfem — the two commands: `make demo` and `make test`. Both install what they
+# need on a fresh Debian machine (libhdf5-dev via apt, a Python venv via pip).
+
+SHELL := /bin/bash
+VENV  ?= .venv
+PY    := $(VENV)/bin/python
+CARGO ?= cargo
+STAMP := build/stamps
+
+.PHONY: all demo test test-rust test-python deps venv release clean bench
+
+all: release
+
+$(STAMP):
+	@mkdir -p $(STAMP)
+
+# System libraries: HDF5 (hdf5-metno links Debian's libhdf5) and pkg-config.
+$(STAMP)/system: | $(STAMP)
+	@if ! dpkg -s libhdf5-dev pkg-config >/dev/null 2>&1; then \
+	  echo "installing libhdf5-dev pkg-config (apt)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] && echo "" || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq libhdf5-dev pkg-config >/dev/null; \
+	fi
+	@touch $@
+
+deps: $(STAMP)/system venv
+
+# Python virtual environment for scripts/ and their tests.
+$(VENV)/.stamp: scripts/requirements.txt
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r scripts/requirements.txt
+	@touch $@
+
+venv: $(VENV)/.stamp
+
+release: $(STAMP)/system
+	$(CARGO) build --release --locked
+
+test: test-rust test-python
+
+test-rust: $(STAMP)/system
+	$(CARGO) test --locked
+
+test-python: $(STAMP)/system venv
+	$(CARGO) build --locked
+	PFEM_BIN=$(CURDIR)/target/debug/pfem $(PY) -m pytest -q scripts/tests
+
+demo: release venv
+	$(MAKE) -C pipelines/punched-strip PFEM=$(CURDIR)/target/release/pfem PY=$(CURDIR)/$(PY)
+
+clean:
+	rm -rf build target/pfem-tmp

@@ -1,0 +1,247 @@
+//! The `pfem` command line (clap derive). `main` only calls [`main`] here.
+//!
+//! Every stage command reads a state file and writes one; arguments are
+//! validated before any work; messages go to stderr as one line per error
+//! chain; `--json` prints a machine-readable report on stdout. Exit codes are
+//! those of [`crate::error`].
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use clap::{Parser, Subcommand};
+use serde_json::{json, Value};
+
+use crate::diff::{self, Tol};
+use crate::error::{Error, Result};
+use crate::provenance;
+use crate::schema;
+use crate::state::State;
+
+#[derive(Parser, Debug)]
+#[command(name = "pfem", version, about = "Particle finite element method for 2D large-strain solids (alpha-shape PFEM)")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Show what a state file holds: step, stage, sizes, provenance.
+    Info {
+        file: PathBuf,
+        /// Print JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Check a state file against its schema; list every problem with its path.
+    Validate {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Compare two state files (particles matched by id; exit 0 same, 1 different, 2 error).
+    Diff {
+        a: PathBuf,
+        b: PathBuf,
+        /// Absolute tolerance for floating-point values.
+        #[arg(long, default_value_t = Tol::default().atol)]
+        atol: f64,
+        /// Relative tolerance for floating-point values.
+        #[arg(long, default_value_t = Tol::default().rtol)]
+        rtol: f64,
+        /// Per-dataset tolerance, e.g. `--tol /particles/x=1e-9,1e-6` (repeatable).
+        #[arg(long = "tol", value_name = "PATH=ATOL,RTOL")]
+        tols: Vec<String>,
+        #[arg(long)]
+        json: bool,
+        /// Also list the quantities that are the same.
+        #[arg(long, short)]
+        verbose: bool,
+    },
+}
+
+/// The command line as one string, for provenance.
+pub fn command_line() -> String {
+    std::env::args().collect::<Vec<_>>().join(" ")
+}
+
+fn parse_tol(s: &str) -> Result<(String, Tol)> {
+    let bad = || Error::Input(format!("--tol {s}: expected PATH=ATOL,RTOL, e.g. /particles/x=1e-9,1e-6"));
+    let (p, v) = s.split_once('=').ok_or_else(bad)?;
+    let (a, r) = v.split_once(',').ok_or_else(bad)?;
+    let atol: f64 = a.trim().parse().map_err(|_| bad())?;
+    let rtol: f64 = r.trim().parse().map_err(|_| bad())?;
+    if !(atol >= 0.0 && rtol >= 0.0) {
+        return Err(bad());
+    }
+    Ok((p.to_string(), Tol { atol, rtol }))
+}
+
+fn count(st: &State, path: &str) -> Option<usize> {
+    st.get(path).map(|d| d.shape().first().copied().unwrap_or(0))
+}
+
+/// The facts `pfem info` shows, as JSON.
+pub fn info_json(file: &Path, st: &State) -> Value {
+    let mut sizes = serde_json::Map::new();
+    for (k, p) in [
+        ("particles", "/particles/id"),
+        ("segments", "/boundary/segments"),
+        ("segments_lost", "/boundary/lost"),
+        ("segments_gained", "/boundary/gained"),
+        ("triangles", "/mesh/triangles"),
+        ("free_particles", "/mesh/free"),
+        ("dangling_segments", "/mesh/dangling"),
+    ] {
+        if let Some(n) = count(st, p) {
+            sizes.insert(k.into(), json!(n));
+        }
+    }
+    let group_attrs = |g: &str| -> Value {
+        let m: serde_json::Map<String, Value> = st
+            .attrs
+            .iter()
+            .filter(|((gp, _), _)| gp == g)
+            .map(|((_, n), a)| {
+                let v = match a {
+                    crate::state::Attr::Str(s) => json!(s),
+                    crate::state::Attr::I64(v) => json!(v),
+                    crate::state::Attr::F64(v) => json!(v),
+                    crate::state::Attr::I64s(v) => json!(v),
+                    crate::state::Attr::F64s(v) => json!(v),
+                };
+                (n.clone(), v)
+            })
+            .collect();
+        Value::Object(m)
+    };
+    let stage = st.attr_str("/", "stage").unwrap_or("?");
+    let rank = schema::stage_rank(stage).unwrap_or(0);
+    let stages_run: Vec<&str> = ["detect", "mesh", "solve", "project"].iter().copied().take(rank).collect();
+    let hist = provenance::history(st);
+    json!({
+        "file": file.display().to_string(),
+        "schema": st.attr_str("/", "schema"),
+        "schema_version": st.attr_i64("/", "schema_version"),
+        "stage": stage,
+        "step": st.attr_i64("/", "step"),
+        "stages_run_this_step": stages_run,
+        "scene": st.attr_str("/scene", "toml").and_then(|t| toml::from_str::<toml::Table>(t).ok()).and_then(|t| t.get("name").and_then(|n| n.as_str()).map(str::to_string)),
+        "sizes": sizes,
+        "boundary": group_attrs("/boundary"),
+        "mesh": group_attrs("/mesh"),
+        "solution": group_attrs("/solution"),
+        "data_hash": st.attr_str("/provenance", "data_hash"),
+        "data_hash_ok": st.attr_str("/provenance", "data_hash") == Some(st.data_hash().as_str()),
+        "provenance": hist,
+    })
+}
+
+fn print_info(v: &Value) {
+    println!("{}", v["file"].as_str().unwrap_or(""));
+    println!("  schema      {} v{}", v["schema"].as_str().unwrap_or("?"), v["schema_version"]);
+    println!("  scene       {}", v["scene"].as_str().unwrap_or("?"));
+    println!("  step        {} (last stage: {})", v["step"], v["stage"].as_str().unwrap_or("?"));
+    if let Some(m) = v["sizes"].as_object() {
+        let s: Vec<String> = m.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        println!("  sizes       {}", s.join(", "));
+    }
+    for g in ["boundary", "mesh", "solution"] {
+        if let Some(m) = v[g].as_object().filter(|m| !m.is_empty()) {
+            let s: Vec<String> = m
+                .iter()
+                .filter(|(k, _)| !k.ends_with("hash"))
+                .map(|(k, x)| match x {
+                    Value::Number(n) if n.is_f64() => format!("{k} {:.6}", n.as_f64().unwrap()),
+                    Value::String(s) => format!("{k} {s}"),
+                    other => format!("{k} {other}"),
+                })
+                .collect();
+            println!("  {g:<11} {}", s.join(", "));
+        }
+    }
+    println!(
+        "  data hash   {} ({})",
+        v["data_hash"].as_str().unwrap_or("none"),
+        if v["data_hash"].is_null() { "no provenance" } else if v["data_hash_ok"] == true { "matches the data" } else { "DOES NOT match the data" }
+    );
+    if let Some(h) = v["provenance"].as_array() {
+        println!("  history");
+        for r in h {
+            println!(
+                "    {:<8} {} ({}, {})",
+                r["stage"].as_str().unwrap_or("?"),
+                r["command_line"].as_str().unwrap_or(""),
+                r["program"].as_str().unwrap_or(""),
+                r["git_commit"].as_str().unwrap_or("")
+            );
+        }
+    }
+}
+
+/// Run a parsed command line; the return value is the process exit code.
+pub fn run(cli: Cli) -> Result<u8> {
+    match cli.command {
+        Command::Info { file, json } => {
+            let st = State::read(&file)?;
+            let v = info_json(&file, &st);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&v).unwrap());
+            } else {
+                print_info(&v);
+            }
+            Ok(0)
+        }
+        Command::Validate { file, json } => {
+            let st = State::read(&file)?;
+            let mut problems = schema::validate(&st);
+            if let Some(h) = st.attr_str("/provenance", "data_hash") {
+                if h != st.data_hash() {
+                    problems.push(schema::Problem { path: "/provenance@data_hash".into(), what: "does not match the file's data (modified after it was written?)".into() });
+                }
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&json!({"file": file.display().to_string(), "valid": problems.is_empty(), "problems": problems})).unwrap());
+            } else if problems.is_empty() {
+                eprintln!("{}: valid pfem-state v1", file.display());
+            } else {
+                for p in &problems {
+                    println!("{}: {p}", file.display());
+                }
+                eprintln!("{}: {} problem(s)", file.display(), problems.len());
+            }
+            Ok(if problems.is_empty() { 0 } else { 1 })
+        }
+        Command::Diff { a, b, atol, rtol, tols, json, verbose } => {
+            if !(atol >= 0.0 && rtol >= 0.0) {
+                return Err(Error::Input(format!("--atol {atol} / --rtol {rtol}: must be >= 0")));
+            }
+            let per: BTreeMap<String, Tol> = tols.iter().map(|s| parse_tol(s)).collect::<Result<_>>()?;
+            let sa = State::read(&a)?;
+            let sb = State::read(&b)?;
+            let r = diff::diff(&sa, &sb, Tol { atol, rtol }, &per);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r).unwrap());
+            } else {
+                for e in r.entries.iter().filter(|e| verbose || !e.same) {
+                    println!("{} {}: {}", if e.same { "same" } else { "DIFF" }, e.path, e.summary);
+                }
+                if r.same {
+                    eprintln!("{} and {}: same", a.display(), b.display());
+                } else {
+                    let worst = r.entries.iter().filter(|e| !e.same).max_by(|x, y| x.max_rel.total_cmp(&y.max_rel)).unwrap();
+                    eprintln!(
+                        "{} and {}: {} quantities differ; largest relative difference {:e} in {} at {}",
+                        a.display(),
+                        b.display(),
+                        r.entries.iter().filter(|e| !e.same).count(),
+                        worst.max_rel,
+                        worst.path,
+                        if worst.worst_at.is_empty() { "-" } else { &worst.worst_at }
+                    );
+                }
+            }
+            Ok(if r.same { 0 } else { 1 })
+        }
+    }
+}

@@ -1,0 +1,66 @@
+//! Provenance: every file a command writes says which program (version, git
+//! commit) wrote it, with which command line and resolved parameters, from
+//! which input (its data hash), and the hash of its own data. The records of
+//! the files it was made from are kept, oldest first, in `history`.
+//! Nothing here enters the data hash, and no wall-clock time is recorded.
+
+use serde_json::{json, Value};
+
+use crate::state::{Attr, State};
+
+pub const PROGRAM: &str = concat!("pfem ", env!("CARGO_PKG_VERSION"));
+pub const GIT_COMMIT: &str = env!("PFEM_GIT_COMMIT");
+
+/// The record of one stage run.
+pub struct Record<'a> {
+    pub stage: &'a str,
+    pub step: i64,
+    pub command_line: &'a str,
+    pub parameters: Value,
+    /// Data hash of the input state, or of the scene file for `init`.
+    pub input_hash: String,
+}
+
+fn current(st: &State) -> Option<Value> {
+    let get = |k: &str| st.attr_str("/provenance", k).map(str::to_string);
+    Some(json!({
+        "program": get("program")?,
+        "git_commit": get("git_commit")?,
+        "command_line": get("command_line")?,
+        "stage": get("stage")?,
+        "parameters": serde_json::from_str::<Value>(&get("parameters")?).unwrap_or(Value::Null),
+        "input_hash": get("input_hash")?,
+        "data_hash": get("data_hash")?,
+    }))
+}
+
+/// The provenance history of `st` (oldest first), its own record last.
+pub fn history(st: &State) -> Vec<Value> {
+    let mut h: Vec<Value> = st
+        .attr_str("/provenance", "history")
+        .and_then(|s| serde_json::from_str(s).ok())
+        .unwrap_or_default();
+    if let Some(c) = current(st) {
+        h.push(c);
+    }
+    h
+}
+
+/// Set the root `stage`/`step`, move the previous record into the history,
+/// write the new record and finally the data hash (so call it last).
+pub fn stamp(st: &mut State, rec: Record) {
+    let hist = history(st);
+    st.set_attr("/", "stage", Attr::Str(rec.stage.into()));
+    st.set_attr("/", "step", Attr::I64(rec.step));
+    st.remove_group("/provenance");
+    let p = "/provenance";
+    st.set_attr(p, "program", Attr::Str(PROGRAM.into()));
+    st.set_attr(p, "git_commit", Attr::Str(GIT_COMMIT.into()));
+    st.set_attr(p, "command_line", Attr::Str(rec.command_line.into()));
+    st.set_attr(p, "stage", Attr::Str(rec.stage.into()));
+    st.set_attr(p, "parameters", Attr::Str(rec.parameters.to_string()));
+    st.set_attr(p, "input_hash", Attr::Str(rec.input_hash));
+    st.set_attr(p, "history", Attr::Str(Value::Array(hist).to_string()));
+    let h = st.data_hash();
+    st.set_attr(p, "data_hash", Attr::Str(h));
+}
