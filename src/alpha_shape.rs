@@ -1,0 +1,315 @@
+//! Boundary detection by the alpha-shape (paper Sec. 2, SPEC §2).
+//!
+//! `h_min` is the smallest distance between two distinct particles and
+//! `r = alpha * h_min` (eq. 4), rounded once by the caller.
+//!
+//! # Reference semantics: [`Method::Pairs`] (eqs. 1–6)
+//!
+//! For a pair `(i, j)` with `h = x_i - x_j` (eq. 1) and `|h| <= 2r`:
+//! `n = (-h_y, h_x) / |h|` (eq. 2), `d = sqrt(r^2 - |h|^2/4)` (eq. 3),
+//! `m = (x_i + x_j)/2 + d n` (eq. 5). The pair is a boundary segment if every
+//! other particle `k` has `|x_k - m| >= r` (eq. 6). Both orderings are tested
+//! (both circles of radius `r` through the pair). This runs in floating point,
+//! accelerated by a uniform grid of cell size `2r` (semantics unchanged: the grid
+//! only skips pairs farther than `2r` apart and particles farther than `r` from
+//! `m`). It is the test oracle.
+//!
+//! Orientation: the circle of ordering `(i, j)` has its centre to the right of
+//! the directed segment `i -> j` (`n` is `j - i` turned clockwise), so when that
+//! circle is empty the body lies on the left of `i -> j`: the segment is `[i, j]`.
+//! When both circles are empty the pair is "singular" and is emitted once as
+//! `[min, max]`.
+//!
+//! # Production: [`Method::Delaunay`] (CGAL `Alpha_shape_2`, GENERAL mode, `alpha_CGAL = r^2`)
+//!
+//! On the Delaunay triangulation, with exact predicates:
+//! * a triangle is in the alpha complex iff its circumradius `R <= r`;
+//! * an edge is a **regular** segment iff exactly one of its (at most two)
+//!   adjacent triangles is in the complex; it is oriented as in that triangle
+//!   (counter-clockwise), so the body is on its left;
+//! * an edge with no adjacent triangle in the complex is a **singular** segment
+//!   iff `|e| <= 2r` and no opposite vertex of its adjacent triangles lies
+//!   strictly inside its diametral circle (a "Gabriel" edge); it is oriented
+//!   `[min index, max index]` (there is no body on either side).
+//!
+//! Outside exact ties this equals the pair method edge for edge and orientation
+//! for orientation (the empty circles through a Delaunay edge form a continuous
+//! family between the circumcircles of its two triangles). At a tie the rule is
+//! the limit from above: the result at `r` equals the pair method's at `r + eps`
+//! for small enough `eps` (every condition above is right-continuous in `r`).
+//! For example a particle missing from a unit square grid at `r = 1`: its four
+//! neighbours are co-circular with `R = 1 = r`, so the hole is meshed over and
+//! has no segments, while the exact pair method would also accept the
+//! diagonals of the hole (chords no triangulation holds).
+//!
+//! Segments are returned sorted lexicographically; `edge_kind[s]` belongs to
+//! `segments[s]`.
+
+use std::collections::HashMap;
+
+use crate::delaunay::{find_duplicate, triangulate, validate_points, GeometryError, Triangulation, NO_NEIGHBOR};
+use crate::predicates::{circumradius_le, edge_le_2r, orient2d, strictly_in_diametral_circle};
+use crate::Point;
+
+/// Which algorithm computes the segments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Delaunay + exact classification, O(N log N). Production.
+    #[default]
+    Delaunay,
+    /// The paper's pair test in floating point (grid-accelerated). Oracle.
+    Pairs,
+}
+
+/// How a segment bounds the complex.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum EdgeKind {
+    /// Exactly one adjacent triangle in the complex (pairs method: exactly one
+    /// empty circle).
+    Regular,
+    /// No adjacent triangle in the complex, Gabriel and `|e| <= 2r` (pairs
+    /// method: both circles empty). Bounds no triangle.
+    Singular,
+}
+
+/// Result of boundary detection.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AlphaShape {
+    /// Boundary segments, body on the left (singular: `[min, max]`), sorted.
+    pub segments: Vec<[u32; 2]>,
+    /// The alpha complex: Delaunay triangles with `R <= r`, counter-clockwise,
+    /// in the canonical order of [`Triangulation`]. Empty for [`Method::Pairs`].
+    pub triangles: Vec<[u32; 3]>,
+    /// Kind of each segment.
+    pub edge_kind: Vec<EdgeKind>,
+}
+
+/// `h_min`: the smallest distance between two distinct particles, as the
+/// shortest Delaunay edge. Same validation as [`triangulate`].
+pub fn h_min(points: &[Point]) -> Result<f64, GeometryError> {
+    Ok(triangulate(points)?.shortest_edge(points))
+}
+
+fn check_radius(r: f64) -> Result<(), GeometryError> {
+    if r.is_finite() && r > 0.0 {
+        Ok(())
+    } else {
+        Err(GeometryError::InvalidRadius { r })
+    }
+}
+
+/// Alpha-shape boundary of `points` at radius `r` (see module docs).
+pub fn alpha_shape(points: &[Point], r: f64, method: Method) -> Result<AlphaShape, GeometryError> {
+    check_radius(r)?;
+    match method {
+        Method::Delaunay => {
+            let tri = triangulate(points)?;
+            Ok(classify(&tri, points, r))
+        }
+        Method::Pairs => alpha_shape_pairs(points, r),
+    }
+}
+
+/// The Delaunay method on an existing triangulation of `points`
+/// (e.g. to reuse it for `h_min`). `r` must be finite and > 0.
+pub fn alpha_shape_of(tri: &Triangulation, points: &[Point], r: f64) -> Result<AlphaShape, GeometryError> {
+    check_radius(r)?;
+    Ok(classify(tri, points, r))
+}
+
+/// One pass over the triangles and one over their edges (each interior edge is
+/// visited from its lower-numbered triangle).
+fn classify(tri: &Triangulation, points: &[Point], r: f64) -> AlphaShape {
+    let p = |i: u32| points[i as usize];
+    let inside: Vec<bool> = tri
+        .triangles
+        .iter()
+        .map(|t| circumradius_le(p(t[0]), p(t[1]), p(t[2]), r))
+        .collect();
+    let mut segs: Vec<([u32; 2], EdgeKind)> = Vec::new();
+    for (t, tr) in tri.triangles.iter().enumerate() {
+        for k in 0..3 {
+            let g = tri.neighbors[t][k];
+            if g != NO_NEIGHBOR && (g as usize) < t {
+                continue; // visited from g
+            }
+            let (a, b) = (tr[k], tr[(k + 1) % 3]);
+            let in_t = inside[t];
+            let in_g = g != NO_NEIGHBOR && inside[g as usize];
+            if in_t && !in_g {
+                segs.push(([a, b], EdgeKind::Regular));
+            } else if in_g && !in_t {
+                segs.push(([b, a], EdgeKind::Regular));
+            } else if !in_t && !in_g {
+                // singular candidate
+                if !edge_le_2r(p(a), p(b), r) {
+                    continue;
+                }
+                let opp_t = tr[(k + 2) % 3];
+                if strictly_in_diametral_circle(p(a), p(b), p(opp_t)) {
+                    continue;
+                }
+                if g != NO_NEIGHBOR {
+                    let gt = tri.triangles[g as usize];
+                    let opp_g = gt.iter().copied().find(|&v| v != a && v != b).expect("neighbour shares the edge");
+                    if strictly_in_diametral_circle(p(a), p(b), p(opp_g)) {
+                        continue;
+                    }
+                }
+                segs.push(([a.min(b), a.max(b)], EdgeKind::Singular));
+            }
+        }
+    }
+    segs.sort_unstable();
+    let triangles = tri
+        .triangles
+        .iter()
+        .zip(&inside)
+        .filter(|(_, &i)| i)
+        .map(|(t, _)| *t)
+        .collect();
+    AlphaShape {
+        segments: segs.iter().map(|s| s.0).collect(),
+        edge_kind: segs.iter().map(|s| s.1).collect(),
+        triangles,
+    }
+}
+
+/// Same validation as [`triangulate`], without building the triangulation.
+fn validate_all(points: &[Point]) -> Result<(), GeometryError> {
+    validate_points(points)?;
+    if let Some(e) = find_duplicate(points) {
+        return Err(e);
+    }
+    let (a, b) = (points[0], points[1]);
+    if points.iter().all(|&c| orient2d(a, b, c) == 0.0) {
+        return Err(GeometryError::AllCollinear { n: points.len() });
+    }
+    Ok(())
+}
+
+/// [`Method::Pairs`]: eqs. (1)–(6) in floating point (see module docs).
+pub fn alpha_shape_pairs(points: &[Point], r: f64) -> Result<AlphaShape, GeometryError> {
+    check_radius(r)?;
+    validate_all(points)?;
+    let cell = 2.0 * r;
+    let (x0, y0) = points
+        .iter()
+        .fold((f64::INFINITY, f64::INFINITY), |(x, y), p| (x.min(p[0]), y.min(p[1])));
+    let key = |q: Point| (((q[0] - x0) / cell).floor() as i64, ((q[1] - y0) / cell).floor() as i64);
+    let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+    for (i, q) in points.iter().enumerate() {
+        grid.entry(key(*q)).or_default().push(i as u32);
+    }
+    // eq. (6): no particle other than i, j strictly closer than r to m
+    let empty = |m: Point, i: u32, j: u32| -> bool {
+        let (cx, cy) = key(m);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                if let Some(list) = grid.get(&(cx + dx, cy + dy)) {
+                    for &k in list {
+                        if k == i || k == j {
+                            continue;
+                        }
+                        let q = points[k as usize];
+                        let dist = ((q[0] - m[0]).powi(2) + (q[1] - m[1]).powi(2)).sqrt();
+                        if dist < r {
+                            return false;
+                        }
+                    }
+                }
+            }
+        }
+        true
+    };
+    let mut segs: Vec<([u32; 2], EdgeKind)> = Vec::new();
+    for (i, xi) in points.iter().enumerate() {
+        let i = i as u32;
+        let (cx, cy) = key(*xi);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                let Some(list) = grid.get(&(cx + dx, cy + dy)) else { continue };
+                for &j in list {
+                    if j <= i {
+                        continue;
+                    }
+                    let xj = points[j as usize];
+                    let h = [xi[0] - xj[0], xi[1] - xj[1]]; // eq. (1)
+                    let hn = (h[0] * h[0] + h[1] * h[1]).sqrt();
+                    if hn > 2.0 * r {
+                        continue;
+                    }
+                    let n = [-h[1] / hn, h[0] / hn]; // eq. (2)
+                    let d = (r * r - hn * hn / 4.0).max(0.0).sqrt(); // eq. (3)
+                    let mid = [(xi[0] + xj[0]) / 2.0, (xi[1] + xj[1]) / 2.0];
+                    let m_ij = [mid[0] + d * n[0], mid[1] + d * n[1]]; // eq. (5), ordering (i, j)
+                    let m_ji = [mid[0] - d * n[0], mid[1] - d * n[1]]; // ordering (j, i)
+                    let e_ij = empty(m_ij, i, j);
+                    let e_ji = empty(m_ji, i, j);
+                    match (e_ij, e_ji) {
+                        (true, true) => segs.push(([i, j], EdgeKind::Singular)),
+                        (true, false) => segs.push(([i, j], EdgeKind::Regular)),
+                        (false, true) => segs.push(([j, i], EdgeKind::Regular)),
+                        (false, false) => {}
+                    }
+                }
+            }
+        }
+    }
+    segs.sort_unstable();
+    Ok(AlphaShape {
+        segments: segs.iter().map(|s| s.0).collect(),
+        edge_kind: segs.iter().map(|s| s.1).collect(),
+        triangles: Vec::new(),
+    })
+}
+
+/// Boundary flag per particle: `true` if the particle is an end of a segment.
+pub fn boundary_flags(n: usize, segments: &[[u32; 2]]) -> Vec<bool> {
+    let mut f = vec![false; n];
+    for s in segments {
+        f[s[0] as usize] = true;
+        f[s[1] as usize] = true;
+    }
+    f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn single_triangle_tie_and_below() {
+        // 3-4-5 right triangle, R = 2.5
+        let pts = [[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]];
+        let s = alpha_shape(&pts, 2.5, Method::Delaunay).unwrap();
+        assert_eq!(s.triangles, vec![[0, 1, 2]]);
+        assert_eq!(s.segments, vec![[0, 1], [1, 2], [2, 0]]);
+        assert!(s.edge_kind.iter().all(|&k| k == EdgeKind::Regular));
+        // just below: triangle out, legs (3, 4 <= 2r) are Gabriel -> singular,
+        // hypotenuse 5 > 2r -> not a segment
+        let s = alpha_shape(&pts, f64::from_bits(2.5f64.to_bits() - 1), Method::Delaunay).unwrap();
+        assert!(s.triangles.is_empty());
+        assert_eq!(s.segments, vec![[0, 1], [0, 2]]);
+        assert!(s.edge_kind.iter().all(|&k| k == EdgeKind::Singular));
+        let p = alpha_shape(&pts, 2.4, Method::Pairs).unwrap();
+        assert_eq!(p.segments, vec![[0, 1], [0, 2]]);
+        let p = alpha_shape(&pts, 2.6, Method::Pairs).unwrap();
+        assert_eq!(p.segments, vec![[0, 1], [1, 2], [2, 0]]);
+    }
+
+    #[test]
+    fn bad_radius() {
+        let pts = [[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]];
+        for r in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            for m in [Method::Delaunay, Method::Pairs] {
+                assert!(matches!(alpha_shape(&pts, r, m), Err(GeometryError::InvalidRadius { .. })));
+            }
+        }
+    }
+
+    #[test]
+    fn boundary_flags_marks_ends() {
+        assert_eq!(boundary_flags(4, &[[0, 2]]), vec![true, false, true, false]);
+    }
+}

@@ -1,0 +1,341 @@
+//! Delaunay triangulation of a particle set, by spade's bulk construction with
+//! exact predicates, converted to a compact, canonical structure.
+//!
+//! Output ([`Triangulation`]):
+//! * `triangles[t] = [a, b, c]`: indices into the input slice, counter-clockwise,
+//!   rotated so that `a` is the smallest index; the list is sorted
+//!   lexicographically. This canonical form depends only on the set of triangles,
+//!   so the same input always gives the same triangles in the same order; and
+//!   when the point set has no four co-circular points (the Delaunay
+//!   triangulation is then unique), a permutation of the input gives the same
+//!   triangles up to renaming the indices.
+//! * `neighbors[t][k]`: the triangle across the edge
+//!   `(triangles[t][k], triangles[t][(k+1) % 3])`, or [`NO_NEIGHBOR`] on the convex
+//!   hull. This makes every pass over the edges O(N).
+//!
+//! With co-circular points (regular grids) the Delaunay triangulation is not
+//! unique; spade's choice is deterministic for a given input order.
+
+use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation as _};
+use thiserror::Error;
+
+use crate::predicates::{orient2d, point_in_exact_range, EXACT_MAX, EXACT_MIN};
+use crate::Point;
+
+/// Marks a hull edge in [`Triangulation::neighbors`].
+pub const NO_NEIGHBOR: u32 = u32::MAX;
+
+/// Invalid input to the geometric core. Indices are positions in the input slice;
+/// the caller maps them to particle ids.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum GeometryError {
+    /// Fewer than 3 points.
+    #[error("need at least 3 particles for a triangulation, got {n}")]
+    TooFewPoints { n: usize },
+    /// More points than `u32` indices can address.
+    #[error("too many particles: {n} (at most {max})")]
+    TooManyPoints { n: usize, max: usize },
+    /// A NaN or infinite coordinate.
+    #[error("particle {index} has a non-finite coordinate ({x}, {y})")]
+    NonFinite { index: usize, x: f64, y: f64 },
+    /// A coordinate outside the range where the predicates are exact.
+    #[error(
+        "particle {index} at ({x:e}, {y:e}) is outside the exact-arithmetic range: \
+         each coordinate must be 0 or of magnitude in [{min:e}, {max:e}]",
+        min = EXACT_MIN, max = EXACT_MAX
+    )]
+    OutOfRange { index: usize, x: f64, y: f64 },
+    /// Two particles at the same position (`first < second`).
+    #[error("particles {first} and {second} are at the same position ({x}, {y})")]
+    Duplicate { first: usize, second: usize, x: f64, y: f64 },
+    /// All points on one line: no triangle exists.
+    #[error("all {n} particles are collinear: no triangle can be formed")]
+    AllCollinear { n: usize },
+    /// The alpha-shape radius `r` is not finite and positive (`alpha <= 0`).
+    #[error("alpha-shape radius r = {r} must be finite and > 0 (alpha > 0)")]
+    InvalidRadius { r: f64 },
+}
+
+/// A Delaunay triangulation in compact canonical form (see the module docs).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Triangulation {
+    /// Counter-clockwise triangles, smallest index first, sorted.
+    pub triangles: Vec<[u32; 3]>,
+    /// `neighbors[t][k]`: triangle across edge `k` of `t`, or [`NO_NEIGHBOR`].
+    pub neighbors: Vec<[u32; 3]>,
+}
+
+#[derive(Clone, Copy)]
+struct Vtx {
+    pos: Point2<f64>,
+    idx: u32,
+}
+
+impl HasPosition for Vtx {
+    type Scalar = f64;
+    fn position(&self) -> Point2<f64> {
+        self.pos
+    }
+}
+
+/// Checks a point set: at least 3 points, all coordinates finite and in the
+/// exact range ([`crate::predicates::coordinate_in_exact_range`]), not all
+/// collinear. Duplicates are checked by [`find_duplicate`] (O(N log N)), which
+/// [`triangulate`] calls only when spade reports fewer vertices than points.
+pub fn validate_points(points: &[Point]) -> Result<(), GeometryError> {
+    let n = points.len();
+    if n < 3 {
+        return Err(GeometryError::TooFewPoints { n });
+    }
+    if n > u32::MAX as usize - 1 {
+        return Err(GeometryError::TooManyPoints { n, max: u32::MAX as usize - 1 });
+    }
+    for (index, p) in points.iter().enumerate() {
+        if !(p[0].is_finite() && p[1].is_finite()) {
+            return Err(GeometryError::NonFinite { index, x: p[0], y: p[1] });
+        }
+        if !point_in_exact_range(*p) {
+            return Err(GeometryError::OutOfRange { index, x: p[0], y: p[1] });
+        }
+    }
+    Ok(())
+}
+
+/// The lexicographically smallest index pair `(first, second)` of coincident
+/// points, if any. O(N log N).
+pub fn find_duplicate(points: &[Point]) -> Option<GeometryError> {
+    // -0.0 + 0.0 == +0.0: equal positions have equal bit patterns after this
+    let mut keys: Vec<(u64, u64, u32)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| ((p[0] + 0.0).to_bits(), (p[1] + 0.0).to_bits(), i as u32))
+        .collect();
+    keys.sort_unstable();
+    let mut best: Option<(usize, usize)> = None;
+    for w in keys.windows(2) {
+        // within a group of equal positions indices ascend, so the group's
+        // smallest pair is its first two entries
+        if w[0].0 == w[1].0 && w[0].1 == w[1].1 {
+            let pair = (w[0].2 as usize, w[1].2 as usize);
+            if best.map_or(true, |q| pair < q) {
+                best = Some(pair);
+            }
+        }
+    }
+    best.map(|(first, second)| GeometryError::Duplicate {
+        first,
+        second,
+        x: points[first][0],
+        y: points[first][1],
+    })
+}
+
+/// Delaunay triangulation of `points` (exact predicates, see module docs).
+///
+/// Errors: fewer than 3 points, a non-finite coordinate, a coordinate outside the
+/// exact range, duplicate points (naming both indices), all points collinear.
+pub fn triangulate(points: &[Point]) -> Result<Triangulation, GeometryError> {
+    validate_points(points)?;
+    let n = points.len();
+    let verts: Vec<Vtx> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| Vtx { pos: Point2::new(p[0], p[1]), idx: i as u32 })
+        .collect();
+    // validate_points guarantees spade's coordinate checks pass
+    let dt: DelaunayTriangulation<Vtx> =
+        DelaunayTriangulation::bulk_load(verts).expect("coordinates validated");
+    if dt.num_vertices() < n {
+        drop(dt);
+        return Err(find_duplicate(points).expect("spade merged coincident vertices"));
+    }
+    if dt.num_inner_faces() == 0 {
+        return Err(GeometryError::AllCollinear { n });
+    }
+    Ok(convert(&dt))
+}
+
+/// Spade's DCEL -> canonical triangles + neighbours, O(N): triangles are
+/// rotated to start at their smallest index and bucket-sorted by it (counting
+/// sort), then each bucket (a handful of triangles) is sorted by the rest.
+fn convert(dt: &DelaunayTriangulation<Vtx>) -> Triangulation {
+    let nf = dt.num_inner_faces();
+    let nv = dt.num_vertices();
+    // spade face index (inner faces are 1..=nf, 0 is the outer face)
+    let mut raw: Vec<[u32; 3]> = Vec::with_capacity(nf);
+    let mut raw_nb: Vec<[u32; 3]> = Vec::with_capacity(nf);
+    let mut face_pos = vec![u32::MAX; nf + 1];
+    for f in dt.inner_faces() {
+        let fi = f.fix().index();
+        let e = f.adjacent_edges();
+        let v = [e[0].from().data().idx, e[1].from().data().idx, e[2].from().data().idx];
+        let nb = e.map(|h| {
+            let g = h.rev().face();
+            if g.is_outer() {
+                NO_NEIGHBOR
+            } else {
+                g.fix().index() as u32
+            }
+        });
+        // rotate so that the smallest index comes first (keeps ccw order)
+        let k = if v[0] < v[1] && v[0] < v[2] {
+            0
+        } else if v[1] < v[2] {
+            1
+        } else {
+            2
+        };
+        face_pos[fi] = raw.len() as u32;
+        raw.push([v[k], v[(k + 1) % 3], v[(k + 2) % 3]]);
+        raw_nb.push([nb[k], nb[(k + 1) % 3], nb[(k + 2) % 3]]);
+    }
+    // counting sort by first vertex
+    let mut start = vec![0u32; nv + 1];
+    for t in &raw {
+        start[t[0] as usize + 1] += 1;
+    }
+    for i in 0..nv {
+        start[i + 1] += start[i];
+    }
+    let mut order = vec![0u32; nf];
+    {
+        let mut fill = start.clone();
+        for (j, t) in raw.iter().enumerate() {
+            let s = &mut fill[t[0] as usize];
+            order[*s as usize] = j as u32;
+            *s += 1;
+        }
+    }
+    for v in 0..nv {
+        let (a, b) = (start[v] as usize, start[v + 1] as usize);
+        if b - a > 1 {
+            order[a..b].sort_unstable_by_key(|&j| raw[j as usize]);
+        }
+    }
+    drop(start);
+    // new position of raw triangle j
+    let mut newpos = vec![0u32; nf];
+    for (t, &j) in order.iter().enumerate() {
+        newpos[j as usize] = t as u32;
+    }
+    let mut triangles = Vec::with_capacity(nf);
+    let mut neighbors = Vec::with_capacity(nf);
+    for &j in &order {
+        triangles.push(raw[j as usize]);
+        neighbors.push(raw_nb[j as usize].map(|g| {
+            if g == NO_NEIGHBOR {
+                NO_NEIGHBOR
+            } else {
+                newpos[face_pos[g as usize] as usize]
+            }
+        }));
+    }
+    Triangulation { triangles, neighbors }
+}
+
+impl Triangulation {
+    /// Number of triangles.
+    pub fn len(&self) -> usize {
+        self.triangles.len()
+    }
+
+    /// True if there are no triangles.
+    pub fn is_empty(&self) -> bool {
+        self.triangles.is_empty()
+    }
+
+    /// Shortest edge length: equals the smallest distance between two distinct
+    /// points (the nearest-neighbour graph is a subgraph of the Delaunay graph).
+    pub fn shortest_edge(&self, points: &[Point]) -> f64 {
+        let mut best2 = f64::INFINITY;
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (points[t[k] as usize], points[t[(k + 1) % 3] as usize]);
+                let d2 = (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+                if d2 < best2 {
+                    best2 = d2;
+                }
+            }
+        }
+        best2.sqrt()
+    }
+
+    /// Structural self-check: ccw triangles (exact), neighbour symmetry, every
+    /// neighbour shares the edge reversed. Returns a description of the first
+    /// violation.
+    pub fn check(&self, points: &[Point]) -> Result<(), String> {
+        for (t, tri) in self.triangles.iter().enumerate() {
+            let [a, b, c] = tri.map(|i| points[i as usize]);
+            if orient2d(a, b, c) <= 0.0 {
+                return Err(format!("triangle {t} {tri:?} is not counter-clockwise"));
+            }
+            for k in 0..3 {
+                let g = self.neighbors[t][k];
+                if g == NO_NEIGHBOR {
+                    continue;
+                }
+                let (u, v) = (tri[k], tri[(k + 1) % 3]);
+                let other = self.triangles[g as usize];
+                let m = (0..3).find(|&m| other[m] == v && other[(m + 1) % 3] == u);
+                match m {
+                    Some(m) if self.neighbors[g as usize][m] == t as u32 => {}
+                    _ => return Err(format!("neighbour {g} of triangle {t} across edge {k} is inconsistent")),
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn square_two_triangles() {
+        let pts = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        let t = triangulate(&pts).unwrap();
+        assert_eq!(t.len(), 2);
+        t.check(&pts).unwrap();
+        for tri in &t.triangles {
+            assert!(tri[0] < tri[1] && tri[0] < tri[2]);
+        }
+        assert!(t.triangles.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(t.shortest_edge(&pts), 1.0);
+    }
+
+    #[test]
+    fn errors() {
+        assert_eq!(triangulate(&[[0.0, 0.0], [1.0, 0.0]]), Err(GeometryError::TooFewPoints { n: 2 }));
+        assert!(matches!(
+            triangulate(&[[0.0, 0.0], [1.0, f64::NAN], [0.0, 1.0]]),
+            Err(GeometryError::NonFinite { index: 1, .. })
+        ));
+        assert!(matches!(
+            triangulate(&[[0.0, 0.0], [1.0, 0.0], [f64::NEG_INFINITY, 1.0]]),
+            Err(GeometryError::NonFinite { index: 2, .. })
+        ));
+        assert!(matches!(
+            triangulate(&[[0.0, 0.0], [1e61, 0.0], [0.0, 1.0]]),
+            Err(GeometryError::OutOfRange { index: 1, .. })
+        ));
+        assert!(matches!(
+            triangulate(&[[0.0, 0.0], [1.0, 1e-50], [0.0, 1.0]]),
+            Err(GeometryError::OutOfRange { index: 1, .. })
+        ));
+        assert_eq!(
+            triangulate(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [2.0, 2.0], [1.0, 0.0]]),
+            Err(GeometryError::Duplicate { first: 1, second: 4, x: 1.0, y: 0.0 })
+        );
+        assert!(matches!(
+            triangulate(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-0.0, 0.0]]),
+            Err(GeometryError::Duplicate { first: 0, second: 3, .. })
+        ));
+        assert_eq!(
+            triangulate(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]),
+            Err(GeometryError::AllCollinear { n: 4 })
+        );
+        let msg = GeometryError::Duplicate { first: 1, second: 4, x: 1.0, y: 0.0 }.to_string();
+        assert!(msg.contains('1') && msg.contains('4'));
+    }
+}
