@@ -25,3 +25,7 @@ pub mod provenance;
 pub mod error;
 pub use error::{Error, Result};
 pub mod cli;
+pub mod alpha_shape;
+pub mod delaunay;
+pub mod mesh;
+pub mod predicates;
