@@ -16,3 +16,7 @@ pub type Point = [f64; 2];
 
 /// A 2x2 tensor (deformation gradient, stress, ...), row-major as `m[(i, j)]`.
 pub type Mat2 = nalgebra::Matrix2<f64>;
+
+pub mod particles;
+pub mod scene;
+pub mod sets;
