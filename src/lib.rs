@@ -29,3 +29,6 @@ pub mod alpha_shape;
 pub mod delaunay;
 pub mod mesh;
 pub mod predicates;
+pub mod particles;
+pub mod scene;
+pub mod sets;

@@ -1,0 +1,371 @@
+//! The stages as plain functions from a validated input state to an output
+//! state plus a report. The command line ([`crate::cli`]) reads and writes the
+//! files; the numerical core ([`crate::alpha_shape`], [`crate::mesh`],
+//! [`crate::newton`], [`crate::projection`]) never sees a state.
+//!
+//! Stage order within load step `n` (SPEC.md §1):
+//! `init (step 0) -> detect (n) -> mesh (n) -> solve (n) -> project (n) -> detect (n+1) ...`
+//! Each stage checks that its input comes from the stage before it and is not
+//! stale (the boundary was detected on the positions the file holds), and says
+//! what to run otherwise.
+
+use std::collections::BTreeSet;
+
+use serde::Serialize;
+use serde_json::{json, Value};
+
+use crate::alpha_shape::{self, EdgeKind, Method};
+use crate::delaunay::{self, GeometryError};
+use crate::error::{Error, Result};
+use crate::mesh;
+use crate::schema;
+use crate::state::{Attr, Data, State};
+use crate::{Mat2, Point};
+
+/// What a stage did, for the one-line summary and `--json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    pub stage: &'static str,
+    pub step: i64,
+    /// Resolved parameters (recorded in the output's provenance).
+    pub parameters: Value,
+    /// Counts and figures of the result.
+    pub summary: Value,
+}
+
+/// Reject an input that is not a valid state at one of the `expected` stages.
+pub fn require_stage(st: &State, expected: &[&str], this: &str) -> Result<i64> {
+    let problems = schema::validate(st);
+    if let Some(p) = problems.first() {
+        return Err(Error::Input(format!(
+            "input is not a valid pfem state ({} problem(s), first: {p}); run `pfem validate` on it",
+            problems.len()
+        )));
+    }
+    let stage = st.attr_str("/", "stage").unwrap_or("?");
+    let step = st.attr_i64("/", "step").unwrap_or(0);
+    if !expected.contains(&stage) {
+        let next = match stage {
+            "init" | "project" => "detect",
+            "detect" => "mesh",
+            "mesh" => "solve",
+            "solve" => "project",
+            _ => "init",
+        };
+        return Err(Error::Input(format!(
+            "input is the output of '{stage}' (step {step}); '{this}' needs the output of {}: run `pfem {next}` on it first",
+            expected.iter().map(|s| format!("'{s}'")).collect::<Vec<_>>().join(" or ")
+        )));
+    }
+    Ok(step)
+}
+
+/// The resolved scene stored in the state.
+pub fn scene_of(st: &State) -> Result<crate::scene::Scene> {
+    let text = st.attr_str("/scene", "toml").ok_or_else(|| Error::Input("/scene@toml: missing".into()))?;
+    toml::from_str(text).map_err(|e| Error::Input(format!("/scene@toml: {}", crate::state::one_line(&e))))
+}
+
+/// Replace the stored scene (after command-line overrides).
+pub fn set_scene(st: &mut State, scene: &crate::scene::Scene) {
+    st.set_attr("/scene", "toml", Attr::Str(scene.to_toml()));
+}
+
+fn geometry_error(st: &State, e: GeometryError) -> Error {
+    let ids = st.i64s("/particles/id").unwrap_or_default();
+    let id = |k: usize| ids.get(k).copied().unwrap_or(k as i64);
+    Error::Input(match e {
+        GeometryError::Duplicate { first, second, x, y } => {
+            format!("particles id {} and id {} are at the same position ({x}, {y})", id(first), id(second))
+        }
+        GeometryError::NonFinite { index, x, y } => format!("particle id {} has a non-finite coordinate ({x}, {y})", id(index)),
+        GeometryError::OutOfRange { index, .. } => format!("particle id {}: {e}", id(index)),
+        other => other.to_string(),
+    })
+}
+
+fn dist(a: Point, b: Point) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Options of `pfem detect`; `None` takes the scene's value.
+#[derive(Clone, Debug, Default)]
+pub struct DetectOptions {
+    pub alpha: Option<f64>,
+    pub h_min_current: Option<bool>,
+    pub method: Option<Method>,
+}
+
+/// Undirected key of a segment in particle ids.
+fn id_key(ids: &[i64], s: [u32; 2]) -> (i64, i64) {
+    let (a, b) = (ids[s[0] as usize], ids[s[1] as usize]);
+    (a.min(b), a.max(b))
+}
+
+/// `detect`: alpha-shape boundary of the current particle set (SPEC.md §2).
+///
+/// `r = alpha h_min` (eq. 4) with `h_min` from the reference set `X0` (default,
+/// stored at init so that `alpha` is a critical stretch, eq. 20) or from the
+/// current `x`. Per segment the stretch `h/H = |x_i - x_j| / |X0_i - X0_j|`
+/// (eq. 20) and the continuum prediction `sqrt(N . C N)`, `N = H/|H|`,
+/// `C = F^T F` with `F` the mean of the two particles' nodal `F` (eqs. 21–25).
+/// Segments of the input's boundary (the previous step) that are gone are
+/// recorded as lost, new ones as gained, by particle id.
+pub fn detect(input: &State, opts: &DetectOptions) -> Result<(State, Report)> {
+    let step = require_stage(input, &["init", "project"], "detect")? + 1;
+    let mut scene = scene_of(input)?;
+    if let Some(a) = opts.alpha {
+        if !(a.is_finite() && a > 0.0) {
+            return Err(Error::Input(format!("--alpha {a}: must be > 0")));
+        }
+        scene.alpha_shape.alpha = a;
+    }
+    if let Some(c) = opts.h_min_current {
+        scene.alpha_shape.h_min = if c { crate::scene::HMinMode::Current } else { crate::scene::HMinMode::Reference };
+    }
+    if let Some(m) = opts.method {
+        scene.alpha_shape.method = match m {
+            Method::Delaunay => crate::scene::AlphaMethod::Delaunay,
+            Method::Pairs => crate::scene::AlphaMethod::Pairs,
+        };
+    }
+    let alpha = scene.alpha_shape.alpha;
+    let current = matches!(scene.alpha_shape.h_min, crate::scene::HMinMode::Current);
+    let method = match scene.alpha_shape.method {
+        crate::scene::AlphaMethod::Delaunay => Method::Delaunay,
+        crate::scene::AlphaMethod::Pairs => Method::Pairs,
+    };
+
+    let x = input.points("/particles/x").map_err(Error::Input)?;
+    let x0 = input.points("/particles/X0").map_err(Error::Input)?;
+    let f = input.tensors("/particles/F").map_err(Error::Input)?;
+    let ids = input.i64s("/particles/id").map_err(Error::Input)?;
+    let n = x.len();
+
+    let tri = delaunay::triangulate(&x).map_err(|e| geometry_error(input, e))?;
+    let h_min = if current {
+        tri.shortest_edge(&x)
+    } else {
+        match input.attr_f64("/particles", "h_min_reference") {
+            Some(h) => h,
+            None => alpha_shape::h_min(&x0).map_err(|e| geometry_error(input, e))?,
+        }
+    };
+    let r = alpha * h_min;
+    let shape = match method {
+        Method::Delaunay => alpha_shape::alpha_shape_of(&tri, &x, r),
+        Method::Pairs => alpha_shape::alpha_shape_pairs(&x, r),
+    }
+    .map_err(|e| geometry_error(input, e))?;
+
+    let segs = &shape.segments;
+    let stretch_of = |s: [u32; 2]| {
+        let (i, j) = (s[0] as usize, s[1] as usize);
+        dist(x[i], x[j]) / dist(x0[i], x0[j])
+    };
+    let stretch: Vec<f64> = segs.iter().map(|&s| stretch_of(s)).collect();
+    let continuum: Vec<f64> = segs
+        .iter()
+        .map(|&s| {
+            let (i, j) = (s[0] as usize, s[1] as usize);
+            let h = nalgebra::Vector2::new(x0[i][0] - x0[j][0], x0[i][1] - x0[j][1]).normalize();
+            let fm: Mat2 = (f[i] + f[j]) * 0.5;
+            (h.dot(&(fm.transpose() * fm * h))).sqrt()
+        })
+        .collect();
+
+    // Lost and gained against the previous boundary (by particle id).
+    let now: BTreeSet<(i64, i64)> = segs.iter().map(|&s| id_key(&ids, s)).collect();
+    let prev: Vec<[u32; 2]> = if input.has("/boundary/segments") {
+        input.index_rows::<2>("/boundary/segments", n).map_err(Error::Input)?
+    } else {
+        Vec::new()
+    };
+    let prev_set: BTreeSet<(i64, i64)> = prev.iter().map(|&s| id_key(&ids, s)).collect();
+    let row_of: std::collections::HashMap<i64, usize> = ids.iter().enumerate().map(|(k, &id)| (id, k)).collect();
+    let stretch_ids = |(a, b): (i64, i64)| {
+        let (i, j) = (row_of[&a], row_of[&b]);
+        dist(x[i], x[j]) / dist(x0[i], x0[j])
+    };
+    let lost: Vec<(i64, i64)> = prev_set.difference(&now).copied().collect();
+    let gained: Vec<(i64, i64)> = if prev.is_empty() { Vec::new() } else { now.difference(&prev_set).copied().collect() };
+    // Area of the previous mesh at the moved positions: what remeshing starts from.
+    let area_before = match input.index_rows::<3>("/mesh/triangles", n) {
+        Ok(t) => t.iter().map(|t| mesh::area_and_min_angle(x[t[0] as usize], x[t[1] as usize], x[t[2] as usize]).0).sum(),
+        Err(_) => f64::NAN,
+    };
+
+    let mut out = input.clone();
+    for g in ["/boundary", "/mesh", "/gauss", "/solution"] {
+        out.remove_group(g);
+    }
+    set_scene(&mut out, &scene);
+    out.set_index_rows("/boundary/segments", segs);
+    out.set_i64("/boundary/kind", &shape.edge_kind.iter().map(|k| matches!(k, EdgeKind::Singular) as i64).collect::<Vec<_>>());
+    out.set_f64("/boundary/stretch", &stretch);
+    out.set_f64("/boundary/continuum_stretch", &continuum);
+    let flags = alpha_shape::boundary_flags(n, segs);
+    out.set("/boundary/on_boundary", Data::U8(ndarray::ArrayD::from_shape_vec(ndarray::IxDyn(&[n]), flags.iter().map(|&b| b as u8).collect()).unwrap()));
+    let pairs = |v: &[(i64, i64)]| -> Vec<i64> { v.iter().flat_map(|&(a, b)| [a, b]).collect() };
+    out.set("/boundary/lost", Data::I64(ndarray::ArrayD::from_shape_vec(ndarray::IxDyn(&[lost.len(), 2]), pairs(&lost)).unwrap()));
+    out.set_f64("/boundary/lost_stretch", &lost.iter().map(|&p| stretch_ids(p)).collect::<Vec<_>>());
+    out.set("/boundary/gained", Data::I64(ndarray::ArrayD::from_shape_vec(ndarray::IxDyn(&[gained.len(), 2]), pairs(&gained)).unwrap()));
+    out.set_f64("/boundary/gained_stretch", &gained.iter().map(|&p| stretch_ids(p)).collect::<Vec<_>>());
+    let b = "/boundary";
+    out.set_attr(b, "alpha", Attr::F64(alpha));
+    out.set_attr(b, "h_min", Attr::F64(h_min));
+    out.set_attr(b, "h_min_mode", Attr::Str(if current { "current" } else { "reference" }.into()));
+    out.set_attr(b, "r", Attr::F64(r));
+    out.set_attr(b, "method", Attr::Str(if method == Method::Pairs { "pairs" } else { "delaunay" }.into()));
+    out.set_attr(b, "x_hash", Attr::Str(input.hash_of(&["/particles/x"])));
+    out.set_attr(b, "previous_mesh_area", Attr::F64(area_before));
+
+    let max_stretch = stretch.iter().copied().fold(f64::NAN, f64::max);
+    let report = Report {
+        stage: "detect",
+        step,
+        parameters: json!({"alpha": alpha, "h_min": if current {"current"} else {"reference"}, "method": if method == Method::Pairs {"pairs"} else {"delaunay"}}),
+        summary: json!({
+            "particles": n, "segments": segs.len(),
+            "singular": shape.edge_kind.iter().filter(|k| matches!(k, EdgeKind::Singular)).count(),
+            "lost": lost.len(), "gained": gained.len(), "h_min": h_min, "r": r,
+            "max_stretch": max_stretch, "critical_stretch": 2.0 * alpha,
+        }),
+    };
+    Ok((out, report))
+}
+
+/// `mesh`: the alpha-complex of the detected boundary (SPEC.md §3): Delaunay
+/// triangles with circumradius `<= r`, counter-clockwise, with quality figures,
+/// connected pieces, free particles and dangling segments.
+pub fn mesh(input: &State) -> Result<(State, Report)> {
+    let step = require_stage(input, &["detect"], "mesh")?;
+    let x = input.points("/particles/x").map_err(Error::Input)?;
+    if input.attr_str("/boundary", "x_hash") != Some(input.hash_of(&["/particles/x"]).as_str()) {
+        return Err(Error::Input("/boundary was detected on other particle positions than /particles/x (stale): run `pfem detect` again".into()));
+    }
+    let r = input.attr_f64("/boundary", "r").ok_or_else(|| Error::Input("/boundary@r: missing".into()))?;
+    let segs = input.index_rows::<2>("/boundary/segments", x.len()).map_err(Error::Input)?;
+    let shape = alpha_shape::alpha_shape(&x, r, Method::Delaunay).map_err(|e| geometry_error(input, e))?;
+    let tris = shape.triangles;
+    let rep = mesh::mesh_report(&x, &tris, &segs);
+    let area: Vec<f64> = tris
+        .iter()
+        .map(|t| mesh::area_and_min_angle(x[t[0] as usize], x[t[1] as usize], x[t[2] as usize]).0)
+        .collect();
+    let area_before = input.attr_f64("/boundary", "previous_mesh_area").unwrap_or(f64::NAN);
+
+    let mut out = input.clone();
+    out.set_index_rows("/mesh/triangles", &tris);
+    out.set_i64("/mesh/piece", &rep.piece.iter().map(|&p| p as i64).collect::<Vec<_>>());
+    out.set_f64("/mesh/area", &area);
+    out.set_i64("/mesh/free", &rep.free.iter().map(|&p| p as i64).collect::<Vec<_>>());
+    out.set_index_rows("/mesh/dangling", &rep.dangling);
+    let m = "/mesh";
+    for (k, v) in [
+        ("n_triangles", rep.n_triangles),
+        ("n_pieces", rep.n_pieces),
+        ("n_free", rep.free.len()),
+        ("n_dangling", rep.dangling.len()),
+        ("n_slivers", rep.n_slivers),
+    ] {
+        out.set_attr(m, k, Attr::I64(v as i64));
+    }
+    for (k, v) in [
+        ("min_area", rep.min_area),
+        ("max_area", rep.max_area),
+        ("min_angle_deg", rep.min_angle_deg),
+        ("area_total", rep.total_area),
+        ("area_before", area_before),
+    ] {
+        out.set_attr(m, k, Attr::F64(v));
+    }
+    let report = Report {
+        stage: "mesh",
+        step,
+        parameters: json!({"r": r}),
+        summary: json!({
+            "triangles": rep.n_triangles, "pieces": rep.n_pieces, "free": rep.free.len(),
+            "dangling": rep.dangling.len(), "slivers": rep.n_slivers,
+            "min_area": rep.min_area, "max_area": rep.max_area, "min_angle_deg": rep.min_angle_deg,
+            "area": rep.total_area, "area_before": area_before,
+        }),
+    };
+    Ok((out, report))
+}
+
+/// Apply `key.path=value` overrides (TOML values; a bare word is a string) to
+/// a scene's text.
+pub fn apply_overrides(text: &str, origin: &str, sets: &[String]) -> Result<String> {
+    if sets.is_empty() {
+        return Ok(text.to_string());
+    }
+    let mut doc: toml::Table = toml::from_str(text).map_err(|e| Error::Input(format!("{origin}: {}", crate::state::one_line(&e))))?;
+    for s in sets {
+        let (k, v) = s
+            .split_once('=')
+            .ok_or_else(|| Error::Input(format!("--set {s}: expected KEY=VALUE, e.g. particles.spacing=0.5")))?;
+        let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {v}")) {
+            Ok(t) => t["v"].clone(),
+            Err(_) => toml::Value::String(v.to_string()),
+        };
+        let parts: Vec<&str> = k.trim().split('.').collect();
+        let mut cur = &mut doc;
+        for p in &parts[..parts.len() - 1] {
+            cur = cur
+                .entry(p.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                .as_table_mut()
+                .ok_or_else(|| Error::Input(format!("--set {s}: '{p}' is not a table in {origin}")))?;
+        }
+        cur.insert(parts[parts.len() - 1].to_string(), value);
+    }
+    Ok(toml::to_string(&doc).expect("a TOML table serialises"))
+}
+
+/// `init`: the step-0 state of a scene: particles from the shape generator
+/// with `F = I` and `x = X0`, ids `0..N`, the `[[bc]]` sets resolved on `X0`,
+/// `h_min` of the reference set, and the resolved scene.
+pub fn init(scene_path: &std::path::Path, sets_override: &[String]) -> Result<(State, Report, String)> {
+    let origin = scene_path.display().to_string();
+    let bytes = std::fs::read(scene_path).map_err(|e| Error::Input(format!("{origin}: {e}")))?;
+    let text = String::from_utf8(bytes.clone()).map_err(|_| Error::Input(format!("{origin}: not UTF-8 text")))?;
+    let text = apply_overrides(&text, &origin, sets_override)?;
+    let base = scene_path.parent().map(std::path::Path::to_path_buf).unwrap_or_default();
+    let mut scene = crate::scene::Scene::from_str(&text, &origin, &base).map_err(|e| Error::Input(e.to_string()))?;
+    if scene.name.is_empty() || scene.name == "scene" {
+        if let Ok(s) = crate::scene::Scene::from_file(scene_path) {
+            scene.name = s.name;
+        }
+    }
+    let gen = crate::particles::generate(&scene.particles, &base).map_err(|e| Error::Input(format!("{origin}: particles: {e}")))?;
+    let x0 = gen.points;
+    let n = x0.len();
+    let sets = crate::sets::resolve_sets(&scene, &x0, &origin).map_err(|e| Error::Input(e.to_string()))?;
+    let h_ref = alpha_shape::h_min(&x0).map_err(|e| Error::Input(format!("{origin}: particles: {e}")))?;
+
+    let mut st = State::new();
+    st.set_i64("/particles/id", &(0..n as i64).collect::<Vec<_>>());
+    st.set_points("/particles/X0", &x0);
+    st.set_points("/particles/x", &x0);
+    st.set_tensors("/particles/F", &vec![Mat2::identity(); n]);
+    st.set_attr("/particles", "h_min_reference", Attr::F64(h_ref));
+    for (k, (set, bc)) in sets.per_bc.iter().zip(&scene.bc).enumerate() {
+        let path = format!("/sets/bc{k}");
+        st.set_i64(&path, &set.iter().map(|&i| i as i64).collect::<Vec<_>>());
+        st.set_attr(&path, "selector", Attr::Str(bc.on.to_string()));
+    }
+    set_scene(&mut st, &scene);
+    st.set_attr("/scene", "source", Attr::Str(origin.clone()));
+    let input_hash = crate::state::hex(&sha2::Digest::digest(&bytes)[..]);
+    let report = Report {
+        stage: "init",
+        step: 0,
+        parameters: json!({"scene": origin, "set": sets_override}),
+        summary: json!({
+            "name": scene.name, "particles": n, "h_min": h_ref, "steps": scene.steps.count,
+            "sets": sets.per_bc.iter().map(|s| s.len()).collect::<Vec<_>>(),
+        }),
+    };
+    Ok((st, report, input_hash))
+}
