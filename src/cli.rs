@@ -15,7 +15,17 @@ use crate::diff::{self, Tol};
 use crate::error::{Error, Result};
 use crate::provenance;
 use crate::schema;
+use crate::stages;
 use crate::state::State;
+
+/// Prefix an input error with the file it is about.
+fn in_file(p: &Path, e: Error) -> Error {
+    match e {
+        Error::Input(m) => Error::Input(format!("{}: {m}", p.display())),
+        Error::Numerical(m) => Error::Numerical(format!("{}: {m}", p.display())),
+        other => other,
+    }
+}
 
 #[derive(Parser, Debug)]
 #[command(name = "pfem", version, about = "Particle finite element method for 2D large-strain solids (alpha-shape PFEM)")]
@@ -24,8 +34,49 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// Output options shared by the stage commands.
+#[derive(clap::Args, Debug)]
+pub struct Out {
+    /// Output state file (written atomically; untouched on failure).
+    #[arg(short = 'o', long = "output")]
+    pub output: PathBuf,
+    /// Print the stage report as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Make the step-0 state of a scene file.
+    Init {
+        scene: PathBuf,
+        #[command(flatten)]
+        out: Out,
+        /// Override a scene key, e.g. `--set particles.spacing=0.5` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Detect the alpha-shape boundary of the current particles (starts a load step).
+    Detect {
+        input: PathBuf,
+        #[command(flatten)]
+        out: Out,
+        /// alpha (r = alpha h_min); default: the scene's.
+        #[arg(long)]
+        alpha: Option<f64>,
+        /// Where h_min comes from: the reference set (fixed) or the current one.
+        #[arg(long = "h-min", value_enum)]
+        h_min: Option<HMinArg>,
+        /// Production Delaunay method or the paper's brute-force pair test.
+        #[arg(long, value_enum)]
+        method: Option<MethodArg>,
+    },
+    /// Mesh the detected body: the alpha-complex triangles.
+    Mesh {
+        input: PathBuf,
+        #[command(flatten)]
+        out: Out,
+    },
     /// Show what a state file holds: step, stage, sizes, provenance.
     Info {
         file: PathBuf,
@@ -58,6 +109,70 @@ pub enum Command {
         #[arg(long, short)]
         verbose: bool,
     },
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum HMinArg {
+    Reference,
+    Current,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum MethodArg {
+    Delaunay,
+    Pairs,
+}
+
+/// Check the output path before any work: its folder must exist.
+fn check_output(out: &Path) -> Result<()> {
+    let dir = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(Error::Input(format!("-o {}: folder {} does not exist", out.display(), dir.display())));
+    }
+    if out.is_dir() {
+        return Err(Error::Input(format!("-o {}: is a folder, expected a file path", out.display())));
+    }
+    Ok(())
+}
+
+/// Stamp provenance, write atomically, report on stderr (and stdout with --json).
+pub fn finish(mut st: State, rep: &stages::Report, input_hash: String, out: &Out) -> Result<()> {
+    let cl = command_line();
+    provenance::stamp(
+        &mut st,
+        provenance::Record { stage: rep.stage, step: rep.step, command_line: &cl, parameters: rep.parameters.clone(), input_hash },
+    );
+    st.write(&out.output)?;
+    let summary: Vec<String> = rep
+        .summary
+        .as_object()
+        .map(|m| {
+            m.iter()
+                .map(|(k, v)| match v {
+                    Value::Number(n) if n.is_f64() => format!("{k} {:.6}", n.as_f64().unwrap()),
+                    Value::String(s) => format!("{k} {s}"),
+                    other => format!("{k} {other}"),
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    eprintln!("{} step {}: {} -> {}", rep.stage, rep.step, summary.join(", "), out.output.display());
+    if out.json {
+        let mut v = serde_json::to_value(rep).unwrap();
+        v["output"] = json!(out.output.display().to_string());
+        v["data_hash"] = json!(st.attr_str("/provenance", "data_hash"));
+        println!("{}", serde_json::to_string_pretty(&v).unwrap());
+    }
+    Ok(())
+}
+
+fn read_input(p: &Path) -> Result<(State, String)> {
+    let st = State::read(p)?;
+    let h = st.data_hash();
+    Ok((st, h))
 }
 
 /// The command line as one string, for provenance.
@@ -182,6 +297,34 @@ fn print_info(v: &Value) {
 /// Run a parsed command line; the return value is the process exit code.
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
+        Command::Init { scene, out, set } => {
+            check_output(&out.output)?;
+            let (st, rep, h) = stages::init(&scene, &set)?;
+            finish(st, &rep, h, &out)?;
+            Ok(0)
+        }
+        Command::Detect { input, out, alpha, h_min, method } => {
+            check_output(&out.output)?;
+            let (st, h) = read_input(&input)?;
+            let opts = stages::DetectOptions {
+                alpha,
+                h_min_current: h_min.map(|m| matches!(m, HMinArg::Current)),
+                method: method.map(|m| match m {
+                    MethodArg::Delaunay => crate::alpha_shape::Method::Delaunay,
+                    MethodArg::Pairs => crate::alpha_shape::Method::Pairs,
+                }),
+            };
+            let (o, rep) = stages::detect(&st, &opts).map_err(|e| in_file(&input, e))?;
+            finish(o, &rep, h, &out)?;
+            Ok(0)
+        }
+        Command::Mesh { input, out } => {
+            check_output(&out.output)?;
+            let (st, h) = read_input(&input)?;
+            let (o, rep) = stages::mesh(&st).map_err(|e| in_file(&input, e))?;
+            finish(o, &rep, h, &out)?;
+            Ok(0)
+        }
         Command::Info { file, json } => {
             let st = State::read(&file)?;
             let v = info_json(&file, &st);

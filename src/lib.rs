@@ -32,3 +32,4 @@ pub mod predicates;
 pub mod particles;
 pub mod scene;
 pub mod sets;
+pub mod stages;
