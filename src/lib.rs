@@ -16,3 +16,10 @@ pub type Point = [f64; 2];
 
 /// A 2x2 tensor (deformation gradient, stress, ...), row-major as `m[(i, j)]`.
 pub type Mat2 = nalgebra::Matrix2<f64>;
+
+pub mod tensor;
+pub mod material;
+pub mod element;
+pub mod assembly;
+pub mod newton;
+pub mod projection;

@@ -1,0 +1,257 @@
+//! Sparse assembly of the reduced (Dirichlet dofs eliminated) tangent and
+//! residual.
+//!
+//! The pattern is built once per mesh and constraint set: global dofs are
+//! `2 * particle + comp`; `eq[dof]` is the equation number of a free dof or
+//! [`NONE`] for a prescribed dof or a dof of a particle in no triangle. The
+//! matrix is stored in CSC with both triangles (faer Cholesky reads the lower
+//! one, LU needs both), rows sorted in each column. A scatter map gives, for
+//! each element and each of its 36 local entries, the index into the value
+//! array (or [`NONE`]); re-assembly is a zero fill plus one add per entry,
+//! without sorting or searching.
+
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+
+/// Marker for "no equation" / "no value slot".
+pub const NONE: u32 = u32::MAX;
+
+/// Sparsity pattern of the reduced stiffness plus the element scatter map.
+#[derive(Debug, Clone)]
+pub struct Pattern {
+    n_eq: usize,
+    symbolic: SymbolicSparseColMat<usize>,
+    scatter: Vec<u32>,
+    diag: Vec<u32>,
+}
+
+impl Pattern {
+    /// Builds the pattern for `triangles` with equation numbering `eq`
+    /// (length `2 * n_particles`, [`NONE`] for dofs without equation).
+    pub fn new(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Pattern {
+        let n_nodes = eq.len() / 2;
+        // Node adjacency (CSR-like, via counting then sort + dedup per node).
+        let mut count = vec![0usize; n_nodes + 1];
+        for t in triangles {
+            for &a in t {
+                count[a as usize + 1] += 3;
+            }
+        }
+        for i in 0..n_nodes {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut adj = vec![0u32; count[n_nodes]];
+        for t in triangles {
+            for &a in t {
+                for &b in t {
+                    adj[fill[a as usize]] = b;
+                    fill[a as usize] += 1;
+                }
+            }
+        }
+        let mut nbr_ptr = vec![0usize; n_nodes + 1];
+        let mut nbr: Vec<u32> = Vec::with_capacity(adj.len() / 2);
+        for n in 0..n_nodes {
+            let s = &mut adj[count[n]..count[n + 1]];
+            s.sort_unstable();
+            let mut last = NONE;
+            for &b in s.iter() {
+                if b != last {
+                    nbr.push(b);
+                    last = b;
+                }
+            }
+            nbr_ptr[n + 1] = nbr.len();
+        }
+        // Columns: for each equation (node n, comp c) the rows are the
+        // equations of the neighbours of n (sorted by equation number).
+        let mut col_of_eq = vec![(0u32, 0u8); n_eq];
+        for (dof, &e) in eq.iter().enumerate() {
+            if e != NONE {
+                col_of_eq[e as usize] = ((dof / 2) as u32, (dof % 2) as u8);
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(n_eq + 1);
+        col_ptr.push(0usize);
+        let mut row_idx: Vec<usize> = Vec::new();
+        let mut rows: Vec<usize> = Vec::new();
+        for &(n, _) in col_of_eq.iter() {
+            rows.clear();
+            for &b in &nbr[nbr_ptr[n as usize]..nbr_ptr[n as usize + 1]] {
+                for c in 0..2 {
+                    let e = eq[2 * b as usize + c];
+                    if e != NONE {
+                        rows.push(e as usize);
+                    }
+                }
+            }
+            rows.sort_unstable();
+            row_idx.extend_from_slice(&rows);
+            col_ptr.push(row_idx.len());
+        }
+        let mut scatter = vec![NONE; 36 * triangles.len()];
+        for (t, tri) in triangles.iter().enumerate() {
+            for a in 0..6 {
+                let ra = eq[2 * tri[a / 2] as usize + a % 2];
+                if ra == NONE {
+                    continue;
+                }
+                for b in 0..6 {
+                    let cb = eq[2 * tri[b / 2] as usize + b % 2];
+                    if cb == NONE {
+                        continue;
+                    }
+                    let (lo, hi) = (col_ptr[cb as usize], col_ptr[cb as usize + 1]);
+                    let pos = row_idx[lo..hi].binary_search(&(ra as usize)).expect("pattern holds every element entry");
+                    scatter[36 * t + 6 * a + b] = (lo + pos) as u32;
+                }
+            }
+        }
+        let mut diag = vec![0u32; n_eq];
+        for (c, d) in diag.iter_mut().enumerate() {
+            let (lo, hi) = (col_ptr[c], col_ptr[c + 1]);
+            *d = (lo + row_idx[lo..hi].binary_search(&c).expect("diagonal present")) as u32;
+        }
+        let symbolic = SymbolicSparseColMat::new_checked(n_eq, n_eq, col_ptr, None, row_idx);
+        Pattern { n_eq, symbolic, scatter, diag }
+    }
+
+    /// Number of equations.
+    pub fn n_eq(&self) -> usize {
+        self.n_eq
+    }
+
+    /// Number of stored entries (both triangles).
+    pub fn nnz(&self) -> usize {
+        self.symbolic.row_idx().len()
+    }
+
+    /// Symbolic CSC structure.
+    pub fn symbolic(&self) -> &SymbolicSparseColMat<usize> {
+        &self.symbolic
+    }
+
+    /// Value index of each diagonal entry.
+    pub fn diag(&self) -> &[u32] {
+        &self.diag
+    }
+
+    /// Scatter indices of element `t` (row-major 6x6 local entries).
+    #[inline]
+    pub fn scatter(&self, t: usize) -> &[u32] {
+        &self.scatter[36 * t..36 * t + 36]
+    }
+
+    /// Adds the 6x6 element matrix `ke` of element `t` into `values`.
+    #[inline]
+    pub fn add_element(&self, values: &mut [f64], t: usize, ke: &[[f64; 6]; 6]) {
+        let s = self.scatter(t);
+        for a in 0..6 {
+            for b in 0..6 {
+                let idx = s[6 * a + b];
+                if idx != NONE {
+                    values[idx as usize] += ke[a][b];
+                }
+            }
+        }
+    }
+
+    /// View of the matrix with the given values.
+    pub fn matrix<'a>(&'a self, values: &'a [f64]) -> SparseColMatRef<'a, usize, f64> {
+        SparseColMatRef::new(self.symbolic.rb(), values)
+    }
+}
+
+use faer::reborrow::Reborrow;
+
+/// Sparse matrix-vector product `y = A x` for a pattern + values.
+pub fn spmv(p: &Pattern, values: &[f64], x: &[f64], y: &mut [f64]) {
+    y.iter_mut().for_each(|v| *v = 0.0);
+    let cp = p.symbolic.col_ptr();
+    let ri = p.symbolic.row_idx();
+    for c in 0..p.n_eq {
+        let xc = x[c];
+        for k in cp[c]..cp[c + 1] {
+            y[ri[k]] += values[k] * xc;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Dense reference assembly equals the sparse one (random element matrices).
+    #[test]
+    fn scatter_matches_dense_assembly() {
+        // 3x3 grid of nodes, 8 triangles; node 0 fully fixed, node 4 x fixed,
+        // node 9 (isolated) has no triangle.
+        let nx = 3;
+        let id = |i: u32, j: u32| j * nx + i;
+        let mut tris = Vec::new();
+        for j in 0..2 {
+            for i in 0..2 {
+                tris.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                tris.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        let n_nodes = 10usize;
+        let mut eq = vec![NONE; 2 * n_nodes];
+        let mut n_eq = 0;
+        for dof in 0..18 {
+            if dof == 0 || dof == 1 || dof == 8 {
+                continue;
+            }
+            eq[dof] = n_eq as u32;
+            n_eq += 1;
+        }
+        let p = Pattern::new(&tris, &eq, n_eq);
+        let mut vals = vec![0.0; p.nnz()];
+        let mut dense = vec![vec![0.0; n_eq]; n_eq];
+        let mut seed = 1u64;
+        for (t, tri) in tris.iter().enumerate() {
+            let mut ke = [[0.0; 6]; 6];
+            for a in 0..6 {
+                for b in 0..6 {
+                    seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+                    ke[a][b] = (seed >> 40) as f64;
+                }
+            }
+            p.add_element(&mut vals, t, &ke);
+            for a in 0..6 {
+                for b in 0..6 {
+                    let (ra, cb) = (eq[2 * tri[a / 2] as usize + a % 2], eq[2 * tri[b / 2] as usize + b % 2]);
+                    if ra != NONE && cb != NONE {
+                        dense[ra as usize][cb as usize] += ke[a][b];
+                    }
+                }
+            }
+        }
+        let m = p.matrix(&vals);
+        let sym = m.symbolic();
+        let mut seen = 0.0;
+        for c in 0..n_eq {
+            let rows = sym.row_idx_of_col_raw(c);
+            assert!(rows.windows(2).all(|w| w[0] < w[1]));
+            for (k, &r) in rows.iter().enumerate() {
+                let v = m.val_of_col(c)[k];
+                assert_eq!(v, dense[r][c]);
+                seen += v;
+            }
+        }
+        let total: f64 = dense.iter().flatten().sum();
+        assert_eq!(seen, total);
+        // Diagonal slots.
+        for c in 0..n_eq {
+            assert_eq!(vals[p.diag()[c] as usize], dense[c][c]);
+        }
+        // spmv agrees with the dense product.
+        let x: Vec<f64> = (0..n_eq).map(|i| i as f64 - 3.0).collect();
+        let mut y = vec![0.0; n_eq];
+        spmv(&p, &vals, &x, &mut y);
+        for r in 0..n_eq {
+            let d: f64 = (0..n_eq).map(|c| dense[r][c] * x[c]).sum();
+            assert_eq!(y[r], d);
+        }
+    }
+}
