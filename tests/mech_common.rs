@@ -1,0 +1,132 @@
+//! Shared mesh builders and helpers for the mech_* integration tests
+//! (included with `#[path]`; this file has no tests of its own).
+#![allow(dead_code)]
+
+use pfem::newton::{NewtonOptions, Prescribed, StepProblem};
+use pfem::material::NeoHooke;
+use pfem::{Mat2, Point};
+
+pub const MAT: NeoHooke = NeoHooke { mu: 925.0, lambda: 2160.0 };
+
+pub struct Rng(pub u64);
+impl Rng {
+    pub fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+pub struct Mesh {
+    pub x: Vec<Point>,
+    pub tris: Vec<[u32; 3]>,
+}
+
+/// Structured grid on [0,w]x[0,h], nx by ny cells, each cell split in two
+/// triangles (alternating diagonals), counter-clockwise. `perturb` moves
+/// interior nodes randomly by up to `perturb` times the cell size (seeded).
+pub fn grid(nx: usize, ny: usize, w: f64, h: f64, perturb: f64, seed: u64) -> Mesh {
+    let mut rng = Rng(seed);
+    let (dx, dy) = (w / nx as f64, h / ny as f64);
+    let mut x = Vec::new();
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let mut p = [i as f64 * dx, j as f64 * dy];
+            if i > 0 && i < nx && j > 0 && j < ny {
+                p[0] += perturb * dx * (2.0 * rng.next() - 1.0);
+                p[1] += perturb * dy * (2.0 * rng.next() - 1.0);
+            }
+            x.push(p);
+        }
+    }
+    let id = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
+    let mut tris = Vec::new();
+    for j in 0..ny {
+        for i in 0..nx {
+            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            if (i + j) % 2 == 0 {
+                tris.push([a, b, c]);
+                tris.push([a, c, d]);
+            } else {
+                tris.push([a, b, d]);
+                tris.push([b, c, d]);
+            }
+        }
+    }
+    Mesh { x, tris }
+}
+
+/// Annulus a <= r <= r_out, full circle: `nr` radial layers (geometric
+/// grading, cells of aspect ~1 when nt ~ 2 pi nr / ln(r_out/a)), `nt` sectors.
+pub fn polar(a: f64, r_out: f64, nr: usize, nt: usize) -> Mesh {
+    let mut x = Vec::new();
+    for i in 0..=nr {
+        let r = a * (r_out / a).powf(i as f64 / nr as f64);
+        for j in 0..nt {
+            let t = 2.0 * std::f64::consts::PI * j as f64 / nt as f64;
+            x.push([r * t.cos(), r * t.sin()]);
+        }
+    }
+    let id = |i: usize, j: usize| (i * nt + (j % nt)) as u32;
+    let mut tris = Vec::new();
+    for i in 0..nr {
+        for j in 0..nt {
+            let (p00, p10, p11, p01) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            if (i + j) % 2 == 0 {
+                tris.push([p00, p10, p11]);
+                tris.push([p00, p11, p01]);
+            } else {
+                tris.push([p00, p10, p01]);
+                tris.push([p10, p11, p01]);
+            }
+        }
+    }
+    Mesh { x, tris }
+}
+
+pub fn nodes_where(x: &[Point], f: impl Fn(Point) -> bool) -> Vec<u32> {
+    (0..x.len() as u32).filter(|&i| f(x[i as usize])).collect()
+}
+
+pub fn fix(nodes: &[u32], comp: u8, inc: f64) -> Vec<Prescribed> {
+    nodes.iter().map(|&n| Prescribed { node: n, comp, increment: inc }).collect()
+}
+
+pub fn tight() -> NewtonOptions {
+    NewtonOptions { tol_rel: 1e-13, ..NewtonOptions::default() }
+}
+
+pub fn problem<'a>(xi: &'a [Point], tris: &'a [[u32; 3]], f_old: &'a [Mat2], presc: &'a [Prescribed], options: NewtonOptions) -> StepProblem<'a> {
+    StepProblem { xi, triangles: tris, f_old, material: MAT, prescribed: presc, body_force: [0.0, 0.0], options }
+}
+
+pub fn add(x: &[Point], u: &[Point]) -> Vec<Point> {
+    x.iter().zip(u).map(|(a, b)| [a[0] + b[0], a[1] + b[1]]).collect()
+}
+
+pub fn rel(a: &Mat2, b: &Mat2) -> f64 {
+    (a - b).norm() / b.norm().max(1e-300)
+}
+
+/// Plane-strain neo-Hooke Cauchy stress for F = diag(a, s).
+pub fn sigma_diag(a: f64, s: f64) -> (f64, f64) {
+    let j = a * s;
+    let p = 0.5 * MAT.lambda * (j * j - 1.0);
+    ((MAT.mu * (a * a - 1.0) + p) / j, (MAT.mu * (s * s - 1.0) + p) / j)
+}
+
+/// Lateral stretch `a` with sigma_xx(diag(a, s)) = 0 (scalar Newton).
+pub fn lateral_stretch(s: f64) -> f64 {
+    let (mu, l) = (MAT.mu, MAT.lambda);
+    // tau_xx = mu (a^2 - 1) + l/2 (a^2 s^2 - 1) = 0: solve in a.
+    let mut a = 1.0;
+    for _ in 0..100 {
+        let g = mu * (a * a - 1.0) + 0.5 * l * (a * a * s * s - 1.0);
+        let dg = 2.0 * mu * a + l * a * s * s;
+        let da = g / dg;
+        a -= da;
+        if da.abs() < 1e-16 * a {
+            break;
+        }
+    }
+    a
+}
