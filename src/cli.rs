@@ -77,6 +77,27 @@ pub enum Command {
         #[command(flatten)]
         out: Out,
     },
+    /// Solve the load step on the mesh (neo-Hooke, Newton); particles move.
+    Solve {
+        input: PathBuf,
+        #[command(flatten)]
+        out: Out,
+        /// Relative residual tolerance; default: the scene's solver.tol.
+        #[arg(long)]
+        tol: Option<f64>,
+        /// Newton iterations per sub-increment; default: solver.max_iter.
+        #[arg(long = "max-iter")]
+        max_iter: Option<u32>,
+        /// Halvings of the step allowed; default: solver.max_cuts.
+        #[arg(long = "max-cuts")]
+        max_cuts: Option<u32>,
+    },
+    /// Project the Gauss-point F to the particles (the next step's F_old).
+    Project {
+        input: PathBuf,
+        #[command(flatten)]
+        out: Out,
+    },
     /// Show what a state file holds: step, stage, sizes, provenance.
     Info {
         file: PathBuf,
@@ -315,6 +336,20 @@ pub fn run(cli: Cli) -> Result<u8> {
                 }),
             };
             let (o, rep) = stages::detect(&st, &opts).map_err(|e| in_file(&input, e))?;
+            finish(o, &rep, h, &out)?;
+            Ok(0)
+        }
+        Command::Solve { input, out, tol, max_iter, max_cuts } => {
+            check_output(&out.output)?;
+            let (st, h) = read_input(&input)?;
+            let (o, rep) = stages::solve(&st, &stages::SolveOptions { tol, max_iter, max_cuts }).map_err(|e| in_file(&input, e))?;
+            finish(o, &rep, h, &out)?;
+            Ok(0)
+        }
+        Command::Project { input, out } => {
+            check_output(&out.output)?;
+            let (st, h) = read_input(&input)?;
+            let (o, rep) = stages::project(&st).map_err(|e| in_file(&input, e))?;
             finish(o, &rep, h, &out)?;
             Ok(0)
         }

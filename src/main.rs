@@ -5,6 +5,11 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    // Die quietly on a closed pipe (`pfem info x.h5 | head`), like other Unix tools.
+    #[cfg(unix)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = pfem::cli::Cli::parse();
     match pfem::cli::run(cli) {
         Ok(code) => ExitCode::from(code),

@@ -369,3 +369,195 @@ pub fn init(scene_path: &std::path::Path, sets_override: &[String]) -> Result<(S
     };
     Ok((st, report, input_hash))
 }
+
+/// Options of `pfem solve`; `None` takes the scene's `[solver]` value.
+#[derive(Clone, Debug, Default)]
+pub struct SolveOptions {
+    pub tol: Option<f64>,
+    pub max_iter: Option<u32>,
+    pub max_cuts: Option<u32>,
+}
+
+fn sets_of(st: &State, scene: &crate::scene::Scene, n: usize) -> Result<crate::sets::Sets> {
+    let mut per_bc = Vec::with_capacity(scene.bc.len());
+    for k in 0..scene.bc.len() {
+        let path = format!("/sets/bc{k}");
+        let v = st.i64s(&path).map_err(Error::Input)?;
+        if let Some(bad) = v.iter().find(|&&i| i < 0 || i as usize >= n) {
+            return Err(Error::Input(format!("{path}: index {bad} outside 0..{n}")));
+        }
+        per_bc.push(v.iter().map(|&i| i as u32).collect());
+    }
+    Ok(crate::sets::Sets { per_bc })
+}
+
+/// `F_old` at the Gauss points: carried over exactly from the previous step
+/// when `transfer = "carry"` and the mesh has the same triangles, otherwise
+/// interpolated from the nodal `F` (eq. 19). Returns the source's name too.
+fn f_old_of(st: &State, scene: &crate::scene::Scene, tris: &[[u32; 3]], nodal: &[Mat2]) -> Result<(Vec<Mat2>, &'static str)> {
+    if matches!(scene.solver.transfer, crate::scene::Transfer::Carry) && st.has("/transfer/gauss_F") {
+        let prev = st.index_rows::<3>("/transfer/triangles", nodal.len()).map_err(Error::Input)?;
+        if prev == tris {
+            return Ok((st.tensors("/transfer/gauss_F").map_err(Error::Input)?, "carried"));
+        }
+    }
+    Ok((crate::projection::interpolate_f_old(tris, nodal), "interpolated"))
+}
+
+/// `solve`: one load step on the input's mesh (SPEC.md §4): neo-Hooke
+/// (eqs. 9–10), `F = F_act F_old` (eq. 7), the scene's boundary conditions of
+/// this step as displacement increments from the current positions, Newton
+/// with line search and sub-increments ([`crate::newton`]). Particles move:
+/// `x = xi + u`.
+pub fn solve(input: &State, opts: &SolveOptions) -> Result<(State, Report)> {
+    let step = require_stage(input, &["mesh"], "solve")?;
+    let mut scene = scene_of(input)?;
+    if let Some(t) = opts.tol {
+        if !(t > 0.0 && t < 1.0) {
+            return Err(Error::Input(format!("--tol {t}: must be in (0, 1)")));
+        }
+        scene.solver.tol = t;
+    }
+    if let Some(m) = opts.max_iter {
+        if m == 0 {
+            return Err(Error::Input("--max-iter 0: must be >= 1".into()));
+        }
+        scene.solver.max_iter = m;
+    }
+    if let Some(c) = opts.max_cuts {
+        scene.solver.max_cuts = c;
+    }
+    let xi = input.points("/particles/x").map_err(Error::Input)?;
+    let x0 = input.points("/particles/X0").map_err(Error::Input)?;
+    let nodal = input.tensors("/particles/F").map_err(Error::Input)?;
+    let n = xi.len();
+    let tris = input.index_rows::<3>("/mesh/triangles", n).map_err(Error::Input)?;
+    if step as u32 > scene.steps.count {
+        return Err(Error::Input(format!("step {step} is beyond the scene's steps.count = {}", scene.steps.count)));
+    }
+    let sets = sets_of(input, &scene, n)?;
+    let incr = crate::sets::prescribed_increments(&scene, &sets, &x0, &xi, step as u32).map_err(|e| Error::Input(e.to_string()))?;
+    let prescribed: Vec<crate::newton::Prescribed> =
+        incr.iter().map(|&(node, comp, increment)| crate::newton::Prescribed { node, comp, increment }).collect();
+    let (f_old, f_old_source) = f_old_of(input, &scene, &tris, &nodal)?;
+    let material = crate::material::NeoHooke { mu: scene.material.mu, lambda: scene.material.lambda };
+    let options = crate::newton::NewtonOptions {
+        tol_rel: scene.solver.tol,
+        max_iter: scene.solver.max_iter,
+        max_cuts: scene.solver.max_cuts,
+        ..Default::default()
+    };
+    let problem = crate::newton::StepProblem {
+        xi: &xi,
+        triangles: &tris,
+        f_old: &f_old,
+        material,
+        prescribed: &prescribed,
+        body_force: scene.loads.body_force,
+        options,
+    };
+    let sol = crate::newton::solve_step(&problem).map_err(|e| Error::Numerical(format!("load step {step}: {e}")))?;
+
+    let x: Vec<Point> = xi.iter().zip(&sol.u).map(|(p, u)| [p[0] + u[0], p[1] + u[1]]).collect();
+    let eig = crate::projection::eig_c(&sol.gauss_f);
+    let mut out = input.clone();
+    set_scene(&mut out, &scene);
+    out.set_points("/particles/x", &x);
+    out.set_points("/solution/xi", &xi);
+    out.set_points("/solution/u", &sol.u);
+    out.set_points("/solution/reaction", &sol.reactions);
+    let bc_reaction: Vec<f64> = sets
+        .per_bc
+        .iter()
+        .flat_map(|s| {
+            let mut r = [0.0, 0.0];
+            for &i in s {
+                r[0] += sol.reactions[i as usize][0];
+                r[1] += sol.reactions[i as usize][1];
+            }
+            r
+        })
+        .collect();
+    out.set_f64_2d("/solution/bc_reaction", &bc_reaction, 2);
+    let log: Vec<f64> = sol
+        .log
+        .iter()
+        .flat_map(|it| [it.sub_increment as f64, it.iteration as f64, it.residual_norm, it.energy_norm, it.step_length])
+        .collect();
+    out.set_f64_2d("/solution/newton", &log, 5);
+    out.set_tensors("/gauss/F", &sol.gauss_f);
+    out.set_tensors("/gauss/F_old", &f_old);
+    out.set_f64_2d("/gauss/eig_C", &eig.iter().flat_map(|e| [e.l1, e.l2]).collect::<Vec<_>>(), 2);
+    use crate::scene::OutputField;
+    if scene.output.has(OutputField::EigVec) {
+        out.set_f64_2d("/gauss/eig_vec", &eig.iter().flat_map(|e| e.v1).collect::<Vec<_>>(), 2);
+    }
+    if scene.output.has(OutputField::Stress) {
+        out.set_tensors("/gauss/stress", &sol.cauchy);
+    }
+    let s = "/solution";
+    out.set_attr(s, "iterations", Attr::I64(sol.log.len() as i64));
+    out.set_attr(s, "sub_increments", Attr::I64(sol.sub_increments as i64));
+    out.set_attr(s, "cuts", Attr::I64(sol.cuts as i64));
+    out.set_attr(s, "factorization", Attr::Str(format!("{:?}", sol.factorization).to_lowercase()));
+    out.set_attr(s, "held_pieces", Attr::I64(sol.held_pieces.len() as i64));
+    out.set_attr(s, "f_old_source", Attr::Str(f_old_source.into()));
+    out.set_attr(s, "energy", Attr::F64(sol.energy));
+    let max_lc = eig.iter().map(|e| e.l1).fold(f64::NAN, f64::max);
+    let alpha = input.attr_f64("/boundary", "alpha").unwrap_or(scene.alpha_shape.alpha);
+    let report = Report {
+        stage: "solve",
+        step,
+        parameters: json!({"tol": scene.solver.tol, "max_iter": scene.solver.max_iter, "max_cuts": scene.solver.max_cuts, "transfer": f_old_source}),
+        summary: json!({
+            "iterations": sol.log.len(), "sub_increments": sol.sub_increments, "cuts": sol.cuts,
+            "factorization": format!("{:?}", sol.factorization).to_lowercase(),
+            "held_pieces": sol.held_pieces.len(), "free": sol.free_particles,
+            "max_lambda_C": max_lc, "critical_lambda_C": 4.0 * alpha * alpha,
+            "final_residual": sol.log.last().map(|l| l.residual_norm),
+        }),
+    };
+    Ok((out, report))
+}
+
+/// `project`: lumped L2 projection of the Gauss-point `F` to the particles
+/// over the current configuration (eqs. 13–18):
+/// `F_I = sum_e (A_e/3) F_e / sum_e (A_e/3)` over the triangles touching `I`;
+/// free particles keep their `F`. The result is the next step's `F_old`
+/// (eq. 19). With `transfer = "carry"` the Gauss-point `F` and the triangles
+/// are kept too, for an exact carry-over when the next mesh is the same.
+///
+/// Reported: the smoothing the projection causes, `max_e |F_e - sum_I N_I F_I| / |F_e|`
+/// (Frobenius norms), i.e. what eq. 19 would give back at the Gauss points.
+pub fn project(input: &State) -> Result<(State, Report)> {
+    let step = require_stage(input, &["solve"], "project")?;
+    let scene = scene_of(input)?;
+    let x = input.points("/particles/x").map_err(Error::Input)?;
+    let n = x.len();
+    let tris = input.index_rows::<3>("/mesh/triangles", n).map_err(Error::Input)?;
+    let gauss_f = input.tensors("/gauss/F").map_err(Error::Input)?;
+    let prev = input.tensors("/particles/F").map_err(Error::Input)?;
+    let nodal = crate::projection::project_lumped(&x, &tris, &gauss_f, &prev);
+    let back = crate::projection::interpolate_f_old(&tris, &nodal);
+    let smoothing = gauss_f
+        .iter()
+        .zip(&back)
+        .map(|(a, b)| (a - b).norm() / a.norm())
+        .fold(0.0f64, f64::max);
+    let mut out = input.clone();
+    out.set_tensors("/particles/F", &nodal);
+    out.remove_group("/transfer");
+    let carry = matches!(scene.solver.transfer, crate::scene::Transfer::Carry);
+    if carry {
+        out.set_index_rows("/transfer/triangles", &tris);
+        out.set_tensors("/transfer/gauss_F", &gauss_f);
+    }
+    out.set_attr("/solution", "projection_smoothing", Attr::F64(smoothing));
+    let report = Report {
+        stage: "project",
+        step,
+        parameters: json!({"transfer": if carry {"carry"} else {"project"}}),
+        summary: json!({"particles": n, "projection_smoothing": smoothing}),
+    };
+    Ok((out, report))
+}
