@@ -98,6 +98,41 @@ pub enum Command {
         #[command(flatten)]
         out: Out,
     },
+    /// Run a whole simulation: init and every load step, one state file per step.
+    Run {
+        scene: PathBuf,
+        /// Run folder (created; must not hold a run already).
+        #[arg(short = 'o', long = "output")]
+        output: PathBuf,
+        /// Override a scene key, e.g. `--set steps.count=5` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Keep the detect/mesh/solve states of every step under stages/.
+        #[arg(long)]
+        keep_stages: bool,
+        /// Stop after this load step.
+        #[arg(long)]
+        until: Option<u32>,
+        /// No per-step lines on stderr.
+        #[arg(long, short)]
+        quiet: bool,
+        /// Print the outcome as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Continue a run from its last complete step file.
+    Resume {
+        /// Run folder written by `pfem run`.
+        dir: PathBuf,
+        #[arg(long)]
+        keep_stages: bool,
+        #[arg(long)]
+        until: Option<u32>,
+        #[arg(long, short)]
+        quiet: bool,
+        #[arg(long)]
+        json: bool,
+    },
     /// Show what a state file holds: step, stage, sizes, provenance.
     Info {
         file: PathBuf,
@@ -318,6 +353,22 @@ fn print_info(v: &Value) {
 /// Run a parsed command line; the return value is the process exit code.
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
+        Command::Run { scene, output, set, keep_stages, until, quiet, json } => {
+            let opts = crate::run::RunOptions { keep_stages, until, progress: !quiet, quiet };
+            let o = crate::run::run(&scene, &set, &output, &opts)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&o).unwrap());
+            }
+            Ok(0)
+        }
+        Command::Resume { dir, keep_stages, until, quiet, json } => {
+            let opts = crate::run::RunOptions { keep_stages, until, progress: !quiet, quiet };
+            let o = crate::run::resume(&dir, &opts)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&o).unwrap());
+            }
+            Ok(0)
+        }
         Command::Init { scene, out, set } => {
             check_output(&out.output)?;
             let (st, rep, h) = stages::init(&scene, &set)?;

@@ -39,3 +39,4 @@ pub mod element;
 pub mod assembly;
 pub mod newton;
 pub mod projection;
+pub mod run;

@@ -1,0 +1,281 @@
+//! `pfem run` and `pfem resume`: the whole load-step loop (paper Fig. 1) in
+//! one process, writing one complete state per finished step.
+//!
+//! Run folder layout:
+//! - `step-0000.h5`: the output of `init`;
+//! - `step-NNNN.h5`: the output of `project` of load step `NNNN`, written
+//!   atomically after the step finished; the next step starts from it;
+//! - `stages/step-NNNN-{detect,mesh,solve}.h5`: intermediate states, only with
+//!   `--keep-stages`;
+//! - `summary.jsonl`: one JSON line per finished step (what the one-line
+//!   summary on stderr shows, with wall times per stage; not part of any state).
+//!
+//! Resuming reads the last `step-NNNN.h5` that is a valid state and goes on
+//! from it. Because a state read back from its file equals the state that was
+//! written, the final state is bit-identical to that of an uninterrupted run.
+//!
+//! The run stops cleanly, keeping every finished step, when the body has come
+//! apart so that no mesh piece connects a set with prescribed motion to a
+//! fixed set (SPEC.md §3; see [`connects_loads`]).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde_json::{json, Value};
+
+use crate::error::{Error, Result};
+use crate::provenance;
+use crate::stages::{self, Report};
+use crate::state::State;
+
+/// Options of a run.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Keep the detect/mesh/solve outputs of every step under `stages/`.
+    pub keep_stages: bool,
+    /// Stop after this load step (default: the scene's `steps.count`).
+    pub until: Option<u32>,
+    /// Show a progress bar on stderr (only drawn on a terminal).
+    pub progress: bool,
+    /// Print the one-line summary per step on stderr.
+    pub quiet: bool,
+}
+
+/// How a run ended.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RunOutcome {
+    pub last_step: u32,
+    pub steps_total: u32,
+    pub resumed_from: Option<u32>,
+    /// Why the run stopped before `steps_total`, if it did.
+    pub stopped: Option<String>,
+    pub final_state: PathBuf,
+}
+
+pub fn step_path(dir: &Path, step: u32) -> PathBuf {
+    dir.join(format!("step-{step:04}.h5"))
+}
+
+/// The step files of a run folder, ascending.
+pub fn step_files(dir: &Path) -> Vec<(u32, PathBuf)> {
+    let mut v: Vec<(u32, PathBuf)> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            let num = name.strip_prefix("step-")?.strip_suffix(".h5")?;
+            (num.len() == 4).then(|| num.parse::<u32>().ok()).flatten().map(|k| (k, e.path()))
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn stamp(mut st: State, rep: &Report, input_hash: String, cl: &str) -> State {
+    provenance::stamp(
+        &mut st,
+        provenance::Record { stage: rep.stage, step: rep.step, command_line: cl, parameters: rep.parameters.clone(), input_hash },
+    );
+    st
+}
+
+fn stamp_write(st: State, rep: &Report, input_hash: String, path: &Path, cl: &str) -> Result<State> {
+    let st = stamp(st, rep, input_hash, cl);
+    st.write(path)?;
+    Ok(st)
+}
+
+/// Stamp an intermediate state; write it too when stages are kept.
+fn stage_out(st: State, rep: &Report, input_hash: String, keep: Option<PathBuf>, cl: &str) -> Result<State> {
+    match keep {
+        Some(p) => stamp_write(st, rep, input_hash, &p, cl),
+        None => Ok(stamp(st, rep, input_hash, cl)),
+    }
+}
+
+/// Whether some mesh piece holds both a particle of a set with prescribed
+/// motion (`displace`, `affine`) and a particle of a set with `fix`. A scene
+/// without one of the two kinds always "connects" (nothing to check).
+pub fn connects_loads(st: &State) -> Result<bool> {
+    let scene = stages::scene_of(st)?;
+    let n = st.i64s("/particles/id").map_err(Error::Input)?.len();
+    let tris = st.index_rows::<3>("/mesh/triangles", n).map_err(Error::Input)?;
+    let piece = st.i64s("/mesh/piece").map_err(Error::Input)?;
+    let mut node_piece: Vec<Vec<i64>> = vec![Vec::new(); n];
+    for (t, p) in tris.iter().zip(&piece) {
+        for &v in t {
+            node_piece[v as usize].push(*p);
+        }
+    }
+    let mut moving = std::collections::BTreeSet::new();
+    let mut fixed = std::collections::BTreeSet::new();
+    let (mut has_moving, mut has_fixed) = (false, false);
+    for (k, bc) in scene.bc.iter().enumerate() {
+        let set = st.i64s(&format!("/sets/bc{k}")).map_err(Error::Input)?;
+        let target = if bc.fix.is_some() {
+            has_fixed = true;
+            &mut fixed
+        } else {
+            has_moving = true;
+            &mut moving
+        };
+        for i in set {
+            target.extend(node_piece[i as usize].iter().copied());
+        }
+    }
+    if !(has_moving && has_fixed) || scene.tool.is_some() {
+        return Ok(true);
+    }
+    Ok(moving.intersection(&fixed).next().is_some())
+}
+
+fn fmt_summary(step: u32, total: u32, reps: &[&Report], times: &[f64]) -> (String, Value) {
+    let g = |r: &Report, k: &str| r.summary.get(k).cloned().unwrap_or(Value::Null);
+    let (d, m, s) = (reps[0], reps[1], reps[2]);
+    let v = json!({
+        "step": step,
+        "particles": g(d, "particles"),
+        "triangles": g(m, "triangles"),
+        "segments": g(d, "segments"),
+        "lost": g(d, "lost"),
+        "gained": g(d, "gained"),
+        "free": g(m, "free"),
+        "newton_iterations": g(s, "iterations"),
+        "sub_increments": g(s, "sub_increments"),
+        "max_lambda_C": g(s, "max_lambda_C"),
+        "critical_lambda_C": g(s, "critical_lambda_C"),
+        "max_stretch": g(d, "max_stretch"),
+        "seconds": {"detect": times[0], "mesh": times[1], "solve": times[2], "project": times[3], "write": times[4]},
+    });
+    let line = format!(
+        "step {step:>4}/{total}: {} particles, {} triangles, {} segments ({} lost), {} Newton it., max lambda_C {:.4} (crit. {:.4}); s: detect {:.3} mesh {:.3} solve {:.3} project {:.3} write {:.3}",
+        v["particles"], v["triangles"], v["segments"], v["lost"], v["newton_iterations"],
+        v["max_lambda_C"].as_f64().unwrap_or(f64::NAN), v["critical_lambda_C"].as_f64().unwrap_or(f64::NAN),
+        times[0], times[1], times[2], times[3], times[4]
+    );
+    (line, v)
+}
+
+fn append_summary(dir: &Path, v: &Value) {
+    use std::io::Write;
+    if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("summary.jsonl")) {
+        let _ = writeln!(f, "{v}");
+    }
+}
+
+/// Start a run: `init` into `dir/step-0000.h5`, then the load steps.
+pub fn run(scene: &Path, set: &[String], dir: &Path, opts: &RunOptions) -> Result<RunOutcome> {
+    if dir.exists() && !step_files(dir).is_empty() {
+        return Err(Error::Input(format!(
+            "{}: already holds a run (step files found); use `pfem resume {}` or choose another folder",
+            dir.display(),
+            dir.display()
+        )));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{}: cannot create: {e}", dir.display())))?;
+    let _ = std::fs::remove_file(dir.join("summary.jsonl"));
+    let cl = crate::cli::command_line();
+    let (st, rep, h) = stages::init(scene, set)?;
+    let st = stamp_write(st, &rep, h, &step_path(dir, 0), &cl)?;
+    if !opts.quiet {
+        eprintln!("init: {} particles -> {}", rep.summary["particles"], step_path(dir, 0).display());
+    }
+    continue_run(st, 0, dir, opts, None)
+}
+
+/// Resume a run from its last complete step file.
+pub fn resume(dir: &Path, opts: &RunOptions) -> Result<RunOutcome> {
+    let files = step_files(dir);
+    if files.is_empty() {
+        return Err(Error::Input(format!("{}: no step-NNNN.h5 files: start the run with `pfem run SCENE -o {}`", dir.display(), dir.display())));
+    }
+    // The newest file that reads and validates; a broken newer one is reported and skipped.
+    for (k, p) in files.iter().rev() {
+        match State::read(p) {
+            Ok(st) if crate::schema::validate(&st).is_empty() => {
+                if !opts.quiet {
+                    eprintln!("resuming from {} (step {k})", p.display());
+                }
+                return continue_run(st, *k, dir, opts, Some(*k));
+            }
+            Ok(_) => eprintln!("pfem: warning: {} is not a valid state; trying an earlier step", p.display()),
+            Err(e) => eprintln!("pfem: warning: {e}; trying an earlier step"),
+        }
+    }
+    Err(Error::Input(format!("{}: no readable step file to resume from", dir.display())))
+}
+
+fn continue_run(mut st: State, from: u32, dir: &Path, opts: &RunOptions, resumed_from: Option<u32>) -> Result<RunOutcome> {
+    let scene = stages::scene_of(&st)?;
+    let total = scene.steps.count;
+    let until = opts.until.unwrap_or(total).min(total);
+    let cl = crate::cli::command_line();
+    let bar = if opts.progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        let b = indicatif::ProgressBar::new(until as u64);
+        b.set_position(from as u64);
+        b.set_style(indicatif::ProgressStyle::with_template("{bar:40} step {pos}/{len} [{elapsed} < {eta}] {msg}").unwrap());
+        Some(b)
+    } else {
+        None
+    };
+    let stage_dir = dir.join("stages");
+    if opts.keep_stages {
+        std::fs::create_dir_all(&stage_dir).map_err(|e| Error::Input(format!("{}: {e}", stage_dir.display())))?;
+    }
+    let mut last = from;
+    let mut stopped = None;
+    for step in from + 1..=until {
+        let mut times = [0.0; 5];
+        let t = Instant::now();
+        let h = st.attr_str("/provenance", "data_hash").unwrap_or("").to_string();
+        let (d, rd) = stages::detect(&st, &Default::default())?;
+        times[0] = t.elapsed().as_secs_f64();
+        let keep = |name: &str| opts.keep_stages.then(|| stage_dir.join(format!("step-{step:04}-{name}.h5")));
+        let d = stage_out(d, &rd, h, keep("detect"), &cl)?;
+        let t = Instant::now();
+        let (m, rm) = stages::mesh(&d)?;
+        times[1] = t.elapsed().as_secs_f64();
+        let m = stage_out(m, &rm, d.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), keep("mesh"), &cl)?;
+        if !connects_loads(&m)? {
+            stopped = Some(format!(
+                "the body has come apart before load step {step}: no mesh piece connects the sets with prescribed motion to the fixed sets; kept steps 0..={last}"
+            ));
+            break;
+        }
+        let t = Instant::now();
+        let (s, rs) = stages::solve(&m, &Default::default()).map_err(|e| match e {
+            Error::Numerical(msg) => Error::Numerical(format!("{msg}; steps 0..={last} are complete in {}; resume with `pfem resume`", dir.display())),
+            other => other,
+        })?;
+        times[2] = t.elapsed().as_secs_f64();
+        let s = stage_out(s, &rs, m.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), keep("solve"), &cl)?;
+        let t = Instant::now();
+        let (p, rp) = stages::project(&s)?;
+        times[3] = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        // Provenance: the step file's history holds detect, mesh and solve of
+        // this step (stamped in memory when not kept) and everything before.
+        let p = stamp_write(p, &rp, s.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), &step_path(dir, step), &cl)?;
+        times[4] = t.elapsed().as_secs_f64();
+        let (line, v) = fmt_summary(step, total, &[&rd, &rm, &rs], &times);
+        append_summary(dir, &v);
+        match &bar {
+            Some(b) => {
+                b.set_position(step as u64);
+                b.println(&line);
+            }
+            None if !opts.quiet => eprintln!("{line}"),
+            None => {}
+        }
+        st = p;
+        last = step;
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    if let Some(msg) = &stopped {
+        eprintln!("pfem: {msg}");
+    }
+    Ok(RunOutcome { last_step: last, steps_total: total, resumed_from, stopped, final_state: step_path(dir, last) })
+}
