@@ -1,0 +1,162 @@
+//! Benchmark of the geometric core: detect (Delaunay + h_min + alpha-shape
+//! classification) + mesh (quality report, pieces, free particles, dangling
+//! segments), at 1e4, 1e5, 1e6 particles.
+//!
+//! `cargo bench --bench geometry` runs every case in one process and prints a
+//! table (median of several runs). `scripts/bench_geometry.sh` runs one case per
+//! process (for honest peak RSS) next to the numpy/scipy peer
+//! `scripts/bench_geometry_peer.py`, which reads the same points from the file
+//! this binary writes with `--write`.
+//!
+//! Options: `--kind uniform|jitter|grid --n N --runs K [--write FILE]`.
+//!
+//! Point sets (deterministic, spacing about 1):
+//! * `uniform`: N points uniform in `[0, sqrt N]^2` (splitmix64, seed 42);
+//!   `r = 1.0` (a random set's `h_min` is far below the spacing, so
+//!   `alpha * h_min` would mesh nothing).
+//! * `jitter`: `m x m` grid (`m = round(sqrt N)`), each point moved by
+//!   `U(-0.1, 0.1)` in x and y (seed 43); `r = 1.3 h_min`.
+//! * `grid`: exact `m x m` integer grid; `r = 1.3 h_min = 1.3`.
+
+use std::io::Write;
+use std::time::Instant;
+
+use pfem::alpha_shape::alpha_shape_of;
+use pfem::delaunay::triangulate;
+use pfem::mesh::mesh_report;
+use pfem::Point;
+
+struct Rng(u64);
+impl Rng {
+    fn f(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn points(kind: &str, n: usize) -> Vec<Point> {
+    match kind {
+        "uniform" => {
+            let mut r = Rng(42);
+            let side = (n as f64).sqrt();
+            (0..n).map(|_| [r.f() * side, r.f() * side]).collect()
+        }
+        "jitter" | "grid" => {
+            let m = (n as f64).sqrt().round() as usize;
+            let mut r = Rng(43);
+            let j = if kind == "jitter" { 0.1 } else { 0.0 };
+            let mut v = Vec::with_capacity(m * m);
+            for y in 0..m {
+                for x in 0..m {
+                    let (dx, dy) = if j > 0.0 { (j * (2.0 * r.f() - 1.0), j * (2.0 * r.f() - 1.0)) } else { (0.0, 0.0) };
+                    v.push([x as f64 + dx, y as f64 + dy]);
+                }
+            }
+            v
+        }
+        _ => panic!("unknown kind {kind} (uniform | jitter | grid)"),
+    }
+}
+
+struct Timing {
+    delaunay: f64,
+    classify: f64,
+    mesh: f64,
+    total: f64,
+    n_tri: usize,
+    n_seg: usize,
+    n_pieces: usize,
+}
+
+fn run_once(kind: &str, pts: &[Point]) -> Timing {
+    let t0 = Instant::now();
+    let tri = triangulate(pts).expect("valid points");
+    let hmin = tri.shortest_edge(pts);
+    let t1 = Instant::now();
+    let r = if kind == "uniform" { 1.0 } else { 1.3 * hmin };
+    let shape = alpha_shape_of(&tri, pts, r).expect("valid r");
+    drop(tri);
+    let t2 = Instant::now();
+    let rep = mesh_report(pts, &shape.triangles, &shape.segments);
+    let t3 = Instant::now();
+    Timing {
+        delaunay: (t1 - t0).as_secs_f64(),
+        classify: (t2 - t1).as_secs_f64(),
+        mesh: (t3 - t2).as_secs_f64(),
+        total: (t3 - t0).as_secs_f64(),
+        n_tri: shape.triangles.len(),
+        n_seg: shape.segments.len(),
+        n_pieces: rep.n_pieces,
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn peak_rss_bytes() -> u64 {
+    // VmHWM from /proc/self/status (Linux); 0 if unavailable
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|k| k.parse::<u64>().ok()))
+        })
+        .map_or(0, |kb| kb * 1024)
+}
+
+fn case(kind: &str, n: usize, runs: usize, write: Option<&str>) {
+    let pts = points(kind, n);
+    if let Some(path) = write {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("create points file"));
+        for p in &pts {
+            f.write_all(&p[0].to_le_bytes()).unwrap();
+            f.write_all(&p[1].to_le_bytes()).unwrap();
+        }
+    }
+    let ts: Vec<Timing> = (0..runs).map(|_| run_once(kind, &pts)).collect();
+    let last = ts.last().unwrap();
+    let med = |f: fn(&Timing) -> f64| median(ts.iter().map(f).collect());
+    println!(
+        "ours {:8} {:>8} runs {:2}  total {:8.4} s  (delaunay {:7.4}  classify {:7.4}  mesh {:7.4})  tri {:8} seg {:7} pieces {:4}  peakRSS {:7.1} MB",
+        kind,
+        pts.len(),
+        runs,
+        med(|t| t.total),
+        med(|t| t.delaunay),
+        med(|t| t.classify),
+        med(|t| t.mesh),
+        last.n_tri,
+        last.n_seg,
+        last.n_pieces,
+        peak_rss_bytes() as f64 / 1e6
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
+    let get = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
+    if let Some(kind) = get("--kind") {
+        let n: usize = get("--n").map_or(100_000, |s| s.parse().expect("--n N"));
+        let runs: usize = get("--runs").map_or(3, |s| s.parse().expect("--runs K"));
+        case(&kind, n, runs, get("--write").as_deref());
+        return;
+    }
+    println!("# detect + mesh, median of runs (peak RSS is the process's so far)");
+    for n in [10_000usize, 100_000, 1_000_000] {
+        let runs = if n >= 1_000_000 { 3 } else { 5 };
+        for kind in ["uniform", "jitter", "grid"] {
+            case(kind, n, runs, None);
+        }
+    }
+}

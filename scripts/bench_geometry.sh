@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Geometry benchmark: pfem detect + mesh vs a numpy/scipy peer on the same points.
+#
+#   bash scripts/bench_geometry.sh [SIZES...]     (default: 10000 100000 1000000)
+#
+# Env: PYTHON (default /tmp/venvtest/bin/python, else python3), KINDS
+# (default "uniform jitter grid"). One process per case and side, so the peak
+# RSS (/usr/bin/time -v "Maximum resident set size") belongs to that case only.
+# Prints each side's line (medians) and the ratios ours/peer.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+SIZES=${*:-"10000 100000 1000000"}
+KINDS=${KINDS:-"uniform jitter grid"}
+PY=${PYTHON:-/tmp/venvtest/bin/python}
+[ -x "$PY" ] || PY=python3
+# numpy is slowed by OPENBLAS_CORETYPE on some machines; this work does not use BLAS
+unset OPENBLAS_CORETYPE OPENBLAS_L2_SIZE || true
+
+BIN=$(cargo bench --bench geometry --no-run 2>&1 | sed -n 's/.*Executable.*(\(.*\)).*/\1/p' | tail -1)
+[ -x "$BIN" ] || { echo "bench binary not found" >&2; exit 1; }
+TMP=$(mktemp -d)
+trap 'rm -rf "$TMP"' EXIT
+
+rss() { sed -n 's/.*Maximum resident set size (kbytes): *//p' "$1"; }
+field() { sed -n "s/.* $2 *\([0-9.]*\).*/\1/p" <<<"$1"; }
+
+printf '%-8s %8s | %9s %9s %6s | %9s %9s %6s | %9s %9s\n' kind n ours_s peer_s ratio oursMB peerMB ratio ours_B/pt peer_B/pt
+for n in $SIZES; do
+  runs=3; [ "$n" -le 100000 ] && runs=5; [ "$n" -le 10000 ] && runs=7
+  for kind in $KINDS; do
+    /usr/bin/time -v "$BIN" --kind "$kind" --n "$n" --runs "$runs" --write "$TMP/p.bin" >"$TMP/ours.out" 2>"$TMP/ours.time"
+    /usr/bin/time -v "$PY" scripts/bench_geometry_peer.py "$TMP/p.bin" "$kind" "$runs" >"$TMP/peer.out" 2>"$TMP/peer.time"
+    ours=$(cat "$TMP/ours.out"); peer=$(cat "$TMP/peer.out")
+    echo "  $ours" >&2
+    echo "  $peer" >&2
+    to=$(field "$ours" total); tp=$(field "$peer" total)
+    ro=$(rss "$TMP/ours.time"); rp=$(rss "$TMP/peer.time")
+    np=$(sed -n "s/^[a-z]* *[a-z]* *\([0-9]*\) runs.*/\1/p" <<<"$ours")
+    awk -v k="$kind" -v n="$np" -v to="$to" -v tp="$tp" -v ro="$ro" -v rp="$rp" 'BEGIN{
+      printf "%-8s %8d | %9.4f %9.4f %6.2f | %9.1f %9.1f %6.2f | %9.0f %9.0f\n",
+        k, n, to, tp, to/tp, ro/1024, rp/1024, ro/rp, ro*1024/n, rp*1024/n }'
+  done
+done
