@@ -134,7 +134,8 @@ pub struct NewtonIter {
     pub iteration: u32,
     /// `||R_f||` after the update.
     pub residual_norm: f64,
-    /// `|du · R|` before the update (the Newton decrement).
+    /// `|du · R|` before the update (the Newton decrement); for the
+    /// predictor `|du_f · (R_f + K_fp du_p)|`.
     pub energy_norm: f64,
     /// Line-search step length taken.
     pub step_length: f64,
@@ -862,8 +863,10 @@ fn newton_attempt(
         }
     }
     w.rhs.iter_mut().for_each(|v| *v = -*v);
+    w.du.copy_from_slice(&w.rhs);
     let fact = solver.solve(pattern, &w.kvals, &mut w.rhs, stats).map_err(|e| (0, e, None))?;
     *worst_fact = (*worst_fact).max(fact);
+    let energy_norm0 = w.du.iter().zip(&w.rhs).map(|(a, b)| a * b).sum::<f64>().abs();
     w.du.copy_from_slice(&w.rhs);
     w.x_trial.copy_from_slice(&w.x);
     for d in 0..ctx.eq.len() {
@@ -880,7 +883,7 @@ fn newton_attempt(
     std::mem::swap(&mut w.r_full, &mut w.r_trial);
     let mut rnorm = ctx.residual_norm(&w.r_full);
     let _ = ev0;
-    log.push(NewtonIter { sub_increment: attempt, load_factor: target, iteration: 0, residual_norm: rnorm, energy_norm: f64::NAN, step_length: 1.0, factorization: fact });
+    log.push(NewtonIter { sub_increment: attempt, load_factor: target, iteration: 0, residual_norm: rnorm, energy_norm: energy_norm0, step_length: 1.0, factorization: fact });
     let mut it = 0u32;
     loop {
         let tol = opts.tol_rel * ev.fint_norm.max(ctx.f_ext.iter().map(|v| v * v).sum::<f64>().sqrt()) + tol_abs;
