@@ -194,6 +194,24 @@ pub struct StepSolution {
     pub energy: f64,
     /// Number of equations.
     pub n_equations: usize,
+    /// Where the time went.
+    pub timings: StepTimings,
+}
+
+/// Wall-clock time spent in the parts of a step (seconds). Informative
+/// only: not deterministic, never part of the numerical output.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTimings {
+    /// Element loops that assemble the tangent (and residual).
+    pub assembly: f64,
+    /// Element loops that only evaluate the residual (line search).
+    pub residual: f64,
+    /// Symbolic factorisations (ordering + structure).
+    pub symbolic: f64,
+    /// Numeric factorisations and triangular solves.
+    pub factor_solve: f64,
+    /// Number of linear solves.
+    pub solves: u32,
 }
 
 /// Errors of a load step.
@@ -258,6 +276,7 @@ struct LinearSolver {
     mem_lu: Option<MemBuffer>,
     rhs_copy: Vec<f64>,
     check: Vec<f64>,
+    symbolic_time: f64,
 }
 
 impl LinearSolver {
@@ -274,6 +293,7 @@ impl LinearSolver {
         let par = Par::Seq;
         let a = p.matrix(values);
         if self.chol.is_none() {
+            let t0 = std::time::Instant::now();
             let s = factorize_symbolic_cholesky(p.symbolic().rb(), Side::Lower, SymmetricOrdering::Amd, CholeskySymbolicParams::default())
                 .map_err(|e| format!("symbolic Cholesky: {e:?}"))?;
             let req = StackReq::any_of(&[
@@ -285,6 +305,7 @@ impl LinearSolver {
             self.l_values = vec![0.0; s.len_val()];
             self.chol = Some(s);
             stats.symbolic_cholesky += 1;
+            self.symbolic_time += t0.elapsed().as_secs_f64();
         }
         self.rhs_copy.clear();
         self.rhs_copy.extend_from_slice(rhs);
@@ -311,6 +332,7 @@ impl LinearSolver {
         // LU with partial pivoting.
         rhs.copy_from_slice(&self.rhs_copy);
         if self.lu.is_none() {
+            let t0 = std::time::Instant::now();
             let s = factorize_symbolic_lu(p.symbolic().rb(), LuSymbolicParams::default()).map_err(|e| format!("symbolic LU: {e:?}"))?;
             let req = StackReq::any_of(&[
                 s.factorize_numeric_lu_scratch::<f64>(par, Default::default()),
@@ -320,6 +342,7 @@ impl LinearSolver {
             self.lu_numeric = Some(NumericLu::new());
             self.lu = Some(s);
             stats.symbolic_lu += 1;
+            self.symbolic_time += t0.elapsed().as_secs_f64();
         }
         let sym = self.lu.as_ref().unwrap();
         let stack = MemStack::new(self.mem_lu.as_mut().unwrap());
@@ -333,6 +356,17 @@ impl LinearSolver {
         } else {
             Err("stiffness matrix is singular or too ill-conditioned (LU solution inaccurate)".into())
         }
+    }
+
+    fn timed_solve(&mut self, p: &Pattern, values: &[f64], rhs: &mut [f64], stats: &mut ReuseStats, tm: &mut StepTimings) -> Result<Factorization, String> {
+        let t0 = std::time::Instant::now();
+        self.symbolic_time = 0.0;
+        let r = self.solve(p, values, rhs, stats);
+        let total = t0.elapsed().as_secs_f64();
+        tm.symbolic += self.symbolic_time;
+        tm.factor_solve += total - self.symbolic_time;
+        tm.solves += 1;
+        r
     }
 
     fn accurate(&mut self, p: &Pattern, values: &[f64], x: &[f64]) -> bool {
@@ -758,6 +792,7 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
     let mut attempt = 0u32;
     let mut sub_increments = 0u32;
     let mut worst_fact = Factorization::Cholesky;
+    let mut timings = StepTimings::default();
     let solver = &mut reuse.solver;
     let stats = &mut reuse.stats;
     let opts = p.options;
@@ -768,7 +803,7 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
         let dt_now = dt.min(1.0 - t_done);
         let target = t_done + dt_now;
         let x_start = w.x.clone();
-        let outcome = newton_attempt(&ctx, pattern, solver, stats, &mut w, t_done, dt_now, attempt, tol_abs, &mut log, &mut worst_fact);
+        let outcome = newton_attempt(&ctx, pattern, solver, stats, &mut w, t_done, dt_now, attempt, tol_abs, &mut log, &mut worst_fact, &mut timings);
         match outcome {
             Ok(()) => {
                 t_done = if target >= 1.0 { 1.0 } else { target };
@@ -820,6 +855,7 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
         free_particles,
         energy: eval.energy + ctx.f_ext.iter().enumerate().map(|(d, f)| f * x[d / 2][d % 2]).sum::<f64>(),
         n_equations: n_eq,
+        timings,
     })
 }
 
@@ -840,6 +876,7 @@ fn newton_attempt(
     tol_abs: f64,
     log: &mut Vec<NewtonIter>,
     worst_fact: &mut Factorization,
+    tm: &mut StepTimings,
 ) -> Result<(), AttemptError> {
     let opts = ctx.p.options;
     let target = t0 + dt;
@@ -854,9 +891,11 @@ fn newton_attempt(
     };
     // Predictor: K(x_conv) du_f = -(R_f(x_conv) + K_fp du_p).
     w.rhs.iter_mut().for_each(|v| *v = 0.0);
+    let t_asm = std::time::Instant::now();
     let ev0 = ctx
         .evaluate(&w.x, &mut w.r_full, Some((pattern, &mut w.kvals)), Some((&mut w.rhs, dt)))
         .map_err(|e| elem_err(0, e))?;
+    tm.assembly += t_asm.elapsed().as_secs_f64();
     for (d, &e) in ctx.eq.iter().enumerate() {
         if e != NONE {
             w.rhs[e as usize] += w.r_full[d];
@@ -864,7 +903,7 @@ fn newton_attempt(
     }
     w.rhs.iter_mut().for_each(|v| *v = -*v);
     w.du.copy_from_slice(&w.rhs);
-    let fact = solver.solve(pattern, &w.kvals, &mut w.rhs, stats).map_err(|e| (0, e, None))?;
+    let fact = solver.timed_solve(pattern, &w.kvals, &mut w.rhs, stats, tm).map_err(|e| (0, e, None))?;
     *worst_fact = (*worst_fact).max(fact);
     let energy_norm0 = w.du.iter().zip(&w.rhs).map(|(a, b)| a * b).sum::<f64>().abs();
     w.du.copy_from_slice(&w.rhs);
@@ -898,13 +937,15 @@ fn newton_attempt(
             return Err((it - 1, format!("no convergence in {} iterations (residual {rnorm:e}, tolerance {tol:e})", opts.max_iter), None));
         }
         // Tangent at the current state.
+        let t_asm = std::time::Instant::now();
         ctx.evaluate(&w.x, &mut w.r_full, Some((pattern, &mut w.kvals)), None).map_err(|e| elem_err(it, e))?;
+        tm.assembly += t_asm.elapsed().as_secs_f64();
         for (d, &e) in ctx.eq.iter().enumerate() {
             if e != NONE {
                 w.rhs[e as usize] = -w.r_full[d];
             }
         }
-        let fact = solver.solve(pattern, &w.kvals, &mut w.rhs, stats).map_err(|e| (it, e, None))?;
+        let fact = solver.timed_solve(pattern, &w.kvals, &mut w.rhs, stats, tm).map_err(|e| (it, e, None))?;
         *worst_fact = (*worst_fact).max(fact);
         w.du.copy_from_slice(&w.rhs);
         let mut energy_norm = 0.0;
@@ -926,7 +967,10 @@ fn newton_attempt(
                     w.x_trial[d / 2][d % 2] += s * w.du[e as usize];
                 }
             }
-            match ctx.evaluate(&w.x_trial, &mut w.r_trial, None, None) {
+            let t_res = std::time::Instant::now();
+            let trial = ctx.evaluate(&w.x_trial, &mut w.r_trial, None, None);
+            tm.residual += t_res.elapsed().as_secs_f64();
+            match trial {
                 Err(_) => {
                     s *= 0.5;
                     continue;
