@@ -1025,3 +1025,54 @@ fn continue_with_best(ctx: &Ctx, w: &mut Work, s: f64) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rigid_rank_counts_removed_modes() {
+        let xi = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        assert_eq!(rigid_rank(&xi, &[]), 0);
+        assert_eq!(rigid_rank(&xi, &[(0, 0), (0, 1)]), 2);
+        assert_eq!(rigid_rank(&xi, &[(0, 0), (2, 0)]), 2); // ux at two heights: tx + rotation
+        assert_eq!(rigid_rank(&xi, &[(0, 0), (1, 0)]), 1); // ux at the same height: tx only
+        assert_eq!(rigid_rank(&xi, &[(0, 0), (0, 1), (1, 1)]), 3);
+        assert_eq!(rigid_rank(&xi, &[(0, 1), (1, 1), (2, 1)]), 2);
+    }
+
+    /// LL^T and LDL^T (no pivoting) fail on [[0, 1], [1, 0]]; LU solves it.
+    #[test]
+    fn factorisation_falls_back_to_lu() {
+        let tris = [[0u32, 1, 2]];
+        let eq = [NONE, NONE, NONE, NONE, 0, 1];
+        let p = Pattern::new(&tris, &eq, 2);
+        assert_eq!(p.nnz(), 4);
+        let mut vals = vec![0.0; 4];
+        // CSC, column 0 rows (0, 1), column 1 rows (0, 1).
+        vals[1] = 1.0;
+        vals[2] = 1.0;
+        let mut solver = LinearSolver::default();
+        let mut stats = ReuseStats::default();
+        let mut rhs = vec![2.0, 3.0];
+        let f = solver.solve(&p, &vals, &mut rhs, &mut stats).unwrap();
+        assert_eq!(f, Factorization::Lu);
+        assert_eq!(rhs, vec![3.0, 2.0]);
+        // SPD: Cholesky.
+        let vals = vec![4.0, 1.0, 1.0, 3.0];
+        let mut rhs = vec![1.0, 2.0];
+        assert_eq!(solver.solve(&p, &vals, &mut rhs, &mut stats).unwrap(), Factorization::Cholesky);
+        assert!((4.0 * rhs[0] + rhs[1] - 1.0).abs() < 1e-15 && (rhs[0] + 3.0 * rhs[1] - 2.0).abs() < 1e-15);
+        // Symmetric indefinite with nonzero pivots: LDL^T.
+        let vals = vec![1.0, 2.0, 2.0, 1.0];
+        let mut rhs = vec![3.0, 3.0];
+        assert_eq!(solver.solve(&p, &vals, &mut rhs, &mut stats).unwrap(), Factorization::Ldlt);
+        assert!((rhs[0] - 1.0).abs() < 1e-14 && (rhs[1] - 1.0).abs() < 1e-14);
+        // Singular: a clean error.
+        let vals = vec![1.0, 1.0, 1.0, 1.0];
+        let mut rhs = vec![1.0, 2.0];
+        assert!(solver.solve(&p, &vals, &mut rhs, &mut stats).is_err());
+        assert_eq!(stats.symbolic_cholesky, 1);
+        assert_eq!(stats.symbolic_lu, 1);
+    }
+}
