@@ -134,7 +134,8 @@ pub struct NewtonIter {
     pub iteration: u32,
     /// `||R_f||` after the update.
     pub residual_norm: f64,
-    /// `|du · R|` before the update (the Newton decrement).
+    /// `|du · R|` before the update (the Newton decrement); for the
+    /// predictor `|du_f · (R_f + K_fp du_p)|`.
     pub energy_norm: f64,
     /// Line-search step length taken.
     pub step_length: f64,
@@ -193,6 +194,24 @@ pub struct StepSolution {
     pub energy: f64,
     /// Number of equations.
     pub n_equations: usize,
+    /// Where the time went.
+    pub timings: StepTimings,
+}
+
+/// Wall-clock time spent in the parts of a step (seconds). Informative
+/// only: not deterministic, never part of the numerical output.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTimings {
+    /// Element loops that assemble the tangent (and residual).
+    pub assembly: f64,
+    /// Element loops that only evaluate the residual (line search).
+    pub residual: f64,
+    /// Symbolic factorisations (ordering + structure).
+    pub symbolic: f64,
+    /// Numeric factorisations and triangular solves.
+    pub factor_solve: f64,
+    /// Number of linear solves.
+    pub solves: u32,
 }
 
 /// Errors of a load step.
@@ -257,6 +276,7 @@ struct LinearSolver {
     mem_lu: Option<MemBuffer>,
     rhs_copy: Vec<f64>,
     check: Vec<f64>,
+    symbolic_time: f64,
 }
 
 impl LinearSolver {
@@ -273,6 +293,7 @@ impl LinearSolver {
         let par = Par::Seq;
         let a = p.matrix(values);
         if self.chol.is_none() {
+            let t0 = std::time::Instant::now();
             let s = factorize_symbolic_cholesky(p.symbolic().rb(), Side::Lower, SymmetricOrdering::Amd, CholeskySymbolicParams::default())
                 .map_err(|e| format!("symbolic Cholesky: {e:?}"))?;
             let req = StackReq::any_of(&[
@@ -284,6 +305,7 @@ impl LinearSolver {
             self.l_values = vec![0.0; s.len_val()];
             self.chol = Some(s);
             stats.symbolic_cholesky += 1;
+            self.symbolic_time += t0.elapsed().as_secs_f64();
         }
         self.rhs_copy.clear();
         self.rhs_copy.extend_from_slice(rhs);
@@ -310,6 +332,7 @@ impl LinearSolver {
         // LU with partial pivoting.
         rhs.copy_from_slice(&self.rhs_copy);
         if self.lu.is_none() {
+            let t0 = std::time::Instant::now();
             let s = factorize_symbolic_lu(p.symbolic().rb(), LuSymbolicParams::default()).map_err(|e| format!("symbolic LU: {e:?}"))?;
             let req = StackReq::any_of(&[
                 s.factorize_numeric_lu_scratch::<f64>(par, Default::default()),
@@ -319,6 +342,7 @@ impl LinearSolver {
             self.lu_numeric = Some(NumericLu::new());
             self.lu = Some(s);
             stats.symbolic_lu += 1;
+            self.symbolic_time += t0.elapsed().as_secs_f64();
         }
         let sym = self.lu.as_ref().unwrap();
         let stack = MemStack::new(self.mem_lu.as_mut().unwrap());
@@ -332,6 +356,17 @@ impl LinearSolver {
         } else {
             Err("stiffness matrix is singular or too ill-conditioned (LU solution inaccurate)".into())
         }
+    }
+
+    fn timed_solve(&mut self, p: &Pattern, values: &[f64], rhs: &mut [f64], stats: &mut ReuseStats, tm: &mut StepTimings) -> Result<Factorization, String> {
+        let t0 = std::time::Instant::now();
+        self.symbolic_time = 0.0;
+        let r = self.solve(p, values, rhs, stats);
+        let total = t0.elapsed().as_secs_f64();
+        tm.symbolic += self.symbolic_time;
+        tm.factor_solve += total - self.symbolic_time;
+        tm.solves += 1;
+        r
     }
 
     fn accurate(&mut self, p: &Pattern, values: &[f64], x: &[f64]) -> bool {
@@ -757,6 +792,7 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
     let mut attempt = 0u32;
     let mut sub_increments = 0u32;
     let mut worst_fact = Factorization::Cholesky;
+    let mut timings = StepTimings::default();
     let solver = &mut reuse.solver;
     let stats = &mut reuse.stats;
     let opts = p.options;
@@ -767,7 +803,7 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
         let dt_now = dt.min(1.0 - t_done);
         let target = t_done + dt_now;
         let x_start = w.x.clone();
-        let outcome = newton_attempt(&ctx, pattern, solver, stats, &mut w, t_done, dt_now, attempt, tol_abs, &mut log, &mut worst_fact);
+        let outcome = newton_attempt(&ctx, pattern, solver, stats, &mut w, t_done, dt_now, attempt, tol_abs, &mut log, &mut worst_fact, &mut timings);
         match outcome {
             Ok(()) => {
                 t_done = if target >= 1.0 { 1.0 } else { target };
@@ -819,6 +855,7 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
         free_particles,
         energy: eval.energy + ctx.f_ext.iter().enumerate().map(|(d, f)| f * x[d / 2][d % 2]).sum::<f64>(),
         n_equations: n_eq,
+        timings,
     })
 }
 
@@ -839,6 +876,7 @@ fn newton_attempt(
     tol_abs: f64,
     log: &mut Vec<NewtonIter>,
     worst_fact: &mut Factorization,
+    tm: &mut StepTimings,
 ) -> Result<(), AttemptError> {
     let opts = ctx.p.options;
     let target = t0 + dt;
@@ -853,17 +891,21 @@ fn newton_attempt(
     };
     // Predictor: K(x_conv) du_f = -(R_f(x_conv) + K_fp du_p).
     w.rhs.iter_mut().for_each(|v| *v = 0.0);
+    let t_asm = std::time::Instant::now();
     let ev0 = ctx
         .evaluate(&w.x, &mut w.r_full, Some((pattern, &mut w.kvals)), Some((&mut w.rhs, dt)))
         .map_err(|e| elem_err(0, e))?;
+    tm.assembly += t_asm.elapsed().as_secs_f64();
     for (d, &e) in ctx.eq.iter().enumerate() {
         if e != NONE {
             w.rhs[e as usize] += w.r_full[d];
         }
     }
     w.rhs.iter_mut().for_each(|v| *v = -*v);
-    let fact = solver.solve(pattern, &w.kvals, &mut w.rhs, stats).map_err(|e| (0, e, None))?;
+    w.du.copy_from_slice(&w.rhs);
+    let fact = solver.timed_solve(pattern, &w.kvals, &mut w.rhs, stats, tm).map_err(|e| (0, e, None))?;
     *worst_fact = (*worst_fact).max(fact);
+    let energy_norm0 = w.du.iter().zip(&w.rhs).map(|(a, b)| a * b).sum::<f64>().abs();
     w.du.copy_from_slice(&w.rhs);
     w.x_trial.copy_from_slice(&w.x);
     for d in 0..ctx.eq.len() {
@@ -880,7 +922,7 @@ fn newton_attempt(
     std::mem::swap(&mut w.r_full, &mut w.r_trial);
     let mut rnorm = ctx.residual_norm(&w.r_full);
     let _ = ev0;
-    log.push(NewtonIter { sub_increment: attempt, load_factor: target, iteration: 0, residual_norm: rnorm, energy_norm: f64::NAN, step_length: 1.0, factorization: fact });
+    log.push(NewtonIter { sub_increment: attempt, load_factor: target, iteration: 0, residual_norm: rnorm, energy_norm: energy_norm0, step_length: 1.0, factorization: fact });
     let mut it = 0u32;
     loop {
         let tol = opts.tol_rel * ev.fint_norm.max(ctx.f_ext.iter().map(|v| v * v).sum::<f64>().sqrt()) + tol_abs;
@@ -895,13 +937,15 @@ fn newton_attempt(
             return Err((it - 1, format!("no convergence in {} iterations (residual {rnorm:e}, tolerance {tol:e})", opts.max_iter), None));
         }
         // Tangent at the current state.
+        let t_asm = std::time::Instant::now();
         ctx.evaluate(&w.x, &mut w.r_full, Some((pattern, &mut w.kvals)), None).map_err(|e| elem_err(it, e))?;
+        tm.assembly += t_asm.elapsed().as_secs_f64();
         for (d, &e) in ctx.eq.iter().enumerate() {
             if e != NONE {
                 w.rhs[e as usize] = -w.r_full[d];
             }
         }
-        let fact = solver.solve(pattern, &w.kvals, &mut w.rhs, stats).map_err(|e| (it, e, None))?;
+        let fact = solver.timed_solve(pattern, &w.kvals, &mut w.rhs, stats, tm).map_err(|e| (it, e, None))?;
         *worst_fact = (*worst_fact).max(fact);
         w.du.copy_from_slice(&w.rhs);
         let mut energy_norm = 0.0;
@@ -923,7 +967,10 @@ fn newton_attempt(
                     w.x_trial[d / 2][d % 2] += s * w.du[e as usize];
                 }
             }
-            match ctx.evaluate(&w.x_trial, &mut w.r_trial, None, None) {
+            let t_res = std::time::Instant::now();
+            let trial = ctx.evaluate(&w.x_trial, &mut w.r_trial, None, None);
+            tm.residual += t_res.elapsed().as_secs_f64();
+            match trial {
                 Err(_) => {
                     s *= 0.5;
                     continue;
@@ -976,5 +1023,56 @@ fn continue_with_best(ctx: &Ctx, w: &mut Work, s: f64) {
         if e != NONE {
             w.x_trial[d / 2][d % 2] += s * w.du[e as usize];
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rigid_rank_counts_removed_modes() {
+        let xi = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        assert_eq!(rigid_rank(&xi, &[]), 0);
+        assert_eq!(rigid_rank(&xi, &[(0, 0), (0, 1)]), 2);
+        assert_eq!(rigid_rank(&xi, &[(0, 0), (2, 0)]), 2); // ux at two heights: tx + rotation
+        assert_eq!(rigid_rank(&xi, &[(0, 0), (1, 0)]), 1); // ux at the same height: tx only
+        assert_eq!(rigid_rank(&xi, &[(0, 0), (0, 1), (1, 1)]), 3);
+        assert_eq!(rigid_rank(&xi, &[(0, 1), (1, 1), (2, 1)]), 2);
+    }
+
+    /// LL^T and LDL^T (no pivoting) fail on [[0, 1], [1, 0]]; LU solves it.
+    #[test]
+    fn factorisation_falls_back_to_lu() {
+        let tris = [[0u32, 1, 2]];
+        let eq = [NONE, NONE, NONE, NONE, 0, 1];
+        let p = Pattern::new(&tris, &eq, 2);
+        assert_eq!(p.nnz(), 4);
+        let mut vals = vec![0.0; 4];
+        // CSC, column 0 rows (0, 1), column 1 rows (0, 1).
+        vals[1] = 1.0;
+        vals[2] = 1.0;
+        let mut solver = LinearSolver::default();
+        let mut stats = ReuseStats::default();
+        let mut rhs = vec![2.0, 3.0];
+        let f = solver.solve(&p, &vals, &mut rhs, &mut stats).unwrap();
+        assert_eq!(f, Factorization::Lu);
+        assert_eq!(rhs, vec![3.0, 2.0]);
+        // SPD: Cholesky.
+        let vals = vec![4.0, 1.0, 1.0, 3.0];
+        let mut rhs = vec![1.0, 2.0];
+        assert_eq!(solver.solve(&p, &vals, &mut rhs, &mut stats).unwrap(), Factorization::Cholesky);
+        assert!((4.0 * rhs[0] + rhs[1] - 1.0).abs() < 1e-15 && (rhs[0] + 3.0 * rhs[1] - 2.0).abs() < 1e-15);
+        // Symmetric indefinite with nonzero pivots: LDL^T.
+        let vals = vec![1.0, 2.0, 2.0, 1.0];
+        let mut rhs = vec![3.0, 3.0];
+        assert_eq!(solver.solve(&p, &vals, &mut rhs, &mut stats).unwrap(), Factorization::Ldlt);
+        assert!((rhs[0] - 1.0).abs() < 1e-14 && (rhs[1] - 1.0).abs() < 1e-14);
+        // Singular: a clean error.
+        let vals = vec![1.0, 1.0, 1.0, 1.0];
+        let mut rhs = vec![1.0, 2.0];
+        assert!(solver.solve(&p, &vals, &mut rhs, &mut stats).is_err());
+        assert_eq!(stats.symbolic_cholesky, 1);
+        assert_eq!(stats.symbolic_lu, 1);
     }
 }
