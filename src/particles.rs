@@ -118,11 +118,18 @@ pub fn cells(length: f64, spacing: f64, what: &str) -> Result<usize, String> {
         let (lo, hi) = (q.floor().max(1.0), q.ceil());
         return Err(format!(
             "{what}/spacing = {length}/{spacing} = {q:.6} is not a whole number, so particles could not lie on both edges at this spacing; use spacing = {} ({lo} cells) or {} ({hi} cells)",
-            length / lo,
-            length / hi
+            short(length / lo),
+            short(length / hi)
         ));
     }
     Ok(n as usize)
+}
+
+/// `v` with 10 significant digits, trailing zeros removed.
+fn short(v: f64) -> String {
+    let s = format!("{:.*e}", 9, v);
+    let parsed: f64 = s.parse().unwrap_or(v);
+    format!("{parsed}")
 }
 
 /// Number of hex rows: `floor(height / (spacing sqrt3/2))` (0 when the height

@@ -748,11 +748,12 @@ fn format_path(parts: &[PathPart]) -> String {
     s
 }
 
-fn overlaps(a: &std::ops::Range<usize>, b: &std::ops::Range<usize>) -> bool {
-    if b.start == b.end {
-        a.start <= b.start && b.start < a.end.max(a.start + 1)
+/// Whether `inner` lies within `outer` (an empty `inner` at a position inside).
+fn overlaps(outer: &std::ops::Range<usize>, inner: &std::ops::Range<usize>) -> bool {
+    if inner.start == inner.end {
+        outer.start <= inner.start && inner.start < outer.end.max(outer.start + 1)
     } else {
-        a.start < b.end && b.start < a.end
+        outer.start <= inner.start && inner.end <= outer.end
     }
 }
 
@@ -818,20 +819,30 @@ fn backticked(msg: &str) -> Vec<String> {
     msg.split('`').skip(1).step_by(2).map(str::to_string).collect()
 }
 
-/// Levenshtein distance.
+/// Edit distance with adjacent transpositions (optimal string alignment):
+/// `nmae` -> `name` is 1.
 fn edit_distance(a: &str, b: &str) -> usize {
     let a: Vec<char> = a.chars().collect();
     let b: Vec<char> = b.chars().collect();
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    for i in 1..=a.len() {
-        let mut cur = vec![i; b.len() + 1];
-        for j in 1..=b.len() {
-            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
-            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
-        }
-        prev = cur;
+    let (n, m) = (a.len(), b.len());
+    let mut d = vec![vec![0usize; m + 1]; n + 1];
+    for (i, row) in d.iter_mut().enumerate() {
+        row[0] = i;
     }
-    prev[b.len()]
+    for j in 0..=m {
+        d[0][j] = j;
+    }
+    for i in 1..=n {
+        for j in 1..=m {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            let mut v = (d[i - 1][j] + 1).min(d[i][j - 1] + 1).min(d[i - 1][j - 1] + cost);
+            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
+                v = v.min(d[i - 2][j - 2] + 1);
+            }
+            d[i][j] = v;
+        }
+    }
+    d[n][m]
 }
 
 /// The closest candidate, if it is close (distance <= max(1, len/3), or one is a
@@ -842,7 +853,8 @@ fn suggest(word: &str, candidates: &[String]) -> Option<String> {
         .iter()
         .map(|c| (edit_distance(&lw, &c.to_lowercase()), c))
         .min_by_key(|(d, _)| *d)?;
-    let limit = (word.chars().count() / 3).max(1);
+    let len = word.chars().count();
+    let limit = if len <= 3 { 1 } else { (len / 3).max(2) };
     let prefix = candidates.iter().find(|c| {
         let lc = c.to_lowercase();
         lw.len() >= 3 && (lc.starts_with(&lw) || lw.starts_with(&lc))
@@ -863,7 +875,8 @@ fn serde_error(
     let _ = text;
     let msg = one_line(e.message());
     let mut parts = Vec::new();
-    if let Some(span) = e.span() {
+    // An empty span (toml uses 0..0 for the document itself) means top level.
+    if let Some(span) = e.span().filter(|s| s.start < s.end) {
         path_at(doc, &span, &mut parts);
     }
     let origin = origin.to_string();
@@ -896,7 +909,11 @@ fn serde_error(
         let key = if parts.is_empty() { words[0].clone() } else { format!("{key}.{}", words[0]) };
         return SceneError::Invalid { origin, key, message: "missing (this key is required)".into() };
     }
-    SceneError::Invalid { origin, key, message: msg }
+    let message = msg
+        .replace("expected f64", "expected a number")
+        .replace("expected u32", "expected a whole number >= 0")
+        .replace("expected usize", "expected a whole number >= 0");
+    SceneError::Invalid { origin, key, message }
 }
 
 // ---------------------------------------------------------------------------
@@ -1370,6 +1387,7 @@ count = 3
         assert_eq!(edit_distance("spacng", "spacing"), 1);
         assert_eq!(edit_distance("", "abc"), 3);
         assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(edit_distance("nmae", "name"), 1);
         let c: Vec<String> = ["shape", "width", "spacing"].iter().map(|s| s.to_string()).collect();
         assert_eq!(suggest("spacng", &c).as_deref(), Some("spacing"));
         assert_eq!(suggest("zzzzzz", &c), None);
