@@ -233,7 +233,7 @@ fn spacing_must_divide_the_extents() {
     assert!(m.starts_with("scene.toml: particles.spacing: width/spacing = 2/0.3 = 6.666667 is not a whole number"), "{m}");
     assert!(m.contains("use spacing = 0.3333333333 (6 cells) or 0.2857142857 (7 cells)"), "{m}");
     // The suggested spacing is accepted.
-    let ok = BASE.replace("width = 2.0", "width = 2.0").replace("height = 1.0", "height = 2.0").replace("spacing = 0.5", "spacing = 0.3333333333");
+    let ok = BASE.replace("height = 1.0", "height = 2.0").replace("spacing = 0.5", "spacing = 0.3333333333");
     assert!(parse(&ok).is_ok());
     // Hex needs only the width divisible.
     let hex = BASE.replace("height = 1.0", "height = 1.37").replace("spacing = 0.5", "spacing = 0.5\nlattice = \"hex\"");
