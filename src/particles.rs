@@ -32,11 +32,22 @@
 //!   the plate's two centre lines when the lattice is). Result: no pair closer
 //!   than `spacing`. Order: kept lattice points, then the ring counter-clockwise
 //!   from angle 0.
+//!   Measured mesh quality (Delaunay of the generated set, `tests/scene_particles.rs`):
+//!   the largest circumradius of a triangle in the plate is 0.96-0.99 `h_min`
+//!   (square lattice, spacing 0.25-0.5 on the 10x20 plate with radius 2.5; hex
+//!   0.97-0.99 away from its zigzag sides), all in the transition ring next to
+//!   the hole. So `alpha >= 1` meshes the whole plate at step 0; with
+//!   `alpha = 0.9` about 24-36 triangles next to the hole are left out (the
+//!   starting boundary has small notches there). No generator with an exact
+//!   lattice and `h_min = spacing` can remove them by adding points (a point
+//!   inserted in a triangle of circumradius `< spacing` would be closer than
+//!   `spacing` to its vertices).
 //! * **annulus**: concentric rings (no lattice): radii `inner + k dr`,
 //!   `dr = (outer - inner)/nr`, `nr = (outer-inner)/spacing` a whole number;
 //!   ring `k` has the largest multiple of 4 of particles with chord `>= spacing`,
 //!   from angle 0. Radial distance between rings is `dr`, so no pair is closer
 //!   than `spacing`. Order: rings from the inside out, counter-clockwise.
+//!   Measured: largest circumradius <= 0.75 `h_min` (meshes at any alpha >= 0.75).
 //! * **triangle**: without `spacing` the 3 vertices (the paper's single
 //!   element). With `spacing`, the barycentric grid with `n =
 //!   ceil(longest edge / spacing)` divisions per edge: `(n+1)(n+2)/2`

@@ -643,6 +643,18 @@ impl Scene {
     /// `scene`).
     #[allow(clippy::should_implement_trait)]
     pub fn from_str(text: &str, origin: &str, base_dir: &Path) -> Result<Scene, SceneError> {
+        Scene::parse(text, origin, Some(base_dir))
+    }
+
+    /// Parse and validate a scene stored in a state file (the output of
+    /// [`Scene::to_toml`]): like [`Scene::from_str`] but without touching the
+    /// file system, i.e. `particles.file` is not checked (the particles come
+    /// from the state's `X0`).
+    pub fn from_stored(text: &str, origin: &str) -> Result<Scene, SceneError> {
+        Scene::parse(text, origin, None)
+    }
+
+    fn parse(text: &str, origin: &str, base_dir: Option<&Path>) -> Result<Scene, SceneError> {
         let doc = toml::de::DeTable::parse(text).map_err(|e| syntax_error(origin, text, &e))?;
         let mut scene: Scene =
             toml::from_str(text).map_err(|e| serde_error(origin, text, doc.get_ref(), &e))?;
@@ -1016,8 +1028,10 @@ pub fn self_intersection(poly: &[Point]) -> Option<(usize, usize)> {
 }
 
 impl Scene {
-    /// Check ranges and cross-key rules. Called by [`Scene::from_str`].
-    pub fn validate(&self, origin: &str, base_dir: &Path) -> Result<(), SceneError> {
+    /// Check ranges and cross-key rules (called by the parsers; call it again
+    /// after changing a field, e.g. for a command-line override). With
+    /// `base_dir`, `particles.file` must exist relative to it.
+    pub fn validate(&self, origin: &str, base_dir: Option<&Path>) -> Result<(), SceneError> {
         let c = Check { origin };
         if self.name.trim().is_empty() {
             return Err(c.err("name", "must not be empty"));
@@ -1102,7 +1116,7 @@ impl Scene {
         Ok(())
     }
 
-    fn validate_particles(&self, c: &Check, base_dir: &Path) -> Result<(), SceneError> {
+    fn validate_particles(&self, c: &Check, base_dir: Option<&Path>) -> Result<(), SceneError> {
         let p = &self.particles;
         let shape = p.shape;
         let sname = shape.as_str();
@@ -1235,9 +1249,11 @@ impl Scene {
                 if file.trim().is_empty() {
                     return Err(c.err("particles.file", "must not be empty"));
                 }
-                let full: PathBuf = base_dir.join(file);
-                if !full.is_file() {
-                    return Err(c.err("particles.file", format!("no such file: {}", full.display())));
+                if let Some(base_dir) = base_dir {
+                    let full: PathBuf = base_dir.join(file);
+                    if !full.is_file() {
+                        return Err(c.err("particles.file", format!("no such file: {}", full.display())));
+                    }
                 }
                 count = 0;
             }

@@ -270,8 +270,15 @@ fn shape_specific_rules() {
     let dir = tempfile::tempdir().unwrap();
     let m = Scene::from_str(file, "scene.toml", dir.path()).unwrap_err().to_string();
     assert!(m.starts_with("scene.toml: particles.file: no such file: "), "{m}");
+    // A stored scene is not checked against the file system.
+    let stored = Scene::from_stored(file, "state.h5:/scene").unwrap();
+    assert_eq!(stored.particles.file.as_deref(), Some("pts.csv"));
     std::fs::write(dir.path().join("pts.csv"), "0,0\n1,0\n0,1\n").unwrap();
-    assert!(Scene::from_str(file, "scene.toml", dir.path()).is_ok());
+    let s = Scene::from_str(file, "scene.toml", dir.path()).unwrap();
+    assert_eq!(Scene::from_stored(&s.to_toml(), "state.h5:/scene").unwrap(), s);
+    // Range errors still apply to stored scenes.
+    let e = Scene::from_stored(&s.to_toml().replace("count = 1", "count = 0"), "state.h5:/scene").unwrap_err();
+    assert_eq!(e.to_string(), "state.h5:/scene: steps.count: must be >= 1, got 0");
 }
 
 #[test]
@@ -283,4 +290,37 @@ fn error_key_accessor() {
     let e = Scene::from_file("/nonexistent/scene.toml").unwrap_err();
     assert!(matches!(e, SceneError::Io { .. }));
     assert!(e.to_string().starts_with("/nonexistent/scene.toml: cannot read the scene file"));
+}
+
+mod prop {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, .. ProptestConfig::default() })]
+        /// Any valid scene survives Scene -> TOML -> Scene bit for bit (floats included).
+        #[test]
+        fn round_trip_random_scenes(
+            nx in 1usize..50, ny in 1usize..50, s in 1e-3f64..10.0,
+            ox in -1e3f64..1e3, oy in -1e3f64..1e3,
+            mu in 1e-3f64..1e5, lam in -0.9f64..1e3, alpha in 1e-3f64..10.0,
+            count in 1u32..1000, uy in -1e3f64..1e3, a12 in -3.0f64..3.0,
+            fx in -1.0f64..1.0, tol in 1e-14f64..0.5, hex in any::<bool>(), carry in any::<bool>(),
+        ) {
+            let text = format!(
+                "name = \"r\"\n[particles]\nshape = \"rectangle\"\nwidth = {:?}\nheight = {:?}\nspacing = {s:?}\nlattice = \"{}\"\norigin = [{ox:?}, {oy:?}]\n\
+                 [material]\nmu = {mu:?}\nlambda = {:?}\n[alpha_shape]\nalpha = {alpha:?}\n[steps]\ncount = {count}\n[loads]\nbody_force = [{fx:?}, 0.0]\n\
+                 [solver]\ntol = {tol:?}\ntransfer = \"{}\"\n[[bc]]\non = \"top\"\ndisplace = {{ uy = {uy:?} }}\n[[bc]]\non = \"left\"\naffine = [[1.0, {a12:?}], [0.0, 1.0]]\nabout = [{ox:?}, {oy:?}]\n",
+                nx as f64 * s, (ny as f64 * s).max(s), if hex { "hex" } else { "square" }, lam * mu, if carry { "carry" } else { "project" },
+            );
+            let scene = match parse(&text) {
+                Ok(sc) => sc,
+                // nx*s may be off the whole-number test by rounding only for huge n: not here.
+                Err(e) => return Err(TestCaseError::fail(format!("{e}\n{text}"))),
+            };
+            let back = parse(&scene.to_toml()).unwrap();
+            prop_assert_eq!(&scene, &back);
+            prop_assert_eq!(scene.material.mu.to_bits(), mu.to_bits());
+        }
+    }
 }
