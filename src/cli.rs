@@ -133,6 +133,29 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Pack every step of a run folder into one compressed file (a VTKHDF time series too).
+    Archive {
+        /// Run folder written by `pfem run`.
+        dir: PathBuf,
+        #[arg(short = 'o', long = "output")]
+        output: PathBuf,
+    },
+    /// Write one step of an archive back out as a state file.
+    Extract {
+        archive: PathBuf,
+        /// Load step to extract.
+        #[arg(long)]
+        step: u32,
+        #[arg(short = 'o', long = "output")]
+        output: PathBuf,
+    },
+    /// Separation analysis of a run: lost/gained segments per step, causes, first event.
+    Separation {
+        /// Run folder or archive file.
+        run: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// Show what a state file holds: step, stage, sizes, provenance.
     Info {
         file: PathBuf,
@@ -229,6 +252,34 @@ fn read_input(p: &Path) -> Result<(State, String)> {
     let st = State::read(p)?;
     let h = st.data_hash();
     Ok((st, h))
+}
+
+/// The step states of a run folder or an archive, ascending.
+pub fn load_steps(run: &Path) -> Result<Vec<(u32, State)>> {
+    if run.is_dir() {
+        crate::run::step_files(run).into_iter().map(|(k, p)| Ok((k, State::read(&p)?))).collect()
+    } else {
+        let a = crate::archive::read(run)?;
+        crate::archive::steps_of(&a).into_iter().map(|k| Ok((k, crate::archive::extract(&a, run, k)?))).collect()
+    }
+}
+
+fn print_separation(a: &crate::separation::Analysis) {
+    println!("alpha {} (critical stretch 2 alpha = {}, critical lambda_C = 4 alpha^2 = {})", a.alpha, a.critical_stretch, a.critical_lambda_c);
+    println!("{:>5} {:>8} {:>12} {:>12} {:>5} {:>6}", "step", "t", "max h/H", "max lamC", "lost", "gained");
+    for s in &a.steps {
+        println!(
+            "{:>5} {:>8.4} {:>12.6} {:>12.6} {:>5} {:>6}",
+            s.step, s.t, s.max_segment_stretch, s.max_lambda_c.unwrap_or(f64::NAN), s.lost.len(), s.gained.len()
+        );
+    }
+    match &a.first_separation {
+        Some(f) => println!(
+            "first separation: step {}, segment ids {:?} at X0 ({:.4}, {:.4}), h/H {:.6} (before {:.6}), cause {}, continuum sqrt(N.CN) {:.6}",
+            f.step, f.segment.ids, f.segment.midpoint_x0[0], f.segment.midpoint_x0[1], f.segment.stretch, f.segment.stretch_before, f.segment.cause, f.segment.continuum_stretch
+        ),
+        None => println!("no segment was lost"),
+    }
 }
 
 /// The command line as one string, for provenance.
@@ -353,6 +404,30 @@ fn print_info(v: &Value) {
 /// Run a parsed command line; the return value is the process exit code.
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
+        Command::Archive { dir, output } => {
+            check_output(&output)?;
+            let n = crate::archive::archive(&dir, &output)?;
+            eprintln!("archived {n} steps of {} -> {}", dir.display(), output.display());
+            Ok(0)
+        }
+        Command::Extract { archive, step, output } => {
+            check_output(&output)?;
+            let a = crate::archive::read(&archive)?;
+            let st = crate::archive::extract(&a, &archive, step)?;
+            st.write(&output)?;
+            eprintln!("extracted step {step} of {} -> {}", archive.display(), output.display());
+            Ok(0)
+        }
+        Command::Separation { run, json } => {
+            let steps = load_steps(&run)?;
+            let a = crate::separation::analyse(&steps)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&a).unwrap());
+            } else {
+                print_separation(&a);
+            }
+            Ok(0)
+        }
         Command::Run { scene, output, set, keep_stages, until, quiet, json } => {
             let opts = crate::run::RunOptions { keep_stages, until, progress: !quiet, quiet };
             let o = crate::run::run(&scene, &set, &output, &opts)?;

@@ -40,3 +40,5 @@ pub mod assembly;
 pub mod newton;
 pub mod projection;
 pub mod run;
+pub mod archive;
+pub mod separation;

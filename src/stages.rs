@@ -458,7 +458,18 @@ pub fn solve(input: &State, opts: &SolveOptions) -> Result<(State, Report)> {
     };
     let sol = crate::newton::solve_step(&problem).map_err(|e| Error::Numerical(format!("load step {step}: {e}")))?;
 
-    let x: Vec<Point> = xi.iter().zip(&sol.u).map(|(p, u)| [p[0] + u[0], p[1] + u[1]]).collect();
+    let mut x: Vec<Point> = xi.iter().zip(&sol.u).map(|(p, u)| [p[0] + u[0], p[1] + u[1]]).collect();
+    // Prescribed components land on their total targets bit for bit (x = X0 + u_target),
+    // so no rounding accumulates over steps. Components the solver did not move as
+    // prescribed (free particles, held pieces) keep the solver's value.
+    let targets = crate::sets::prescribed_targets(&scene, &sets, &x0, step as u32).map_err(|e| Error::Input(e.to_string()))?;
+    for (&(p, c, inc), &(_, _, target)) in incr.iter().zip(&targets) {
+        let (p, c) = (p as usize, c as usize);
+        let applied = (sol.u[p][c] - inc).abs() <= 1e-9 * (inc.abs() + 1e-300) && (inc != 0.0 || sol.u[p][c] == 0.0);
+        if applied {
+            x[p][c] = x0[p][c] + target;
+        }
+    }
     let eig = crate::projection::eig_c(&sol.gauss_f);
     let mut out = input.clone();
     set_scene(&mut out, &scene);

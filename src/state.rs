@@ -346,6 +346,14 @@ impl State {
     /// Read a state file, checking that it is a pfem state of a version this
     /// program knows. Layout problems beyond that are [`crate::schema`]'s job.
     pub fn read(file: &Path) -> Result<State, StateError> {
+        let st = State::read_tree(file)?;
+        st.check_identity(file)?;
+        Ok(st)
+    }
+
+    /// Read every group, dataset and attribute of an HDF5 file (except a
+    /// `/VTKHDF` view) without checking what kind of file it is.
+    pub fn read_tree(file: &Path) -> Result<State, StateError> {
         if !file.exists() {
             return Err(StateError::Missing { file: file.into() });
         }
@@ -362,6 +370,12 @@ impl State {
         let h = hdf5::File::open(file).map_err(|e| StateError::NotHdf5 { file: file.into(), reason: one_line(&e) })?;
         let mut st = State::default();
         read_group(&h, "/", &mut st).map_err(|e| StateError::NotHdf5 { file: file.into(), reason: e })?;
+        Ok(st)
+    }
+
+    /// Check the root attributes `schema` and `schema_version`.
+    pub fn check_identity(&self, file: &Path) -> Result<(), StateError> {
+        let st = self;
         match st.attr_str("/", "schema") {
             Some(SCHEMA_NAME) => {}
             other => return Err(StateError::NotPfem { file: file.into(), found: other.map(str::to_string) }),
@@ -375,7 +389,38 @@ impl State {
                 return Err(StateError::Invalid { file: file.into(), path: "/@schema_version".into(), what: "missing or not an integer".into() })
             }
         }
-        Ok(st)
+        Ok(())
+    }
+
+    /// The sub-tree below `prefix` (e.g. `/steps/0003`) as a state of its own.
+    pub fn subtree(&self, prefix: &str) -> State {
+        let mut out = State::default();
+        let p = format!("{prefix}/");
+        for (k, v) in &self.data {
+            if let Some(rest) = k.strip_prefix(&p) {
+                out.data.insert(format!("/{rest}"), v.clone());
+            }
+        }
+        for ((g, n), a) in &self.attrs {
+            let g2 = if g == prefix { Some("/".to_string()) } else { g.strip_prefix(&p).map(|r| format!("/{r}")) };
+            if let Some(g2) = g2 {
+                out.attrs.insert((g2, n.clone()), a.clone());
+            }
+        }
+        out
+    }
+
+    /// This state moved below `prefix` (the inverse of [`State::subtree`]).
+    pub fn prefixed(&self, prefix: &str) -> State {
+        let mut out = State::default();
+        for (k, v) in &self.data {
+            out.data.insert(format!("{prefix}{k}"), v.clone());
+        }
+        for ((g, n), a) in &self.attrs {
+            let g2 = if g == "/" { prefix.to_string() } else { format!("{prefix}{g}") };
+            out.attrs.insert((g2, n.clone()), a.clone());
+        }
+        out
     }
 
     /// Write atomically: temporary file in the same folder, closed, fsynced,
@@ -391,6 +436,25 @@ impl State {
         file: &Path,
         extra: impl FnOnce(&hdf5::File) -> hdf5::Result<()>,
     ) -> Result<(), StateError> {
+        self.write_impl(file, false, extra)
+    }
+
+    /// Like [`State::write_with`] with every dataset compressed and no
+    /// single-state view (archives write their own time series in `extra`).
+    pub fn write_compressed_with(
+        &self,
+        file: &Path,
+        extra: impl FnOnce(&hdf5::File) -> hdf5::Result<()>,
+    ) -> Result<(), StateError> {
+        self.write_impl(file, true, extra)
+    }
+
+    fn write_impl(
+        &self,
+        file: &Path,
+        archive: bool,
+        extra: impl FnOnce(&hdf5::File) -> hdf5::Result<()>,
+    ) -> Result<(), StateError> {
         hdf5::silence_errors(true);
         let io = |what: String| StateError::Io { file: file.into(), what };
         let dir = match file.parent() {
@@ -404,8 +468,10 @@ impl State {
         let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
         let result = (|| -> Result<(), String> {
             let h = hdf5::File::create(&tmp).map_err(|e| one_line(&e))?;
-            write_tree(&h, self).map_err(|e| one_line(&e))?;
-            crate::vtkhdf::write_view(&h, self).map_err(|e| one_line(&e))?;
+            write_tree(&h, self, if archive { 1 } else { COMPRESS_ABOVE }).map_err(|e| one_line(&e))?;
+            if !archive {
+                crate::vtkhdf::write_view(&h, self).map_err(|e| one_line(&e))?;
+            }
             extra(&h).map_err(|e| one_line(&e))?;
             h.close().map_err(|e| one_line(&e))?;
             let f = fs::File::open(&tmp).map_err(|e| e.to_string())?;
@@ -525,10 +591,14 @@ fn ensure_group(h: &hdf5::File, path: &str) -> hdf5::Result<hdf5::Group> {
 const COMPRESS_ABOVE: usize = 1 << 16;
 
 pub(crate) fn write_data(g: &hdf5::Group, name: &str, d: &Data) -> hdf5::Result<hdf5::Dataset> {
+    write_data_c(g, name, d, COMPRESS_ABOVE)
+}
+
+fn write_data_c(g: &hdf5::Group, name: &str, d: &Data, compress_above: usize) -> hdf5::Result<hdf5::Dataset> {
     macro_rules! put {
         ($a:expr) => {{
             let b = g.new_dataset_builder().obj_track_times(false);
-            if $a.len() > COMPRESS_ABOVE && $a.ndim() >= 1 {
+            if $a.len() >= compress_above && $a.len() > 0 && $a.ndim() >= 1 {
                 let mut chunk: Vec<usize> = $a.shape().to_vec();
                 chunk[0] = chunk[0].min(1 << 14).max(1);
                 b.chunk(chunk).shuffle().deflate(1).with_data($a).create(name)
@@ -563,11 +633,11 @@ pub(crate) fn write_attr(loc: &hdf5::Location, name: &str, a: &Attr) -> hdf5::Re
     Ok(())
 }
 
-fn write_tree(h: &hdf5::File, st: &State) -> hdf5::Result<()> {
+fn write_tree(h: &hdf5::File, st: &State, compress_above: usize) -> hdf5::Result<()> {
     for (path, d) in &st.data {
         let (parent, name) = split_path(path);
         let g = ensure_group(h, parent)?;
-        write_data(&g, name, d)?;
+        write_data_c(&g, name, d, compress_above)?;
     }
     for ((gpath, name), a) in &st.attrs {
         if st.data.contains_key(gpath) {

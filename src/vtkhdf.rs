@@ -44,56 +44,160 @@ fn i64_1d(v: Vec<i64>) -> Data {
     Data::I64(ArrayD::from_shape_vec(IxDyn(&[n]), v).unwrap())
 }
 
-/// Write `/VTKHDF` for `st` into the open file `h`.
-pub fn write_view(h: &hdf5::File, st: &State) -> hdf5::Result<()> {
-    let Ok(x) = st.points("/particles/x") else {
-        return Ok(()); // nothing to show (e.g. a hand-made partial state)
-    };
+/// The VTK view of one state: points, cells and their data.
+pub struct View {
+    pub points: Vec<f64>,
+    pub n_points: usize,
+    pub connectivity: Vec<i64>,
+    pub offsets: Vec<i64>,
+    pub types: Vec<u8>,
+    pub point_data: Vec<(String, Data)>,
+    pub cell_data: Vec<(String, Data)>,
+}
+
+/// Build the view of `st`; `None` when it has no `/particles/x`.
+pub fn view_of(st: &State) -> Option<View> {
+    let x = st.points("/particles/x").ok()?;
     let n = x.len();
-    let g = h.create_group("VTKHDF")?;
-    g.new_attr_builder().with_data(&[2i64, 0]).create("Version")?;
-    let ty = FixedAscii::<16>::from_ascii(b"UnstructuredGrid").map_err(|e| hdf5::Error::from(e.to_string()))?;
-    g.new_attr::<FixedAscii<16>>().shape(()).create("Type")?.write_scalar(&ty)?;
-
-    let pts: Vec<f64> = x.iter().flat_map(|p| [p[0], p[1], 0.0]).collect();
-    write_data(&g, "Points", &Data::F64(ArrayD::from_shape_vec(IxDyn(&[n, 3]), pts).unwrap()))?;
-
+    let points: Vec<f64> = x.iter().flat_map(|p| [p[0], p[1], 0.0]).collect();
     let tris = st.index_rows::<3>("/mesh/triangles", n).ok();
-    let (conn, offsets, types, ncells) = match &tris {
-        Some(t) => {
-            let conn: Vec<i64> = t.iter().flat_map(|r| r.iter().map(|&v| v as i64)).collect();
-            let offs: Vec<i64> = (0..=t.len() as i64).map(|i| 3 * i).collect();
-            (conn, offs, vec![VTK_TRIANGLE; t.len()], t.len())
-        }
-        None => ((0..n as i64).collect(), (0..=n as i64).collect(), vec![VTK_VERTEX; n], n),
+    let (connectivity, offsets, types) = match &tris {
+        Some(t) => (
+            t.iter().flat_map(|r| r.iter().map(|&v| v as i64)).collect(),
+            (0..=t.len() as i64).map(|i| 3 * i).collect(),
+            vec![VTK_TRIANGLE; t.len()],
+        ),
+        None => ((0..n as i64).collect(), (0..=n as i64).collect(), vec![VTK_VERTEX; n]),
     };
-    let nconn = conn.len();
-    write_data(&g, "NumberOfPoints", &i64_1d(vec![n as i64]))?;
-    write_data(&g, "NumberOfCells", &i64_1d(vec![ncells as i64]))?;
-    write_data(&g, "NumberOfConnectivityIds", &i64_1d(vec![nconn as i64]))?;
-    write_data(&g, "Connectivity", &i64_1d(conn))?;
-    write_data(&g, "Offsets", &i64_1d(offsets))?;
-    write_data(&g, "Types", &Data::U8(ArrayD::from_shape_vec(IxDyn(&[ncells]), types).unwrap()))?;
-
-    let pd = g.create_group("PointData")?;
+    let mut point_data = Vec::new();
     for (path, d) in &st.data {
         if !(path.starts_with("/particles/") || path.starts_with("/solution/")) || path == "/particles/x" {
             continue;
         }
         if let Some(f) = flatten_rows(d, n) {
-            write_data(&pd, &path[1..].replace('/', "_").replace("particles_", ""), &f)?;
+            point_data.push((path[1..].replace('/', "_").replace("particles_", ""), f));
         }
     }
-    let cd = g.create_group("CellData")?;
+    let mut cell_data = Vec::new();
     if let Some(t) = &tris {
         for (path, d) in &st.data {
             if !(path.starts_with("/gauss/") || path.starts_with("/mesh/")) || path == "/mesh/triangles" {
                 continue;
             }
             if let Some(f) = flatten_rows(d, t.len()) {
-                write_data(&cd, &path[1..].replace('/', "_"), &f)?;
+                cell_data.push((path[1..].replace('/', "_"), f));
             }
         }
+    }
+    Some(View { points, n_points: n, connectivity, offsets, types, point_data, cell_data })
+}
+
+fn header(h: &hdf5::File) -> hdf5::Result<hdf5::Group> {
+    let g = h.create_group("VTKHDF")?;
+    g.new_attr_builder().with_data(&[2i64, 0]).create("Version")?;
+    let ty = FixedAscii::<16>::from_ascii(b"UnstructuredGrid").map_err(|e| hdf5::Error::from(e.to_string()))?;
+    g.new_attr::<FixedAscii<16>>().shape(()).create("Type")?.write_scalar(&ty)?;
+    Ok(g)
+}
+
+fn concat(parts: &[&Data]) -> Data {
+    let rows: usize = parts.iter().map(|d| d.shape()[0]).sum();
+    let mut shape = parts[0].shape().to_vec();
+    shape[0] = rows;
+    match parts[0] {
+        Data::F64(_) => Data::F64(ArrayD::from_shape_vec(IxDyn(&shape), parts.iter().flat_map(|d| d.to_f64_vec()).collect()).unwrap()),
+        Data::I64(_) => Data::I64(
+            ArrayD::from_shape_vec(
+                IxDyn(&shape),
+                parts.iter().flat_map(|d| if let Data::I64(a) = d { a.iter().copied().collect::<Vec<_>>() } else { vec![] }).collect(),
+            )
+            .unwrap(),
+        ),
+        Data::U8(_) => Data::U8(
+            ArrayD::from_shape_vec(
+                IxDyn(&shape),
+                parts.iter().flat_map(|d| if let Data::U8(a) = d { a.iter().copied().collect::<Vec<_>>() } else { vec![] }).collect(),
+            )
+            .unwrap(),
+        ),
+    }
+}
+
+/// Write `/VTKHDF` for `st` into the open file `h`.
+pub fn write_view(h: &hdf5::File, st: &State) -> hdf5::Result<()> {
+    match view_of(st) {
+        Some(v) => write_series(h, &[(0.0, v)], false),
+        None => Ok(()), // nothing to show (e.g. an archive's root)
+    }
+}
+
+/// Write `/VTKHDF` as a time series (VTKHDF 2.0 `Steps`): one partition per
+/// step, the mesh may change from step to step. Point and cell arrays are
+/// those present in every step. With `temporal = false` and one view, a
+/// plain (static) unstructured grid is written.
+pub fn write_series(h: &hdf5::File, views: &[(f64, View)], temporal: bool) -> hdf5::Result<()> {
+    if views.is_empty() {
+        return Ok(());
+    }
+    let g = header(h)?;
+    let all = |list: fn(&View) -> &Vec<(String, Data)>| -> Vec<String> {
+        list(&views[0].1)
+            .iter()
+            .map(|(n, _)| n.clone())
+            .filter(|n| views.iter().all(|(_, v)| list(v).iter().any(|(m, d)| m == n && d.shape()[1..] == list(&views[0].1).iter().find(|(k, _)| k == n).unwrap().1.shape()[1..])))
+            .collect()
+    };
+    let pd_names = all(|v| &v.point_data);
+    let cd_names = all(|v| &v.cell_data);
+    let vec_f = |v: Vec<f64>, cols: usize| Data::F64(ArrayD::from_shape_vec(IxDyn(&[v.len() / cols, cols]), v).unwrap());
+    write_data(&g, "Points", &vec_f(views.iter().flat_map(|(_, v)| v.points.iter().copied()).collect(), 3))?;
+    write_data(&g, "NumberOfPoints", &i64_1d(views.iter().map(|(_, v)| v.n_points as i64).collect()))?;
+    write_data(&g, "NumberOfCells", &i64_1d(views.iter().map(|(_, v)| v.types.len() as i64).collect()))?;
+    write_data(&g, "NumberOfConnectivityIds", &i64_1d(views.iter().map(|(_, v)| v.connectivity.len() as i64).collect()))?;
+    write_data(&g, "Connectivity", &i64_1d(views.iter().flat_map(|(_, v)| v.connectivity.iter().copied()).collect()))?;
+    write_data(&g, "Offsets", &i64_1d(views.iter().flat_map(|(_, v)| v.offsets.iter().copied()).collect()))?;
+    let types: Vec<u8> = views.iter().flat_map(|(_, v)| v.types.iter().copied()).collect();
+    write_data(&g, "Types", &Data::U8(ArrayD::from_shape_vec(IxDyn(&[types.len()]), types).unwrap()))?;
+    let pd = g.create_group("PointData")?;
+    for name in &pd_names {
+        let parts: Vec<&Data> = views.iter().map(|(_, v)| &v.point_data.iter().find(|(n, _)| n == name).unwrap().1).collect();
+        write_data(&pd, name, &concat(&parts))?;
+    }
+    let cd = g.create_group("CellData")?;
+    for name in &cd_names {
+        let parts: Vec<&Data> = views.iter().map(|(_, v)| &v.cell_data.iter().find(|(n, _)| n == name).unwrap().1).collect();
+        write_data(&cd, name, &concat(&parts))?;
+    }
+    if !temporal {
+        return Ok(());
+    }
+    let steps = g.create_group("Steps")?;
+    steps.new_attr::<i64>().shape(()).create("NSteps")?.write_scalar(&(views.len() as i64))?;
+    let cum = |f: &dyn Fn(&View) -> usize| -> Vec<i64> {
+        let mut acc = 0i64;
+        views
+            .iter()
+            .map(|(_, v)| {
+                let o = acc;
+                acc += f(v) as i64;
+                o
+            })
+            .collect()
+    };
+    let values: Vec<f64> = views.iter().map(|(t, _)| *t).collect();
+    write_data(&steps, "Values", &Data::F64(ArrayD::from_shape_vec(IxDyn(&[values.len()]), values).unwrap()))?;
+    write_data(&steps, "PartOffsets", &i64_1d((0..views.len() as i64).collect()))?;
+    write_data(&steps, "NumberOfParts", &i64_1d(vec![1; views.len()]))?;
+    write_data(&steps, "PointOffsets", &i64_1d(cum(&|v| v.n_points)))?;
+    write_data(&steps, "CellOffsets", &i64_1d(cum(&|v| v.types.len())))?;
+    write_data(&steps, "ConnectivityIdOffsets", &i64_1d(cum(&|v| v.connectivity.len())))?;
+    let pdo = steps.create_group("PointDataOffsets")?;
+    for name in &pd_names {
+        write_data(&pdo, name, &i64_1d(cum(&|v| v.n_points)))?;
+    }
+    let cdo = steps.create_group("CellDataOffsets")?;
+    for name in &cd_names {
+        write_data(&cdo, name, &i64_1d(cum(&|v| v.types.len())))?;
     }
     Ok(())
 }
