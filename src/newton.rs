@@ -85,11 +85,15 @@ pub struct NewtonOptions {
     pub line_search: bool,
     /// Also reject trial steps that increase the total potential energy.
     pub energy_check: bool,
+    /// Threads for the numeric factorisation (1 = sequential, the default).
+    /// faer splits the dense kernels over output blocks; check with your
+    /// build that results stay bit-identical before relying on it.
+    pub threads: usize,
 }
 
 impl Default for NewtonOptions {
     fn default() -> Self {
-        NewtonOptions { tol_rel: 1e-10, tol_abs: None, max_iter: 30, max_cuts: 10, line_search: true, energy_check: false }
+        NewtonOptions { tol_rel: 1e-10, tol_abs: None, max_iter: 30, max_cuts: 10, line_search: true, energy_check: false, threads: 1 }
     }
 }
 
@@ -266,7 +270,6 @@ impl std::fmt::Debug for Reuse {
     }
 }
 
-#[derive(Default)]
 struct LinearSolver {
     chol: Option<SymbolicCholesky<usize>>,
     lu: Option<SymbolicLu<usize>>,
@@ -277,11 +280,39 @@ struct LinearSolver {
     rhs_copy: Vec<f64>,
     check: Vec<f64>,
     symbolic_time: f64,
+    par: Par,
+}
+
+impl Default for LinearSolver {
+    fn default() -> Self {
+        LinearSolver {
+            chol: None,
+            lu: None,
+            l_values: Vec::new(),
+            lu_numeric: None,
+            mem: None,
+            mem_lu: None,
+            rhs_copy: Vec::new(),
+            check: Vec::new(),
+            symbolic_time: 0.0,
+            par: Par::Seq,
+        }
+    }
 }
 
 impl LinearSolver {
     fn reset(&mut self) {
         *self = LinearSolver::default();
+    }
+
+    fn set_threads(&mut self, threads: usize) {
+        let par = if threads <= 1 { Par::Seq } else { Par::rayon(threads) };
+        if par != self.par {
+            // Scratch sizes depend on the parallelism: drop the buffers.
+            self.par = par;
+            self.chol = None;
+            self.lu = None;
+        }
     }
 
     /// Solves `K x = rhs` in place; returns the factorisation used.
@@ -290,7 +321,7 @@ impl LinearSolver {
         if n == 0 {
             return Ok(Factorization::Cholesky);
         }
-        let par = Par::Seq;
+        let par = self.par;
         let a = p.matrix(values);
         if self.chol.is_none() {
             let t0 = std::time::Instant::now();
@@ -793,6 +824,7 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
     let mut sub_increments = 0u32;
     let mut worst_fact = Factorization::Cholesky;
     let mut timings = StepTimings::default();
+    reuse.solver.set_threads(p.options.threads);
     let solver = &mut reuse.solver;
     let stats = &mut reuse.stats;
     let opts = p.options;
