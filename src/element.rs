@@ -28,6 +28,8 @@
 //!   Because mass is conserved (`rho a = rho_xi A_xi`), this is exactly the
 //!   weight of the element, and it keeps the tangent symmetric.
 
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` deliberately rejects NaN too
+
 use crate::material::{MaterialError, NeoHooke};
 use crate::tensor::{det, inverse};
 use crate::{Mat2, Point};

@@ -18,6 +18,8 @@
 //!
 //! `J <= 0` or a non-finite `F` is an error, never a NaN.
 
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` deliberately rejects NaN too
+
 use crate::tensor::{det, inverse, is_finite};
 use crate::Mat2;
 use thiserror::Error;
@@ -323,7 +325,7 @@ mod tests {
         let mut rng = Rng(3);
         for _ in 0..100 {
             let f = rng.f();
-            let t = 6.283 * rng.next();
+            let t = std::f64::consts::TAU * rng.next();
             let q = Mat2::new(t.cos(), -t.sin(), t.sin(), t.cos());
             let s = MAT.cauchy(&f).unwrap();
             let sq = MAT.cauchy(&(q * f)).unwrap();

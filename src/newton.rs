@@ -47,6 +47,8 @@
 //!   halved, at most `max_cuts` times in total. The error then names the
 //!   sub-increment, the iteration and the worst element.
 
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` deliberately rejects NaN too
+
 use crate::assembly::{spmv, Pattern, NONE};
 use crate::element::{self, ElementError, RefGeometry};
 use crate::material::NeoHooke;
@@ -1030,7 +1032,7 @@ fn newton_attempt(
                         accepted = Some((evt, rt));
                         break;
                     }
-                    if best.is_none_or(|(_, rb)| rt < rb) {
+                    if best.map_or(true, |(_, rb)| rt < rb) {
                         best = Some((s, rt));
                     }
                     residual_cuts += 1;

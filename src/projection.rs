@@ -11,6 +11,8 @@
 //! * Eigenvalues `lambda_C1 >= lambda_C2` of `C = F^T F` and the unit
 //!   eigenvector of the larger one at every Gauss point.
 
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` deliberately rejects NaN too
+
 use crate::tensor::{eig_c_of_f, SymEig};
 use crate::{Mat2, Point};
 
