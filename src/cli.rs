@@ -533,16 +533,18 @@ pub fn run(cli: Cli) -> Result<u8> {
                 if r.same {
                     eprintln!("{} and {}: same", a.display(), b.display());
                 } else {
-                    let worst = r.entries.iter().filter(|e| !e.same).max_by(|x, y| x.max_rel.total_cmp(&y.max_rel)).unwrap();
-                    eprintln!(
-                        "{} and {}: {} quantities differ; largest relative difference {:e} in {} at {}",
-                        a.display(),
-                        b.display(),
-                        r.entries.iter().filter(|e| !e.same).count(),
-                        worst.max_rel,
-                        worst.path,
-                        if worst.worst_at.is_empty() { "-" } else { &worst.worst_at }
-                    );
+                    let differing: Vec<_> = r.entries.iter().filter(|e| !e.same).collect();
+                    let worst = differing.iter().copied().filter(|e| e.max_abs > 0.0).max_by(|x, y| x.max_rel.total_cmp(&y.max_rel));
+                    let what = match worst {
+                        Some(w) => format!(
+                            "largest relative difference {:e} in {} at {}",
+                            w.max_rel,
+                            w.path,
+                            if w.worst_at.is_empty() { "-" } else { &w.worst_at }
+                        ),
+                        None => format!("first: {}: {}", differing[0].path, differing[0].summary),
+                    };
+                    eprintln!("{} and {}: {} quantities differ; {what}", a.display(), b.display(), differing.len());
                 }
             }
             Ok(if r.same { 0 } else { 1 })
