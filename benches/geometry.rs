@@ -51,7 +51,11 @@ fn points(kind: &str, n: usize) -> Vec<Point> {
             let mut v = Vec::with_capacity(m * m);
             for y in 0..m {
                 for x in 0..m {
-                    let (dx, dy) = if j > 0.0 { (j * (2.0 * r.f() - 1.0), j * (2.0 * r.f() - 1.0)) } else { (0.0, 0.0) };
+                    let (dx, dy) = if j > 0.0 {
+                        (j * (2.0 * r.f() - 1.0), j * (2.0 * r.f() - 1.0))
+                    } else {
+                        (0.0, 0.0)
+                    };
                     v.push([x as f64 + dx, y as f64 + dy]);
                 }
             }
@@ -108,9 +112,11 @@ fn peak_rss_bytes() -> u64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1).and_then(|k| k.parse::<u64>().ok()))
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|k| k.parse::<u64>().ok())
+            })
         })
         .map_or(0, |kb| kb * 1024)
 }
@@ -118,7 +124,8 @@ fn peak_rss_bytes() -> u64 {
 fn case(kind: &str, n: usize, runs: usize, write: Option<&str>) {
     let pts = points(kind, n);
     if let Some(path) = write {
-        let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("create points file"));
+        let mut f =
+            std::io::BufWriter::new(std::fs::File::create(path).expect("create points file"));
         for p in &pts {
             f.write_all(&p[0].to_le_bytes()).unwrap();
             f.write_all(&p[1].to_le_bytes()).unwrap();
@@ -144,8 +151,16 @@ fn case(kind: &str, n: usize, runs: usize, write: Option<&str>) {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
-    let get = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    let get = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
     if let Some(kind) = get("--kind") {
         let n: usize = get("--n").map_or(100_000, |s| s.parse().expect("--n N"));
         let runs: usize = get("--runs").map_or(3, |s| s.parse().expect("--runs K"));

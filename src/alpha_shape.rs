@@ -47,7 +47,9 @@
 
 use std::collections::HashMap;
 
-use crate::delaunay::{find_duplicate, triangulate, validate_points, GeometryError, Triangulation, NO_NEIGHBOR};
+use crate::delaunay::{
+    find_duplicate, triangulate, validate_points, GeometryError, Triangulation, NO_NEIGHBOR,
+};
 use crate::predicates::{circumradius_le, edge_le_2r, orient2d, strictly_in_diametral_circle};
 use crate::Point;
 
@@ -112,7 +114,11 @@ pub fn alpha_shape(points: &[Point], r: f64, method: Method) -> Result<AlphaShap
 
 /// The Delaunay method on an existing triangulation of `points`
 /// (e.g. to reuse it for `h_min`). `r` must be finite and > 0.
-pub fn alpha_shape_of(tri: &Triangulation, points: &[Point], r: f64) -> Result<AlphaShape, GeometryError> {
+pub fn alpha_shape_of(
+    tri: &Triangulation,
+    points: &[Point],
+    r: f64,
+) -> Result<AlphaShape, GeometryError> {
     check_radius(r)?;
     Ok(classify(tri, points, r))
 }
@@ -151,7 +157,11 @@ fn classify(tri: &Triangulation, points: &[Point], r: f64) -> AlphaShape {
                 }
                 if g != NO_NEIGHBOR {
                     let gt = tri.triangles[g as usize];
-                    let opp_g = gt.iter().copied().find(|&v| v != a && v != b).expect("neighbour shares the edge");
+                    let opp_g = gt
+                        .iter()
+                        .copied()
+                        .find(|&v| v != a && v != b)
+                        .expect("neighbour shares the edge");
                     if strictly_in_diametral_circle(p(a), p(b), p(opp_g)) {
                         continue;
                     }
@@ -195,8 +205,15 @@ pub fn alpha_shape_pairs(points: &[Point], r: f64) -> Result<AlphaShape, Geometr
     let cell = 2.0 * r;
     let (x0, y0) = points
         .iter()
-        .fold((f64::INFINITY, f64::INFINITY), |(x, y), p| (x.min(p[0]), y.min(p[1])));
-    let key = |q: Point| (((q[0] - x0) / cell).floor() as i64, ((q[1] - y0) / cell).floor() as i64);
+        .fold((f64::INFINITY, f64::INFINITY), |(x, y), p| {
+            (x.min(p[0]), y.min(p[1]))
+        });
+    let key = |q: Point| {
+        (
+            ((q[0] - x0) / cell).floor() as i64,
+            ((q[1] - y0) / cell).floor() as i64,
+        )
+    };
     let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
     for (i, q) in points.iter().enumerate() {
         grid.entry(key(*q)).or_default().push(i as u32);
@@ -228,7 +245,9 @@ pub fn alpha_shape_pairs(points: &[Point], r: f64) -> Result<AlphaShape, Geometr
         let (cx, cy) = key(*xi);
         for dx in -1..=1 {
             for dy in -1..=1 {
-                let Some(list) = grid.get(&(cx + dx, cy + dy)) else { continue };
+                let Some(list) = grid.get(&(cx + dx, cy + dy)) else {
+                    continue;
+                };
                 for &j in list {
                     if j <= i {
                         continue;
@@ -303,7 +322,10 @@ mod tests {
         let pts = [[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]];
         for r in [0.0, -1.0, f64::NAN, f64::INFINITY] {
             for m in [Method::Delaunay, Method::Pairs] {
-                assert!(matches!(alpha_shape(&pts, r, m), Err(GeometryError::InvalidRadius { .. })));
+                assert!(matches!(
+                    alpha_shape(&pts, r, m),
+                    Err(GeometryError::InvalidRadius { .. })
+                ));
             }
         }
     }

@@ -47,7 +47,12 @@ pub enum GeometryError {
     OutOfRange { index: usize, x: f64, y: f64 },
     /// Two particles at the same position (`first < second`).
     #[error("particles {first} and {second} are at the same position ({x}, {y})")]
-    Duplicate { first: usize, second: usize, x: f64, y: f64 },
+    Duplicate {
+        first: usize,
+        second: usize,
+        x: f64,
+        y: f64,
+    },
     /// All points on one line: no triangle exists.
     #[error("all {n} particles are collinear: no triangle can be formed")]
     AllCollinear { n: usize },
@@ -88,14 +93,25 @@ pub fn validate_points(points: &[Point]) -> Result<(), GeometryError> {
         return Err(GeometryError::TooFewPoints { n });
     }
     if n > u32::MAX as usize - 1 {
-        return Err(GeometryError::TooManyPoints { n, max: u32::MAX as usize - 1 });
+        return Err(GeometryError::TooManyPoints {
+            n,
+            max: u32::MAX as usize - 1,
+        });
     }
     for (index, p) in points.iter().enumerate() {
         if !(p[0].is_finite() && p[1].is_finite()) {
-            return Err(GeometryError::NonFinite { index, x: p[0], y: p[1] });
+            return Err(GeometryError::NonFinite {
+                index,
+                x: p[0],
+                y: p[1],
+            });
         }
         if !point_in_exact_range(*p) {
-            return Err(GeometryError::OutOfRange { index, x: p[0], y: p[1] });
+            return Err(GeometryError::OutOfRange {
+                index,
+                x: p[0],
+                y: p[1],
+            });
         }
     }
     Ok(())
@@ -140,7 +156,10 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, GeometryError> {
     let verts: Vec<Vtx> = points
         .iter()
         .enumerate()
-        .map(|(i, p)| Vtx { pos: Point2::new(p[0], p[1]), idx: i as u32 })
+        .map(|(i, p)| Vtx {
+            pos: Point2::new(p[0], p[1]),
+            idx: i as u32,
+        })
         .collect();
     // validate_points guarantees spade's coordinate checks pass
     let dt: DelaunayTriangulation<Vtx> =
@@ -168,7 +187,11 @@ fn convert(dt: &DelaunayTriangulation<Vtx>) -> Triangulation {
     for f in dt.inner_faces() {
         let fi = f.fix().index();
         let e = f.adjacent_edges();
-        let v = [e[0].from().data().idx, e[1].from().data().idx, e[2].from().data().idx];
+        let v = [
+            e[0].from().data().idx,
+            e[1].from().data().idx,
+            e[2].from().data().idx,
+        ];
         let nb = e.map(|h| {
             let g = h.rev().face();
             if g.is_outer() {
@@ -230,7 +253,10 @@ fn convert(dt: &DelaunayTriangulation<Vtx>) -> Triangulation {
             }
         }));
     }
-    Triangulation { triangles, neighbors }
+    Triangulation {
+        triangles,
+        neighbors,
+    }
 }
 
 impl Triangulation {
@@ -279,7 +305,11 @@ impl Triangulation {
                 let m = (0..3).find(|&m| other[m] == v && other[(m + 1) % 3] == u);
                 match m {
                     Some(m) if self.neighbors[g as usize][m] == t as u32 => {}
-                    _ => return Err(format!("neighbour {g} of triangle {t} across edge {k} is inconsistent")),
+                    _ => {
+                        return Err(format!(
+                            "neighbour {g} of triangle {t} across edge {k} is inconsistent"
+                        ))
+                    }
                 }
             }
         }
@@ -306,7 +336,10 @@ mod tests {
 
     #[test]
     fn errors() {
-        assert_eq!(triangulate(&[[0.0, 0.0], [1.0, 0.0]]), Err(GeometryError::TooFewPoints { n: 2 }));
+        assert_eq!(
+            triangulate(&[[0.0, 0.0], [1.0, 0.0]]),
+            Err(GeometryError::TooFewPoints { n: 2 })
+        );
         assert!(matches!(
             triangulate(&[[0.0, 0.0], [1.0, f64::NAN], [0.0, 1.0]]),
             Err(GeometryError::NonFinite { index: 1, .. })
@@ -325,17 +358,32 @@ mod tests {
         ));
         assert_eq!(
             triangulate(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [2.0, 2.0], [1.0, 0.0]]),
-            Err(GeometryError::Duplicate { first: 1, second: 4, x: 1.0, y: 0.0 })
+            Err(GeometryError::Duplicate {
+                first: 1,
+                second: 4,
+                x: 1.0,
+                y: 0.0
+            })
         );
         assert!(matches!(
             triangulate(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-0.0, 0.0]]),
-            Err(GeometryError::Duplicate { first: 0, second: 3, .. })
+            Err(GeometryError::Duplicate {
+                first: 0,
+                second: 3,
+                ..
+            })
         ));
         assert_eq!(
             triangulate(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]),
             Err(GeometryError::AllCollinear { n: 4 })
         );
-        let msg = GeometryError::Duplicate { first: 1, second: 4, x: 1.0, y: 0.0 }.to_string();
+        let msg = GeometryError::Duplicate {
+            first: 1,
+            second: 4,
+            x: 1.0,
+            y: 0.0,
+        }
+        .to_string();
         assert!(msg.contains('1') && msg.contains('4'));
     }
 }

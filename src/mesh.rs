@@ -81,8 +81,14 @@ impl EdgeIndex {
 
     /// Directed edges `a -> b` as `3 * triangle + k`.
     fn find(&self, a: u32, b: u32) -> impl Iterator<Item = u32> + '_ {
-        let (s, e) = (self.start[a as usize] as usize, self.start[a as usize + 1] as usize);
-        self.entries[s..e].iter().filter(move |x| x.0 == b).map(|x| x.1)
+        let (s, e) = (
+            self.start[a as usize] as usize,
+            self.start[a as usize + 1] as usize,
+        );
+        self.entries[s..e]
+            .iter()
+            .filter(move |x| x.0 == b)
+            .map(|x| x.1)
     }
 }
 
@@ -218,17 +224,26 @@ pub fn piece_of_particles(n: usize, triangles: &[[u32; 3]], piece: &[u32]) -> Ve
 /// no directed edge used twice (consistent orientation, manifold), and every
 /// edge with exactly one triangle is a segment with the same orientation
 /// (`mesh boundary ⊆ segments`). Returns every violation found (empty = valid).
-pub fn check_mesh_invariants(points: &[Point], triangles: &[[u32; 3]], segments: &[[u32; 2]], r: f64) -> Vec<String> {
+pub fn check_mesh_invariants(
+    points: &[Point],
+    triangles: &[[u32; 3]],
+    segments: &[[u32; 2]],
+    r: f64,
+) -> Vec<String> {
     let n = points.len();
     let mut bad = Vec::new();
     for (t, tr) in triangles.iter().enumerate() {
         if tr.iter().any(|&v| v as usize >= n) {
-            bad.push(format!("triangle {t} {tr:?} has an index out of range (n = {n})"));
+            bad.push(format!(
+                "triangle {t} {tr:?} has an index out of range (n = {n})"
+            ));
         }
     }
     for (s, sg) in segments.iter().enumerate() {
         if sg.iter().any(|&v| v as usize >= n) {
-            bad.push(format!("segment {s} {sg:?} has an index out of range (n = {n})"));
+            bad.push(format!(
+                "segment {s} {sg:?} has an index out of range (n = {n})"
+            ));
         }
     }
     if !bad.is_empty() {
@@ -237,7 +252,10 @@ pub fn check_mesh_invariants(points: &[Point], triangles: &[[u32; 3]], segments:
     let idx = EdgeIndex::new(n, triangles);
     let seg_idx = EdgeIndex::new(
         n,
-        &segments.iter().map(|s| [s[0], s[1], s[0]]).collect::<Vec<_>>(), // edge k=0 is (s0,s1)
+        &segments
+            .iter()
+            .map(|s| [s[0], s[1], s[0]])
+            .collect::<Vec<_>>(), // edge k=0 is (s0,s1)
     );
     for (t, tr) in triangles.iter().enumerate() {
         let [a, b, c] = tr.map(|i| points[i as usize]);
@@ -250,12 +268,16 @@ pub fn check_mesh_invariants(points: &[Point], triangles: &[[u32; 3]], segments:
         for k in 0..3 {
             let (u, v) = (tr[k], tr[(k + 1) % 3]);
             if idx.find(u, v).count() > 1 {
-                bad.push(format!("directed edge ({u}, {v}) of triangle {t} is used by more than one triangle"));
+                bad.push(format!(
+                    "directed edge ({u}, {v}) of triangle {t} is used by more than one triangle"
+                ));
             }
             if idx.find(v, u).next().is_none() {
                 // boundary edge of the mesh: must be a segment u -> v
                 if !seg_idx.find(u, v).any(|h| h % 3 == 0) {
-                    bad.push(format!("mesh boundary edge ({u}, {v}) of triangle {t} is not a segment"));
+                    bad.push(format!(
+                        "mesh boundary edge ({u}, {v}) of triangle {t} is not a segment"
+                    ));
                 }
             }
         }
@@ -270,7 +292,14 @@ mod tests {
     #[test]
     fn two_pieces_touching_at_a_vertex() {
         // two triangles sharing only vertex 2, plus a free particle 5
-        let pts = [[0.0, 0.0], [1.0, 0.0], [0.5, 1.0], [0.0, 2.0], [1.0, 2.0], [5.0, 5.0]];
+        let pts = [
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [0.5, 1.0],
+            [0.0, 2.0],
+            [1.0, 2.0],
+            [5.0, 5.0],
+        ];
         let tris = [[0, 1, 2], [2, 4, 3]];
         let segs = [[0, 1], [1, 2], [2, 0], [2, 4], [4, 3], [3, 2], [1, 5]];
         let rep = mesh_report(&pts, &tris, &segs);
@@ -280,7 +309,10 @@ mod tests {
         assert_eq!(rep.dangling, vec![[1, 5]]);
         assert!((rep.total_area - 1.0).abs() < 1e-15);
         assert_eq!(rep.min_area, 0.5);
-        assert_eq!(piece_of_particles(6, &tris, &rep.piece), vec![Some(0), Some(0), Some(0), Some(1), Some(1), None]);
+        assert_eq!(
+            piece_of_particles(6, &tris, &rep.piece),
+            vec![Some(0), Some(0), Some(0), Some(1), Some(1), None]
+        );
         assert!(check_mesh_invariants(&pts, &tris, &segs, 10.0).is_empty());
         // missing segment and cw triangle are reported
         let v = check_mesh_invariants(&pts, &[[0, 2, 1]], &segs, 10.0);
@@ -306,6 +338,9 @@ mod tests {
     #[test]
     fn neighbors_of_square() {
         let tris = [[0, 1, 2], [0, 2, 3]];
-        assert_eq!(edge_neighbors(4, &tris), vec![[NONE, NONE, 1], [0, NONE, NONE]]);
+        assert_eq!(
+            edge_neighbors(4, &tris),
+            vec![[NONE, NONE, 1], [0, NONE, NONE]]
+        );
     }
 }

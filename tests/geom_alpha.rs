@@ -3,7 +3,9 @@
 //! documented tie rule on exact ties, mesh invariants, determinism,
 //! permutation invariance and input validation.
 
-use pfem::alpha_shape::{alpha_shape, alpha_shape_of, boundary_flags, h_min, AlphaShape, EdgeKind, Method};
+use pfem::alpha_shape::{
+    alpha_shape, alpha_shape_of, boundary_flags, h_min, AlphaShape, EdgeKind, Method,
+};
 use pfem::delaunay::{triangulate, GeometryError};
 use pfem::mesh::{check_mesh_invariants, edge_neighbors, mesh_report, piece_of_particles, NONE};
 use pfem::predicates::circumradius_le;
@@ -48,7 +50,12 @@ fn jittered_grid(nx: usize, ny: usize, jitter: f64, seed: u64) -> Vec<Point> {
     let mut r = Rng(seed);
     square_grid(nx, ny, 1.0)
         .into_iter()
-        .map(|p| [p[0] + jitter * (2.0 * r.f() - 1.0), p[1] + jitter * (2.0 * r.f() - 1.0)])
+        .map(|p| {
+            [
+                p[0] + jitter * (2.0 * r.f() - 1.0),
+                p[1] + jitter * (2.0 * r.f() - 1.0),
+            ]
+        })
         .collect()
 }
 
@@ -86,8 +93,16 @@ fn both(points: &[Point], r: f64) -> (AlphaShape, AlphaShape) {
 
 fn assert_same(points: &[Point], r: f64, d: &AlphaShape, p: &AlphaShape, what: &str) {
     if d.segments != p.segments || d.edge_kind != p.edge_kind {
-        let only_d: Vec<_> = d.segments.iter().filter(|s| !p.segments.contains(s)).collect();
-        let only_p: Vec<_> = p.segments.iter().filter(|s| !d.segments.contains(s)).collect();
+        let only_d: Vec<_> = d
+            .segments
+            .iter()
+            .filter(|s| !p.segments.contains(s))
+            .collect();
+        let only_p: Vec<_> = p
+            .segments
+            .iter()
+            .filter(|s| !d.segments.contains(s))
+            .collect();
         panic!(
             "{what}: r = {r}, n = {}: Delaunay {} segments, pairs {}; only Delaunay {:?}, only pairs {:?}",
             points.len(),
@@ -112,7 +127,10 @@ fn check_consistent(points: &[Point], r: f64, d: &AlphaShape, what: &str) {
         .filter(|(_, &k)| k == EdgeKind::Singular)
         .map(|(s, _)| *s)
         .collect();
-    assert_eq!(rep.dangling, singular, "{what}: dangling segments are the singular ones");
+    assert_eq!(
+        rep.dangling, singular,
+        "{what}: dangling segments are the singular ones"
+    );
     // Green's theorem: the oriented regular segments enclose exactly the mesh
     let enclosed: f64 = d
         .segments
@@ -124,9 +142,13 @@ fn check_consistent(points: &[Point], r: f64, d: &AlphaShape, what: &str) {
             0.5 * (a[0] * b[1] - a[1] * b[0])
         })
         .sum();
-    let scale: f64 = points.iter().map(|p| p[0].abs() + p[1].abs()).fold(0.0, f64::max);
+    let scale: f64 = points
+        .iter()
+        .map(|p| p[0].abs() + p[1].abs())
+        .fold(0.0, f64::max);
     assert!(
-        (enclosed - rep.total_area).abs() <= 1e-12 * scale * scale * (1.0 + d.segments.len() as f64),
+        (enclosed - rep.total_area).abs()
+            <= 1e-12 * scale * scale * (1.0 + d.segments.len() as f64),
         "{what}: segments enclose {enclosed}, triangles cover {}",
         rep.total_area
     );
@@ -134,14 +156,24 @@ fn check_consistent(points: &[Point], r: f64, d: &AlphaShape, what: &str) {
     let regular = d.segments.len() - singular.len();
     let nb = edge_neighbors(points.len(), &d.triangles);
     let boundary_edges = nb.iter().flatten().filter(|&&g| g == NONE).count();
-    assert_eq!(boundary_edges, regular, "{what}: regular segments == mesh boundary edges");
+    assert_eq!(
+        boundary_edges, regular,
+        "{what}: regular segments == mesh boundary edges"
+    );
     // the complex is exactly the Delaunay triangles with R <= r
     let tri = triangulate(points).unwrap();
     let expect: Vec<[u32; 3]> = tri
         .triangles
         .iter()
         .copied()
-        .filter(|t| circumradius_le(points[t[0] as usize], points[t[1] as usize], points[t[2] as usize], r))
+        .filter(|t| {
+            circumradius_le(
+                points[t[0] as usize],
+                points[t[1] as usize],
+                points[t[2] as usize],
+                r,
+            )
+        })
         .collect();
     assert_eq!(d.triangles, expect, "{what}");
 }
@@ -150,7 +182,8 @@ fn brute_hmin(points: &[Point]) -> f64 {
     let mut best = f64::INFINITY;
     for i in 0..points.len() {
         for j in i + 1..points.len() {
-            let d = ((points[i][0] - points[j][0]).powi(2) + (points[i][1] - points[j][1]).powi(2)).sqrt();
+            let d = ((points[i][0] - points[j][0]).powi(2) + (points[i][1] - points[j][1]).powi(2))
+                .sqrt();
             best = best.min(d);
         }
     }
@@ -206,7 +239,13 @@ fn jittered_grids_match_pairs() {
         for alpha in [0.8, 1.0, 1.3, 1.6, 2.5] {
             let r = alpha * hm;
             let (d, p) = both(&pts, r);
-            assert_same(&pts, r, &d, &p, &format!("jittered seed {seed} alpha {alpha}"));
+            assert_same(
+                &pts,
+                r,
+                &d,
+                &p,
+                &format!("jittered seed {seed} alpha {alpha}"),
+            );
             check_consistent(&pts, r, &d, "jittered");
         }
     }
@@ -262,7 +301,12 @@ fn bodies_with_hole_and_notch_match_pairs() {
     let mut r = Rng(77);
     let jit: Vec<Point> = grid
         .iter()
-        .map(|p| [p[0] + 0.2 * (2.0 * r.f() - 1.0), p[1] + 0.2 * (2.0 * r.f() - 1.0)])
+        .map(|p| {
+            [
+                p[0] + 0.2 * (2.0 * r.f() - 1.0),
+                p[1] + 0.2 * (2.0 * r.f() - 1.0),
+            ]
+        })
         .collect();
     for (pts, name) in [(&grid, "grid"), (&jit, "jittered")] {
         let hm = h_min(pts).unwrap();
@@ -284,8 +328,16 @@ fn bodies_with_hole_and_notch_match_pairs() {
     let box_area = 19.0 * 14.0;
     // hole: open region 5 x 4, notch: 4 x 5, each loses at most its 4 (resp. 2)
     // corner half-cells
-    assert!(rep.total_area <= box_area - (20.0 - 2.0) - (20.0 - 1.0) + 1e-9, "{}", rep.total_area);
-    assert!(rep.total_area >= box_area - 40.0 - 1e-9, "{}", rep.total_area);
+    assert!(
+        rep.total_area <= box_area - (20.0 - 2.0) - (20.0 - 1.0) + 1e-9,
+        "{}",
+        rep.total_area
+    );
+    assert!(
+        rep.total_area >= box_area - 40.0 - 1e-9,
+        "{}",
+        rep.total_area
+    );
 }
 
 // ---------- tie cases vs the documented rule ----------
@@ -373,7 +425,10 @@ fn singular_edge_at_exact_length_tie() {
 #[test]
 fn ties_on_scaled_and_shifted_grid() {
     // hole tie survives exact scaling by 0.25 and a shift by 1000 (all exact)
-    let mut pts: Vec<Point> = square_grid(7, 7, 0.25).into_iter().map(|p| [p[0] + 1000.0, p[1] - 1000.0]).collect();
+    let mut pts: Vec<Point> = square_grid(7, 7, 0.25)
+        .into_iter()
+        .map(|p| [p[0] + 1000.0, p[1] - 1000.0])
+        .collect();
     pts.remove(3 * 7 + 3);
     let d = alpha_shape(&pts, 0.25, Method::Delaunay).unwrap();
     assert_eq!(d.segments.len(), 4 * 6);
@@ -398,11 +453,23 @@ fn permutation_invariance() {
             .zip(&e.edge_kind)
             .map(|(s, &k)| {
                 let m = s.map(|i| perm[i as usize]);
-                (if k == EdgeKind::Singular { [m[0].min(m[1]), m[0].max(m[1])] } else { m }, k)
+                (
+                    if k == EdgeKind::Singular {
+                        [m[0].min(m[1]), m[0].max(m[1])]
+                    } else {
+                        m
+                    },
+                    k,
+                )
             })
             .collect();
         segs.sort();
-        let orig: Vec<([u32; 2], EdgeKind)> = d.segments.iter().copied().zip(d.edge_kind.iter().copied()).collect();
+        let orig: Vec<([u32; 2], EdgeKind)> = d
+            .segments
+            .iter()
+            .copied()
+            .zip(d.edge_kind.iter().copied())
+            .collect();
         assert_eq!(segs, orig);
         assert_eq!(canon_tris(&e.triangles, &perm), d.triangles);
     }
@@ -414,7 +481,11 @@ fn permutation_invariance() {
         let d = alpha_shape(&g, r, Method::Delaunay).unwrap();
         let (q, perm) = permute(&g, 5);
         let e = alpha_shape(&q, r, Method::Delaunay).unwrap();
-        let mut segs: Vec<[u32; 2]> = e.segments.iter().map(|s| s.map(|i| perm[i as usize])).collect();
+        let mut segs: Vec<[u32; 2]> = e
+            .segments
+            .iter()
+            .map(|s| s.map(|i| perm[i as usize]))
+            .collect();
         segs.sort();
         assert_eq!(segs, d.segments, "r = {r}");
         assert_eq!(e.triangles.len(), d.triangles.len());
@@ -445,13 +516,21 @@ fn triangulation_structure_and_reuse() {
         let t = triangulate(&pts).unwrap();
         t.check(&pts).unwrap();
         // Euler: T = 2N - 2 - hull
-        let hull = t.neighbors.iter().flatten().filter(|&&g| g == u32::MAX).count();
+        let hull = t
+            .neighbors
+            .iter()
+            .flatten()
+            .filter(|&&g| g == u32::MAX)
+            .count();
         assert_eq!(t.len(), 2 * pts.len() - 2 - hull);
         assert_eq!(t.shortest_edge(&pts), brute_hmin(&pts));
         // neighbours from the mesh module agree with spade's
         assert_eq!(edge_neighbors(pts.len(), &t.triangles), t.neighbors);
         let r = 0.03;
-        assert_eq!(alpha_shape_of(&t, &pts, r).unwrap(), alpha_shape(&pts, r, Method::Delaunay).unwrap());
+        assert_eq!(
+            alpha_shape_of(&t, &pts, r).unwrap(),
+            alpha_shape(&pts, r, Method::Delaunay).unwrap()
+        );
     }
 }
 
@@ -459,7 +538,11 @@ fn triangulation_structure_and_reuse() {
 fn pieces_and_free_particles() {
     // two grid blocks far apart plus an isolated particle
     let mut pts = square_grid(5, 5, 1.0);
-    pts.extend(square_grid(4, 3, 1.0).into_iter().map(|p| [p[0] + 20.0, p[1]]));
+    pts.extend(
+        square_grid(4, 3, 1.0)
+            .into_iter()
+            .map(|p| [p[0] + 20.0, p[1]]),
+    );
     pts.push([10.0, 10.0]);
     let d = alpha_shape(&pts, 1.1, Method::Delaunay).unwrap();
     check_consistent(&pts, 1.1, &d, "pieces");
@@ -478,7 +561,10 @@ fn pieces_and_free_particles() {
 #[test]
 fn invalid_inputs() {
     for m in [Method::Delaunay, Method::Pairs] {
-        assert_eq!(alpha_shape(&[[0.0, 0.0], [1.0, 0.0]], 1.0, m), Err(GeometryError::TooFewPoints { n: 2 }));
+        assert_eq!(
+            alpha_shape(&[[0.0, 0.0], [1.0, 0.0]], 1.0, m),
+            Err(GeometryError::TooFewPoints { n: 2 })
+        );
         assert!(matches!(
             alpha_shape(&[[0.0, 0.0], [1.0, 0.0], [f64::NAN, 0.0]], 1.0, m),
             Err(GeometryError::NonFinite { index: 2, .. })
@@ -492,8 +578,16 @@ fn invalid_inputs() {
             Err(GeometryError::OutOfRange { index: 0, .. })
         ));
         assert!(matches!(
-            alpha_shape(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [2.0, 3.0], [0.0, 1.0]], 1.0, m),
-            Err(GeometryError::Duplicate { first: 2, second: 4, .. })
+            alpha_shape(
+                &[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [2.0, 3.0], [0.0, 1.0]],
+                1.0,
+                m
+            ),
+            Err(GeometryError::Duplicate {
+                first: 2,
+                second: 4,
+                ..
+            })
         ));
         assert_eq!(
             alpha_shape(&[[0.0, 0.0], [1.0, 2.0], [2.0, 4.0]], 1.0, m),
@@ -504,8 +598,20 @@ fn invalid_inputs() {
             Err(GeometryError::InvalidRadius { .. })
         ));
     }
-    assert!(matches!(h_min(&[[0.0, 0.0], [0.0, 0.0], [1.0, 1.0]]), Err(GeometryError::Duplicate { first: 0, second: 1, .. })));
-    let e = alpha_shape(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0]], 1.0, Method::Delaunay).unwrap_err();
+    assert!(matches!(
+        h_min(&[[0.0, 0.0], [0.0, 0.0], [1.0, 1.0]]),
+        Err(GeometryError::Duplicate {
+            first: 0,
+            second: 1,
+            ..
+        })
+    ));
+    let e = alpha_shape(
+        &[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0]],
+        1.0,
+        Method::Delaunay,
+    )
+    .unwrap_err();
     let msg = e.to_string();
     assert!(msg.contains("particles 2 and 3"), "{msg}");
 }
@@ -519,7 +625,12 @@ fn seeded_property_loop() {
         let kind = rng.below(3);
         let pts = match kind {
             0 => uniform(n, 7000 + case),
-            1 => jittered_grid(5 + rng.below(20), 5 + rng.below(20), 0.05 + 0.4 * rng.f(), case),
+            1 => jittered_grid(
+                5 + rng.below(20),
+                5 + rng.below(20),
+                0.05 + 0.4 * rng.f(),
+                case,
+            ),
             _ => {
                 // anisotropic cloud: thin strip
                 let mut p = uniform(n, 9000 + case);
@@ -535,5 +646,35 @@ fn seeded_property_loop() {
         let (d, p) = both(&pts, r);
         assert_same(&pts, r, &d, &p, &format!("case {case} kind {kind}"));
         check_consistent(&pts, r, &d, "loop");
+    }
+}
+
+#[test]
+fn ties_at_the_ends_of_the_exact_range() {
+    // 4 x 3 rectangle plus the point (2, 1), scaled by powers of two near both
+    // ends of the exact range (where the f64 filter's products under/overflow,
+    // so the exact fallback decides). The side triangles, e.g. (0,0),(4,0),(2,1)
+    // (circumcentre (2, -1.5)), have R = 2.5 exactly: at r = 2.5 s all are in.
+    for e in [-130i32, -60, 0, 60, 190] {
+        let s = 2f64.powi(e);
+        let pts: Vec<Point> = [[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 3.0], [2.0, 1.0]]
+            .iter()
+            .map(|p| [p[0] * s, p[1] * s])
+            .collect();
+        let r = 2.5 * s;
+        let d = alpha_shape(&pts, r, Method::Delaunay).unwrap();
+        check_consistent(&pts, r, &d, &format!("scale 2^{e}"));
+        assert_eq!(
+            d.segments,
+            vec![[0, 1], [1, 2], [2, 3], [3, 0]],
+            "scale 2^{e}"
+        );
+        let below = alpha_shape(&pts, next_down(r), Method::Delaunay).unwrap();
+        let p = alpha_shape(&pts, r * (1.0 - 1e-9), Method::Pairs).unwrap();
+        assert_same(&pts, r, &below, &p, &format!("scale 2^{e} below"));
+        assert_ne!(
+            below.segments, d.segments,
+            "scale 2^{e}: the tie must be sharp"
+        );
     }
 }
