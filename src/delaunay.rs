@@ -180,12 +180,25 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, GeometryError> {
 fn convert(dt: &DelaunayTriangulation<Vtx>) -> Triangulation {
     let nf = dt.num_inner_faces();
     let nv = dt.num_vertices();
-    // spade face index (inner faces are 1..=nf, 0 is the outer face)
-    let mut raw: Vec<[u32; 3]> = Vec::with_capacity(nf);
-    let mut raw_nb: Vec<[u32; 3]> = Vec::with_capacity(nf);
-    let mut face_pos = vec![u32::MAX; nf + 1];
+    // Spade's inner faces are 1..=nf (0 is the outer face); raw triangle j is
+    // spade face j + 1 (checked below, falling back to an explicit map).
+    let mut raw: Vec<([u32; 3], [u32; 3])> = Vec::with_capacity(nf);
+    let mut dense = true;
+    let mut face_pos: Vec<u32> = Vec::new();
     for f in dt.inner_faces() {
         let fi = f.fix().index();
+        if dense && fi != raw.len() + 1 {
+            dense = false;
+        }
+        if !dense {
+            if face_pos.is_empty() {
+                face_pos = vec![u32::MAX; dt.num_all_faces()];
+                for j in 0..raw.len() {
+                    face_pos[j + 1] = j as u32;
+                }
+            }
+            face_pos[fi] = raw.len() as u32;
+        }
         let e = f.adjacent_edges();
         let v = [
             e[0].from().data().idx,
@@ -208,46 +221,51 @@ fn convert(dt: &DelaunayTriangulation<Vtx>) -> Triangulation {
         } else {
             2
         };
-        face_pos[fi] = raw.len() as u32;
-        raw.push([v[k], v[(k + 1) % 3], v[(k + 2) % 3]]);
-        raw_nb.push([nb[k], nb[(k + 1) % 3], nb[(k + 2) % 3]]);
+        raw.push((
+            [v[k], v[(k + 1) % 3], v[(k + 2) % 3]],
+            [nb[k], nb[(k + 1) % 3], nb[(k + 2) % 3]],
+        ));
     }
-    // counting sort by first vertex
+    // counting sort by first vertex: scatter (triangle, spade neighbours, raw
+    // index) into the buckets, then sort each bucket (a handful of triangles)
     let mut start = vec![0u32; nv + 1];
     for t in &raw {
-        start[t[0] as usize + 1] += 1;
+        start[t.0[0] as usize + 1] += 1;
     }
     for i in 0..nv {
         start[i + 1] += start[i];
     }
-    let mut order = vec![0u32; nf];
+    let mut sorted: Vec<([u32; 3], [u32; 3], u32)> = vec![([0; 3], [0; 3], 0); nf];
     {
         let mut fill = start.clone();
         for (j, t) in raw.iter().enumerate() {
-            let s = &mut fill[t[0] as usize];
-            order[*s as usize] = j as u32;
+            let s = &mut fill[t.0[0] as usize];
+            sorted[*s as usize] = (t.0, t.1, j as u32);
             *s += 1;
         }
     }
+    drop(raw);
     for v in 0..nv {
         let (a, b) = (start[v] as usize, start[v + 1] as usize);
         if b - a > 1 {
-            order[a..b].sort_unstable_by_key(|&j| raw[j as usize]);
+            sorted[a..b].sort_unstable_by_key(|x| x.0);
         }
     }
     drop(start);
     // new position of raw triangle j
     let mut newpos = vec![0u32; nf];
-    for (t, &j) in order.iter().enumerate() {
-        newpos[j as usize] = t as u32;
+    for (t, x) in sorted.iter().enumerate() {
+        newpos[x.2 as usize] = t as u32;
     }
     let mut triangles = Vec::with_capacity(nf);
     let mut neighbors = Vec::with_capacity(nf);
-    for &j in &order {
-        triangles.push(raw[j as usize]);
-        neighbors.push(raw_nb[j as usize].map(|g| {
+    for x in &sorted {
+        triangles.push(x.0);
+        neighbors.push(x.1.map(|g| {
             if g == NO_NEIGHBOR {
                 NO_NEIGHBOR
+            } else if dense {
+                newpos[g as usize - 1]
             } else {
                 newpos[face_pos[g as usize] as usize]
             }
