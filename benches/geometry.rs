@@ -66,6 +66,7 @@ fn points(kind: &str, n: usize) -> Vec<Point> {
 }
 
 struct Timing {
+    cpu: f64,
     delaunay: f64,
     classify: f64,
     mesh: f64,
@@ -75,7 +76,25 @@ struct Timing {
     n_pieces: usize,
 }
 
+/// CPU time (user + system) of this process in seconds, from /proc/self/stat
+/// (clock ticks of 10 ms); less sensitive than wall time to other load on the
+/// machine. 0 if unavailable.
+fn cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            // fields after the ")" of the command name: state is field 3, utime 14, stime 15
+            let rest = &s[s.rfind(')')? + 2..];
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            let ut: f64 = f.get(11)?.parse().ok()?;
+            let st: f64 = f.get(12)?.parse().ok()?;
+            Some((ut + st) / 100.0)
+        })
+        .unwrap_or(0.0)
+}
+
 fn run_once(kind: &str, pts: &[Point]) -> Timing {
+    let c0 = cpu_seconds();
     let t0 = Instant::now();
     let tri = triangulate(pts).expect("valid points");
     let hmin = tri.shortest_edge(pts);
@@ -86,7 +105,9 @@ fn run_once(kind: &str, pts: &[Point]) -> Timing {
     let t2 = Instant::now();
     let rep = mesh_report(pts, &shape.triangles, &shape.segments);
     let t3 = Instant::now();
+    let c3 = cpu_seconds();
     Timing {
+        cpu: c3 - c0,
         delaunay: (t1 - t0).as_secs_f64(),
         classify: (t2 - t1).as_secs_f64(),
         mesh: (t3 - t2).as_secs_f64(),
@@ -135,11 +156,12 @@ fn case(kind: &str, n: usize, runs: usize, write: Option<&str>) {
     let last = ts.last().unwrap();
     let med = |f: fn(&Timing) -> f64| median(ts.iter().map(f).collect());
     println!(
-        "ours {:8} {:>8} runs {:2}  total {:8.4} s  (delaunay {:7.4}  classify {:7.4}  mesh {:7.4})  tri {:8} seg {:7} pieces {:4}  peakRSS {:7.1} MB",
+        "ours {:8} {:>8} runs {:2}  total {:8.4} s  cpu {:8.3} s  (delaunay {:7.4}  classify {:7.4}  mesh {:7.4})  tri {:8} seg {:7} pieces {:4}  peakRSS {:7.1} MB",
         kind,
         pts.len(),
         runs,
         med(|t| t.total),
+        med(|t| t.cpu),
         med(|t| t.delaunay),
         med(|t| t.classify),
         med(|t| t.mesh),

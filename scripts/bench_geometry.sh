@@ -24,7 +24,9 @@ trap 'rm -rf "$TMP"' EXIT
 rss() { sed -n 's/.*Maximum resident set size (kbytes): *//p' "$1"; }
 field() { sed -n "s/.* $2 *\([0-9.]*\).*/\1/p" <<<"$1"; }
 
-printf '%-8s %8s | %9s %9s %6s | %9s %9s %6s | %9s %9s\n' kind n ours_s peer_s ratio oursMB peerMB ratio ours_B/pt peer_B/pt
+echo "# $(date -u +%FT%TZ) $(nproc) cores, load average: $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "# wall = median wall time of detect+mesh, cpu = median CPU time (user+sys) of the same runs"
+printf '%-8s %8s | %8s %8s %6s | %8s %8s %6s | %8s %8s %6s | %9s %9s\n' kind n ours_wall peer_wall ratio ours_cpu peer_cpu ratio oursMB peerMB ratio ours_B/pt peer_B/pt
 for n in $SIZES; do
   runs=3; [ "$n" -le 100000 ] && runs=5; [ "$n" -le 10000 ] && runs=7
   for kind in $KINDS; do
@@ -34,10 +36,11 @@ for n in $SIZES; do
     echo "  $ours" >&2
     echo "  $peer" >&2
     to=$(field "$ours" total); tp=$(field "$peer" total)
+    co=$(field "$ours" cpu); cp=$(field "$peer" cpu)
     ro=$(rss "$TMP/ours.time"); rp=$(rss "$TMP/peer.time")
     np=$(sed -n "s/^[a-z]* *[a-z]* *\([0-9]*\) runs.*/\1/p" <<<"$ours")
-    awk -v k="$kind" -v n="$np" -v to="$to" -v tp="$tp" -v ro="$ro" -v rp="$rp" 'BEGIN{
-      printf "%-8s %8d | %9.4f %9.4f %6.2f | %9.1f %9.1f %6.2f | %9.0f %9.0f\n",
-        k, n, to, tp, to/tp, ro/1024, rp/1024, ro/rp, ro*1024/n, rp*1024/n }'
+    awk -v k="$kind" -v n="$np" -v to="$to" -v tp="$tp" -v co="$co" -v cp="$cp" -v ro="$ro" -v rp="$rp" 'BEGIN{
+      printf "%-8s %8d | %8.4f %8.4f %6.2f | %8.3f %8.3f %6.2f | %8.1f %8.1f %6.2f | %9.0f %9.0f\n",
+        k, n, to, tp, to/tp, co, cp, (cp > 0 ? co/cp : 0), ro/1024, rp/1024, ro/rp, ro*1024/n, rp*1024/n }'
   done
 done

@@ -22,6 +22,7 @@ from scipy.spatial import Delaunay
 
 
 def detect_and_mesh(pts, kind):
+    c0 = time.process_time()
     t0 = time.perf_counter()
     tri = Delaunay(pts)
     s = tri.simplices.astype(np.int64)
@@ -108,7 +109,8 @@ def detect_and_mesh(pts, kind):
     free = np.nonzero(~used)[0]
     dangling = n_sing  # singular segments bound no triangle
     t3 = time.perf_counter()
-    return (t1 - t0, t2 - t1, t3 - t2, t3 - t0, len(cx), len(segs), n_pieces, len(free), dangling, rep)
+    c3 = time.process_time()
+    return (c3 - c0, t1 - t0, t2 - t1, t3 - t2, t3 - t0, len(cx), len(segs), n_pieces, len(free), dangling, rep)
 
 
 def main():
@@ -119,8 +121,8 @@ def main():
     last = res[-1]
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     print(
-        f"peer {kind:8} {len(pts):>8} runs {runs:2}  total {med(3):8.4f} s  (delaunay {med(0):7.4f}  "
-        f"classify {med(1):7.4f}  mesh {med(2):7.4f})  tri {last[4]:8} seg {last[5]:7} pieces {last[6]:4}  "
+        f"peer {kind:8} {len(pts):>8} runs {runs:2}  total {med(4):8.4f} s  cpu {med(0):8.3f} s  (delaunay {med(1):7.4f}  "
+        f"classify {med(2):7.4f}  mesh {med(3):7.4f})  tri {last[5]:8} seg {last[6]:7} pieces {last[7]:4}  "
         f"peakRSS {peak / 1e6:7.1f} MB"
     )
 
