@@ -112,6 +112,8 @@ pub fn edge_neighbors(n_points: usize, triangles: &[[u32; 3]]) -> Vec<[u32; 3]> 
 }
 
 /// Triangle quality figures, pieces, free particles and dangling segments.
+/// O(N + T + S). Indices must be `< points.len()` (panics otherwise; see
+/// [`check_mesh_invariants`] for a non-panicking check).
 pub fn mesh_report(points: &[Point], triangles: &[[u32; 3]], segments: &[[u32; 2]]) -> MeshReport {
     let n = points.len();
     let idx = EdgeIndex::new(n, triangles);
