@@ -51,7 +51,11 @@ fn points(kind: &str, n: usize) -> Vec<Point> {
             let mut v = Vec::with_capacity(m * m);
             for y in 0..m {
                 for x in 0..m {
-                    let (dx, dy) = if j > 0.0 { (j * (2.0 * r.f() - 1.0), j * (2.0 * r.f() - 1.0)) } else { (0.0, 0.0) };
+                    let (dx, dy) = if j > 0.0 {
+                        (j * (2.0 * r.f() - 1.0), j * (2.0 * r.f() - 1.0))
+                    } else {
+                        (0.0, 0.0)
+                    };
                     v.push([x as f64 + dx, y as f64 + dy]);
                 }
             }
@@ -62,6 +66,7 @@ fn points(kind: &str, n: usize) -> Vec<Point> {
 }
 
 struct Timing {
+    cpu: f64,
     delaunay: f64,
     classify: f64,
     mesh: f64,
@@ -71,7 +76,25 @@ struct Timing {
     n_pieces: usize,
 }
 
+/// CPU time (user + system) of this process in seconds, from /proc/self/stat
+/// (clock ticks of 10 ms); less sensitive than wall time to other load on the
+/// machine. 0 if unavailable.
+fn cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            // fields after the ")" of the command name: state is field 3, utime 14, stime 15
+            let rest = &s[s.rfind(')')? + 2..];
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            let ut: f64 = f.get(11)?.parse().ok()?;
+            let st: f64 = f.get(12)?.parse().ok()?;
+            Some((ut + st) / 100.0)
+        })
+        .unwrap_or(0.0)
+}
+
 fn run_once(kind: &str, pts: &[Point]) -> Timing {
+    let c0 = cpu_seconds();
     let t0 = Instant::now();
     let tri = triangulate(pts).expect("valid points");
     let hmin = tri.shortest_edge(pts);
@@ -82,7 +105,9 @@ fn run_once(kind: &str, pts: &[Point]) -> Timing {
     let t2 = Instant::now();
     let rep = mesh_report(pts, &shape.triangles, &shape.segments);
     let t3 = Instant::now();
+    let c3 = cpu_seconds();
     Timing {
+        cpu: c3 - c0,
         delaunay: (t1 - t0).as_secs_f64(),
         classify: (t2 - t1).as_secs_f64(),
         mesh: (t3 - t2).as_secs_f64(),
@@ -108,9 +133,11 @@ fn peak_rss_bytes() -> u64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1).and_then(|k| k.parse::<u64>().ok()))
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|k| k.parse::<u64>().ok())
+            })
         })
         .map_or(0, |kb| kb * 1024)
 }
@@ -118,7 +145,8 @@ fn peak_rss_bytes() -> u64 {
 fn case(kind: &str, n: usize, runs: usize, write: Option<&str>) {
     let pts = points(kind, n);
     if let Some(path) = write {
-        let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("create points file"));
+        let mut f =
+            std::io::BufWriter::new(std::fs::File::create(path).expect("create points file"));
         for p in &pts {
             f.write_all(&p[0].to_le_bytes()).unwrap();
             f.write_all(&p[1].to_le_bytes()).unwrap();
@@ -128,11 +156,12 @@ fn case(kind: &str, n: usize, runs: usize, write: Option<&str>) {
     let last = ts.last().unwrap();
     let med = |f: fn(&Timing) -> f64| median(ts.iter().map(f).collect());
     println!(
-        "ours {:8} {:>8} runs {:2}  total {:8.4} s  (delaunay {:7.4}  classify {:7.4}  mesh {:7.4})  tri {:8} seg {:7} pieces {:4}  peakRSS {:7.1} MB",
+        "ours {:8} {:>8} runs {:2}  total {:8.4} s  cpu {:8.3} s  (delaunay {:7.4}  classify {:7.4}  mesh {:7.4})  tri {:8} seg {:7} pieces {:4}  peakRSS {:7.1} MB",
         kind,
         pts.len(),
         runs,
         med(|t| t.total),
+        med(|t| t.cpu),
         med(|t| t.delaunay),
         med(|t| t.classify),
         med(|t| t.mesh),
@@ -144,8 +173,16 @@ fn case(kind: &str, n: usize, runs: usize, write: Option<&str>) {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
-    let get = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    let get = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
     if let Some(kind) = get("--kind") {
         let n: usize = get("--n").map_or(100_000, |s| s.parse().expect("--n N"));
         let runs: usize = get("--runs").map_or(3, |s| s.parse().expect("--runs K"));

@@ -47,7 +47,12 @@ pub enum GeometryError {
     OutOfRange { index: usize, x: f64, y: f64 },
     /// Two particles at the same position (`first < second`).
     #[error("particles {first} and {second} are at the same position ({x}, {y})")]
-    Duplicate { first: usize, second: usize, x: f64, y: f64 },
+    Duplicate {
+        first: usize,
+        second: usize,
+        x: f64,
+        y: f64,
+    },
     /// All points on one line: no triangle exists.
     #[error("all {n} particles are collinear: no triangle can be formed")]
     AllCollinear { n: usize },
@@ -88,14 +93,25 @@ pub fn validate_points(points: &[Point]) -> Result<(), GeometryError> {
         return Err(GeometryError::TooFewPoints { n });
     }
     if n > u32::MAX as usize - 1 {
-        return Err(GeometryError::TooManyPoints { n, max: u32::MAX as usize - 1 });
+        return Err(GeometryError::TooManyPoints {
+            n,
+            max: u32::MAX as usize - 1,
+        });
     }
     for (index, p) in points.iter().enumerate() {
         if !(p[0].is_finite() && p[1].is_finite()) {
-            return Err(GeometryError::NonFinite { index, x: p[0], y: p[1] });
+            return Err(GeometryError::NonFinite {
+                index,
+                x: p[0],
+                y: p[1],
+            });
         }
         if !point_in_exact_range(*p) {
-            return Err(GeometryError::OutOfRange { index, x: p[0], y: p[1] });
+            return Err(GeometryError::OutOfRange {
+                index,
+                x: p[0],
+                y: p[1],
+            });
         }
     }
     Ok(())
@@ -140,7 +156,10 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, GeometryError> {
     let verts: Vec<Vtx> = points
         .iter()
         .enumerate()
-        .map(|(i, p)| Vtx { pos: Point2::new(p[0], p[1]), idx: i as u32 })
+        .map(|(i, p)| Vtx {
+            pos: Point2::new(p[0], p[1]),
+            idx: i as u32,
+        })
         .collect();
     // validate_points guarantees spade's coordinate checks pass
     let dt: DelaunayTriangulation<Vtx> =
@@ -161,14 +180,31 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, GeometryError> {
 fn convert(dt: &DelaunayTriangulation<Vtx>) -> Triangulation {
     let nf = dt.num_inner_faces();
     let nv = dt.num_vertices();
-    // spade face index (inner faces are 1..=nf, 0 is the outer face)
-    let mut raw: Vec<[u32; 3]> = Vec::with_capacity(nf);
-    let mut raw_nb: Vec<[u32; 3]> = Vec::with_capacity(nf);
-    let mut face_pos = vec![u32::MAX; nf + 1];
+    // Spade's inner faces are 1..=nf (0 is the outer face); raw triangle j is
+    // spade face j + 1 (checked below, falling back to an explicit map).
+    let mut raw: Vec<([u32; 3], [u32; 3])> = Vec::with_capacity(nf);
+    let mut dense = true;
+    let mut face_pos: Vec<u32> = Vec::new();
     for f in dt.inner_faces() {
         let fi = f.fix().index();
+        if dense && fi != raw.len() + 1 {
+            dense = false;
+        }
+        if !dense {
+            if face_pos.is_empty() {
+                face_pos = vec![u32::MAX; dt.num_all_faces()];
+                for j in 0..raw.len() {
+                    face_pos[j + 1] = j as u32;
+                }
+            }
+            face_pos[fi] = raw.len() as u32;
+        }
         let e = f.adjacent_edges();
-        let v = [e[0].from().data().idx, e[1].from().data().idx, e[2].from().data().idx];
+        let v = [
+            e[0].from().data().idx,
+            e[1].from().data().idx,
+            e[2].from().data().idx,
+        ];
         let nb = e.map(|h| {
             let g = h.rev().face();
             if g.is_outer() {
@@ -185,52 +221,60 @@ fn convert(dt: &DelaunayTriangulation<Vtx>) -> Triangulation {
         } else {
             2
         };
-        face_pos[fi] = raw.len() as u32;
-        raw.push([v[k], v[(k + 1) % 3], v[(k + 2) % 3]]);
-        raw_nb.push([nb[k], nb[(k + 1) % 3], nb[(k + 2) % 3]]);
+        raw.push((
+            [v[k], v[(k + 1) % 3], v[(k + 2) % 3]],
+            [nb[k], nb[(k + 1) % 3], nb[(k + 2) % 3]],
+        ));
     }
-    // counting sort by first vertex
+    // counting sort by first vertex: scatter (triangle, spade neighbours, raw
+    // index) into the buckets, then sort each bucket (a handful of triangles)
     let mut start = vec![0u32; nv + 1];
     for t in &raw {
-        start[t[0] as usize + 1] += 1;
+        start[t.0[0] as usize + 1] += 1;
     }
     for i in 0..nv {
         start[i + 1] += start[i];
     }
-    let mut order = vec![0u32; nf];
+    let mut sorted: Vec<([u32; 3], [u32; 3], u32)> = vec![([0; 3], [0; 3], 0); nf];
     {
         let mut fill = start.clone();
         for (j, t) in raw.iter().enumerate() {
-            let s = &mut fill[t[0] as usize];
-            order[*s as usize] = j as u32;
+            let s = &mut fill[t.0[0] as usize];
+            sorted[*s as usize] = (t.0, t.1, j as u32);
             *s += 1;
         }
     }
+    drop(raw);
     for v in 0..nv {
         let (a, b) = (start[v] as usize, start[v + 1] as usize);
         if b - a > 1 {
-            order[a..b].sort_unstable_by_key(|&j| raw[j as usize]);
+            sorted[a..b].sort_unstable_by_key(|x| x.0);
         }
     }
     drop(start);
     // new position of raw triangle j
     let mut newpos = vec![0u32; nf];
-    for (t, &j) in order.iter().enumerate() {
-        newpos[j as usize] = t as u32;
+    for (t, x) in sorted.iter().enumerate() {
+        newpos[x.2 as usize] = t as u32;
     }
     let mut triangles = Vec::with_capacity(nf);
     let mut neighbors = Vec::with_capacity(nf);
-    for &j in &order {
-        triangles.push(raw[j as usize]);
-        neighbors.push(raw_nb[j as usize].map(|g| {
+    for x in &sorted {
+        triangles.push(x.0);
+        neighbors.push(x.1.map(|g| {
             if g == NO_NEIGHBOR {
                 NO_NEIGHBOR
+            } else if dense {
+                newpos[g as usize - 1]
             } else {
                 newpos[face_pos[g as usize] as usize]
             }
         }));
     }
-    Triangulation { triangles, neighbors }
+    Triangulation {
+        triangles,
+        neighbors,
+    }
 }
 
 impl Triangulation {
@@ -279,7 +323,11 @@ impl Triangulation {
                 let m = (0..3).find(|&m| other[m] == v && other[(m + 1) % 3] == u);
                 match m {
                     Some(m) if self.neighbors[g as usize][m] == t as u32 => {}
-                    _ => return Err(format!("neighbour {g} of triangle {t} across edge {k} is inconsistent")),
+                    _ => {
+                        return Err(format!(
+                            "neighbour {g} of triangle {t} across edge {k} is inconsistent"
+                        ))
+                    }
                 }
             }
         }
@@ -306,7 +354,10 @@ mod tests {
 
     #[test]
     fn errors() {
-        assert_eq!(triangulate(&[[0.0, 0.0], [1.0, 0.0]]), Err(GeometryError::TooFewPoints { n: 2 }));
+        assert_eq!(
+            triangulate(&[[0.0, 0.0], [1.0, 0.0]]),
+            Err(GeometryError::TooFewPoints { n: 2 })
+        );
         assert!(matches!(
             triangulate(&[[0.0, 0.0], [1.0, f64::NAN], [0.0, 1.0]]),
             Err(GeometryError::NonFinite { index: 1, .. })
@@ -325,17 +376,32 @@ mod tests {
         ));
         assert_eq!(
             triangulate(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [2.0, 2.0], [1.0, 0.0]]),
-            Err(GeometryError::Duplicate { first: 1, second: 4, x: 1.0, y: 0.0 })
+            Err(GeometryError::Duplicate {
+                first: 1,
+                second: 4,
+                x: 1.0,
+                y: 0.0
+            })
         );
         assert!(matches!(
             triangulate(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-0.0, 0.0]]),
-            Err(GeometryError::Duplicate { first: 0, second: 3, .. })
+            Err(GeometryError::Duplicate {
+                first: 0,
+                second: 3,
+                ..
+            })
         ));
         assert_eq!(
             triangulate(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]),
             Err(GeometryError::AllCollinear { n: 4 })
         );
-        let msg = GeometryError::Duplicate { first: 1, second: 4, x: 1.0, y: 0.0 }.to_string();
+        let msg = GeometryError::Duplicate {
+            first: 1,
+            second: 4,
+            x: 1.0,
+            y: 0.0,
+        }
+        .to_string();
         assert!(msg.contains('1') && msg.contains('4'));
     }
 }
