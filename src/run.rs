@@ -224,6 +224,7 @@ fn continue_run(mut st: State, from: u32, dir: &Path, opts: &RunOptions, resumed
         std::fs::create_dir_all(&stage_dir).map_err(|e| Error::Input(format!("{}: {e}", stage_dir.display())))?;
     }
     let mut last = from;
+    let mut reuse = crate::newton::Reuse::default();
     let mut stopped = None;
     for step in from + 1..=until {
         let mut times = [0.0; 5];
@@ -244,7 +245,7 @@ fn continue_run(mut st: State, from: u32, dir: &Path, opts: &RunOptions, resumed
             break;
         }
         let t = Instant::now();
-        let (s, rs) = stages::solve(&m, &Default::default()).map_err(|e| match e {
+        let (s, rs) = stages::solve_with(&m, &Default::default(), &mut reuse).map_err(|e| match e {
             Error::Numerical(msg) => Error::Numerical(format!("{msg}; steps 0..={last} are complete in {}; resume with `pfem resume`", dir.display())),
             other => other,
         })?;

@@ -410,6 +410,13 @@ fn f_old_of(st: &State, scene: &crate::scene::Scene, tris: &[[u32; 3]], nodal: &
 /// with line search and sub-increments ([`crate::newton`]). Particles move:
 /// `x = xi + u`.
 pub fn solve(input: &State, opts: &SolveOptions) -> Result<(State, Report)> {
+    solve_with(input, opts, &mut crate::newton::Reuse::default())
+}
+
+/// [`solve`] with a cache of the assembly pattern and symbolic factorisation
+/// that a caller running many steps keeps: reused while the mesh and the
+/// constrained components are unchanged, rebuilt otherwise (same results).
+pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton::Reuse) -> Result<(State, Report)> {
     let step = require_stage(input, &["mesh"], "solve")?;
     let mut scene = scene_of(input)?;
     if let Some(t) = opts.tol {
@@ -456,7 +463,8 @@ pub fn solve(input: &State, opts: &SolveOptions) -> Result<(State, Report)> {
         body_force: scene.loads.body_force,
         options,
     };
-    let sol = crate::newton::solve_step(&problem).map_err(|e| Error::Numerical(format!("load step {step}: {e}")))?;
+    let before = reuse.stats;
+    let sol = crate::newton::solve_step_with(&problem, reuse).map_err(|e| Error::Numerical(format!("load step {step}: {e}")))?;
 
     let mut x: Vec<Point> = xi.iter().zip(&sol.u).map(|(p, u)| [p[0] + u[0], p[1] + u[1]]).collect();
     // Prescribed components land on their total targets bit for bit (x = X0 + u_target),
@@ -526,6 +534,7 @@ pub fn solve(input: &State, opts: &SolveOptions) -> Result<(State, Report)> {
             "held_pieces": sol.held_pieces.len(), "free": sol.free_particles,
             "max_lambda_C": max_lc, "critical_lambda_C": 4.0 * alpha * alpha,
             "final_residual": sol.log.last().map(|l| l.residual_norm),
+            "symbolic_reused": reuse.stats.symbolic_cholesky == before.symbolic_cholesky && reuse.stats.pattern_builds == before.pattern_builds,
         }),
     };
     Ok((out, report))
