@@ -157,6 +157,50 @@ fn fmt_summary(step: u32, total: u32, reps: &[&Report], times: &[f64]) -> (Strin
     (line, v)
 }
 
+/// Make `summary.jsonl` agree with the step files `1..=last` before a resume:
+/// drop lines of steps that are not (or no longer) complete and of duplicates,
+/// and add a line recovered from the state file (without wall times) for a
+/// step whose file was written but whose line was not (a kill in between).
+fn repair_summary(dir: &Path, last: u32) -> Result<()> {
+    let path = dir.join("summary.jsonl");
+    let mut by_step: std::collections::BTreeMap<u64, Value> = std::collections::BTreeMap::new();
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        for line in text.lines() {
+            if let Ok(v) = serde_json::from_str::<Value>(line) {
+                if let Some(k) = v["step"].as_u64().filter(|&k| k >= 1 && k <= last as u64) {
+                    by_step.entry(k).or_insert(v);
+                }
+            }
+        }
+    }
+    for k in 1..=last {
+        if by_step.contains_key(&(k as u64)) {
+            continue;
+        }
+        let st = State::read(&step_path(dir, k))?;
+        let count = |p: &str| st.get(p).map(|d| d.shape()[0]).unwrap_or(0);
+        let eig = st.f64s("/gauss/eig_C").unwrap_or_default();
+        let alpha = st.attr_f64("/boundary", "alpha").unwrap_or(f64::NAN);
+        by_step.insert(
+            k as u64,
+            json!({
+                "step": k, "particles": count("/particles/id"), "triangles": count("/mesh/triangles"),
+                "segments": count("/boundary/segments"), "lost": count("/boundary/lost"), "gained": count("/boundary/gained"),
+                "free": count("/mesh/free"), "newton_iterations": st.attr_i64("/solution", "iterations"),
+                "sub_increments": st.attr_i64("/solution", "sub_increments"),
+                "max_lambda_C": eig.iter().step_by(2).copied().fold(f64::NAN, f64::max),
+                "critical_lambda_C": 4.0 * alpha * alpha,
+                "max_stretch": st.f64s("/boundary/stretch").unwrap_or_default().into_iter().fold(f64::NAN, f64::max),
+                "seconds": Value::Null, "recovered": true,
+            }),
+        );
+    }
+    let text: String = by_step.values().map(|v| format!("{v}\n")).collect();
+    let tmp = dir.join(".summary.jsonl.tmp");
+    std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &path)).map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
+    Ok(())
+}
+
 fn append_summary(dir: &Path, v: &Value) {
     use std::io::Write;
     if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("summary.jsonl")) {
@@ -173,10 +217,11 @@ pub fn run(scene: &Path, set: &[String], dir: &Path, opts: &RunOptions) -> Resul
             dir.display()
         )));
     }
+    // Validate the scene before anything is created on disk.
+    let (st, rep, h) = stages::init(scene, set)?;
     std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{}: cannot create: {e}", dir.display())))?;
     let _ = std::fs::remove_file(dir.join("summary.jsonl"));
     let cl = crate::cli::command_line();
-    let (st, rep, h) = stages::init(scene, set)?;
     let st = stamp_write(st, &rep, h, &step_path(dir, 0), &cl)?;
     if !opts.quiet {
         eprintln!("init: {} particles -> {}", rep.summary["particles"], step_path(dir, 0).display());
@@ -197,6 +242,7 @@ pub fn resume(dir: &Path, opts: &RunOptions) -> Result<RunOutcome> {
                 if !opts.quiet {
                     eprintln!("resuming from {} (step {k})", p.display());
                 }
+                repair_summary(dir, *k)?;
                 return continue_run(st, *k, dir, opts, Some(*k));
             }
             Ok(_) => eprintln!("pfem: warning: {} is not a valid state; trying an earlier step", p.display()),
