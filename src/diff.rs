@@ -53,7 +53,8 @@ fn skip(path: &str) -> bool {
 
 /// Datasets whose integer values are row indices into `/particles`.
 fn is_index_table(path: &str) -> bool {
-    matches!(path, "/boundary/segments" | "/mesh/triangles" | "/mesh/free" | "/mesh/dangling") || path.starts_with("/sets/")
+    matches!(path, "/boundary/segments" | "/mesh/triangles" | "/mesh/free" | "/mesh/dangling" | "/transfer/triangles")
+        || path.starts_with("/sets/")
 }
 
 /// Datasets that hold particle ids (compared as sets of rows).
@@ -106,7 +107,7 @@ impl<'a> Side<'a> {
             } else {
                 row.iter().map(|&i| *self.ids.get(i as usize).unwrap_or(&i64::MIN)).collect()
             };
-            out.insert(if path == "/mesh/triangles" { canon_cycle(mapped) } else { mapped });
+            out.insert(if path.ends_with("/triangles") { canon_cycle(mapped) } else { mapped });
         }
         Some(out)
     }

@@ -250,7 +250,6 @@ mod tests {
         s.set_tensors("/particles/F", &[Mat2::identity(); 3]);
         s.set_i64("/sets/bc0", &[0, 1]);
         s.set_attr("/scene", "toml", Attr::Str(String::new()));
-        s.set_attr("/scene", "source", Attr::Str(String::new()));
         for k in ["program", "git_commit", "command_line", "stage", "parameters", "input_hash", "data_hash", "history"] {
             s.set_attr("/provenance", k, Attr::Str(String::new()));
         }

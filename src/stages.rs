@@ -356,7 +356,6 @@ pub fn init(scene_path: &std::path::Path, sets_override: &[String]) -> Result<(S
         st.set_attr(&path, "selector", Attr::Str(bc.on.to_string()));
     }
     set_scene(&mut st, &scene);
-    st.set_attr("/scene", "source", Attr::Str(origin.clone()));
     let input_hash = crate::state::hex(&<sha2::Sha256 as sha2::Digest>::digest(&bytes)[..]);
     let report = Report {
         stage: "init",

@@ -147,6 +147,8 @@ pub enum StateError {
     Invalid { file: PathBuf, path: String, what: String },
     #[error("{file}: {what}")]
     Io { file: PathBuf, what: String },
+    #[error("{file}: in use by another program (HDF5 file lock): {reason}")]
+    InUse { file: PathBuf, reason: String },
 }
 
 /// The whole state file in memory.
@@ -367,7 +369,14 @@ impl State {
         if !ok_magic {
             return Err(StateError::NotHdf5 { file: file.into(), reason: "no HDF5 signature at the start of the file".into() });
         }
-        let h = hdf5::File::open(file).map_err(|e| StateError::NotHdf5 { file: file.into(), reason: one_line(&e) })?;
+        let h = hdf5::File::open(file).map_err(|e| {
+            let reason = one_line(&e);
+            if reason.contains("lock") {
+                StateError::InUse { file: file.into(), reason }
+            } else {
+                StateError::NotHdf5 { file: file.into(), reason }
+            }
+        })?;
         let mut st = State::default();
         read_group(&h, "/", &mut st).map_err(|e| StateError::NotHdf5 { file: file.into(), reason: e })?;
         Ok(st)
