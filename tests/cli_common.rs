@@ -1,0 +1,188 @@
+//! Helpers shared by the `cli_*` integration tests: they run the real `pfem`
+//! binary (`CARGO_BIN_EXE_pfem`) on files in temporary folders.
+//!
+//! Included by the other `cli_*.rs` files with `#[path = "cli_common.rs"] mod common;`;
+//! compiled on its own it has no tests.
+#![allow(dead_code)]
+
+use std::collections::BTreeSet;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::Mutex;
+
+use pfem::state::State;
+
+pub const PFEM: &str = env!("CARGO_BIN_EXE_pfem");
+
+/// A 5 x 5 particle block (spacing 1), bottom held, top pulled up: 25
+/// particles, 32 triangles; one load step takes a few milliseconds.
+pub const SMALL: &str = r#"name = "small"
+[particles]
+shape = "rectangle"
+width = 4.0
+height = 4.0
+spacing = 1.0
+[material]
+model = "neo-hooke"
+mu = 925.0
+lambda = 2160.0
+[alpha_shape]
+alpha = 1.0
+[steps]
+count = 4
+[[bc]]
+on = "bottom"
+fix = ["ux", "uy"]
+[[bc]]
+on = "top"
+displace = { uy = 0.8 }
+"#;
+
+/// The outcome of one `pfem` invocation.
+#[derive(Debug)]
+pub struct Run {
+    pub code: i32,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+impl Run {
+    fn from(o: Output) -> Run {
+        Run {
+            code: o.status.code().unwrap_or(-1),
+            stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
+            stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+        }
+    }
+    /// Assert success and return self.
+    #[track_caller]
+    pub fn ok(self) -> Run {
+        assert_eq!(self.code, 0, "pfem failed:\nstdout: {}\nstderr: {}", self.stdout, self.stderr);
+        self
+    }
+}
+
+/// HDF5 opens files without `O_CLOEXEC`, so a `pfem` child spawned by one
+/// test thread while another thread has a state file open inherits that file
+/// descriptor and with it HDF5's `flock` lock, and the next `pfem` run on that
+/// file fails with "unable to lock file". Every in-process HDF5 access and
+/// every spawn (the fork) hold this lock; waiting for the child does not.
+static FORK_LOCK: Mutex<()> = Mutex::new(());
+
+/// Run `f` (which opens HDF5 files in this process) while no child is forked.
+pub fn with_h5<T>(f: impl FnOnce() -> T) -> T {
+    let _g = FORK_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    f()
+}
+
+/// Start `pfem ARGS` in folder `cwd` with piped stdout/stderr.
+pub fn spawn(cwd: &Path, args: &[&str]) -> Child {
+    let _g = FORK_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    Command::new(PFEM)
+        .current_dir(cwd)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start pfem")
+}
+
+/// Run `pfem ARGS` in folder `cwd`.
+pub fn pfem(cwd: &Path, args: &[&str]) -> Run {
+    Run::from(spawn(cwd, args).wait_with_output().expect("wait for pfem"))
+}
+
+/// A temporary folder holding `scene.toml` = `text`.
+pub fn scene_dir(text: &str) -> tempfile::TempDir {
+    let d = tempfile::tempdir().unwrap();
+    fs::write(d.path().join("scene.toml"), text).unwrap();
+    d
+}
+
+/// `SMALL` with `key = value` lines replaced or added under `[table]`.
+pub fn small_with(table: &str, key: &str, value: &str) -> String {
+    let mut out = String::new();
+    let mut in_table = false;
+    let mut done = false;
+    for line in SMALL.lines() {
+        if line.starts_with('[') {
+            if in_table && !done {
+                out.push_str(&format!("{key} = {value}\n"));
+                done = true;
+            }
+            in_table = line == format!("[{table}]");
+        }
+        if in_table && line.split('=').next().map(str::trim) == Some(key) {
+            out.push_str(&format!("{key} = {value}\n"));
+            done = true;
+            continue;
+        }
+        out.push_str(line);
+        out.push('\n');
+    }
+    assert!(done, "[{table}] {key} not placed");
+    out
+}
+
+/// Every entry of a folder (hidden ones included), recursively, with sizes.
+pub fn listing(dir: &Path) -> BTreeSet<(PathBuf, u64)> {
+    let mut out = BTreeSet::new();
+    for e in fs::read_dir(dir).unwrap() {
+        let e = e.unwrap();
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(listing(&p));
+        } else {
+            out.insert((p.clone(), fs::metadata(&p).unwrap().len()));
+        }
+    }
+    out
+}
+
+/// Assert the documented failure shape: exit `code`, exactly one line on
+/// stderr starting with `pfem: error:` that contains every needle.
+#[track_caller]
+pub fn assert_error(r: &Run, code: i32, needles: &[&str]) {
+    assert_eq!(r.code, code, "exit code; stderr: {}", r.stderr);
+    let lines: Vec<&str> = r.stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "expected one line on stderr, got:\n{}", r.stderr);
+    assert!(lines[0].starts_with("pfem: error: "), "stderr: {}", r.stderr);
+    for n in needles {
+        assert!(lines[0].contains(n), "stderr does not mention {n:?}: {}", r.stderr);
+    }
+}
+
+/// Read a state with the library (the same reader the binary uses).
+pub fn read(p: &Path) -> State {
+    with_h5(|| State::read(p)).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// Read `src`, change it, write it to `dst` (the library's writer; the data
+/// hash in /provenance is left as it was, i.e. now stale).
+pub fn edit(src: &Path, dst: &Path, f: impl FnOnce(&mut State)) {
+    let mut st = read(src);
+    f(&mut st);
+    with_h5(|| st.write(dst)).unwrap();
+}
+
+/// `/provenance@data_hash` of a file.
+pub fn data_hash(p: &Path) -> String {
+    read(p).attr_str("/provenance", "data_hash").expect("data_hash").to_string()
+}
+
+/// Run init, detect, mesh, solve, project ... by single-stage commands for
+/// `steps` load steps in `dir` (which holds scene.toml); returns the last file.
+pub fn chain(dir: &Path, steps: u32) -> PathBuf {
+    pfem(dir, &["init", "scene.toml", "-o", "c-0.h5"]).ok();
+    let mut prev = "c-0.h5".to_string();
+    for s in 1..=steps {
+        for stage in ["detect", "mesh", "solve", "project"] {
+            let out = format!("c-{s}-{stage}.h5");
+            pfem(dir, &[stage, &prev, "-o", &out]).ok();
+            prev = out;
+        }
+    }
+    dir.join(prev)
+}
