@@ -1,0 +1,187 @@
+//! Crash safety, tested by killing the real binary with SIGKILL:
+//! - a state write killed half-way leaves the previous file at the output
+//!   path byte-identical, readable and valid (writes go to `.NAME.tmp-PID`
+//!   and are renamed, `State::write_with` in src/state.rs);
+//! - a `pfem run` killed after a few steps resumes to the same final state as
+//!   an uninterrupted run.
+//!
+//! Neither test can pass vacuously: each asserts that the process died by the
+//! signal, and the first that the temporary file was still there (the rename
+//! had not happened), retrying with more work when the process was too quick.
+
+#[path = "cli_common.rs"]
+mod common;
+
+use std::fs;
+use std::os::unix::process::ExitStatusExt;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use common::*;
+
+fn big_scene(side: u32) -> String {
+    format!(
+        r#"name = "big"
+[particles]
+shape = "rectangle"
+width = {side}.0
+height = {side}.0
+spacing = 1.0
+[steps]
+count = 1
+[[bc]]
+on = "bottom"
+fix = ["ux", "uy"]
+"#
+    )
+}
+
+fn exists(p: &Path) -> bool {
+    fs::symlink_metadata(p).is_ok()
+}
+
+/// What happened to one `pfem init` of a big scene over `out`.
+enum Attempt {
+    /// Killed while the temporary file existed (before the rename);
+    /// (how long it had been writing, its size at the kill).
+    KilledDuringWrite(Duration, u64),
+    /// Finished (or renamed) before the kill could land.
+    TooFast,
+}
+
+fn attempt(dir: &Path, scene: &str, out: &Path) -> Attempt {
+    let mut child = spawn(dir, &["init", scene, "-o", out.to_str().unwrap()]);
+    let tmp = dir.join(format!(".{}.tmp-{}", out.file_name().unwrap().to_string_lossy(), child.id()));
+    let deadline = Instant::now() + Duration::from_secs(300);
+    // Wait for the temporary file, polling every 0.5 ms.
+    let seen = loop {
+        if exists(&tmp) {
+            break Instant::now();
+        }
+        if child.try_wait().unwrap().is_some() {
+            return Attempt::TooFast;
+        }
+        assert!(Instant::now() < deadline, "pfem init neither wrote nor finished");
+        std::thread::sleep(Duration::from_micros(500));
+    };
+    // Let it write for a while, then kill it mid-write.
+    std::thread::sleep(Duration::from_millis(40));
+    let size = fs::metadata(&tmp).map(|m| m.len()).unwrap_or(0);
+    child.kill().unwrap(); // SIGKILL on Unix
+    let status = child.wait().unwrap();
+    let writing = seen.elapsed();
+    if status.signal() != Some(libc::SIGKILL) {
+        assert!(status.success(), "pfem init failed: {status:?}");
+        return Attempt::TooFast;
+    }
+    if !exists(&tmp) {
+        return Attempt::TooFast; // killed after the rename
+    }
+    Attempt::KilledDuringWrite(writing, size)
+}
+
+#[test]
+fn killed_write_leaves_the_previous_file_intact() {
+    let d = scene_dir(SMALL);
+    let p = d.path();
+    let out = p.join("out.h5");
+    pfem(p, &["init", "scene.toml", "-o", "out.h5"]).ok();
+    let before = fs::read(&out).unwrap();
+    let hash_before = data_hash(&out);
+
+    let mut outcome = None;
+    for side in [500u32, 700, 1000] {
+        let scene = format!("big{side}.toml");
+        fs::write(p.join(&scene), big_scene(side)).unwrap();
+        match attempt(p, &scene, &out) {
+            Attempt::KilledDuringWrite(t, size) => {
+                outcome = Some((side, t, size));
+                break;
+            }
+            Attempt::TooFast => {
+                // The big file replaced out.h5 (legitimately): put the small one back.
+                fs::write(&out, &before).unwrap();
+            }
+        }
+    }
+    let (side, t, size) = outcome.expect("could not kill pfem init during its write even at 1e6 particles");
+    eprintln!("killed init of {} particles {:?} into its write ({size} bytes of temporary file)", (side + 1) * (side + 1), t);
+
+    // The output path still holds the previous file, byte for byte ...
+    assert_eq!(fs::read(&out).unwrap(), before, "out.h5 changed although the writer was killed before its rename");
+    // ... which reads, validates and is the small state.
+    let r = pfem(p, &["validate", "out.h5"]);
+    assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+    assert_eq!(data_hash(&out), hash_before);
+    assert_eq!(read(&out).get("/particles/id").unwrap().shape(), &[25]);
+    // The dead writer's temporary file is the only other new file; it is not
+    // under the output name, and the next write over out.h5 works.
+    let tmps: Vec<PathBuf> = fs::read_dir(p)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|q| q.file_name().unwrap().to_string_lossy().starts_with(".out.h5.tmp-"))
+        .collect();
+    assert_eq!(tmps.len(), 1, "{tmps:?}");
+    pfem(p, &["detect", "out.h5", "-o", "out.h5"]).ok();
+    let r = pfem(p, &["validate", "out.h5"]);
+    assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+}
+
+fn steps_of(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = fs::read_dir(dir)
+        .map(|r| r.map(|e| e.unwrap().path()).collect())
+        .unwrap_or_default();
+    v.retain(|q| {
+        let n = q.file_name().unwrap().to_string_lossy().to_string();
+        n.starts_with("step-") && n.ends_with(".h5")
+    });
+    v.sort();
+    v
+}
+
+#[test]
+fn killed_run_resumes_to_the_uninterrupted_result() {
+    for count in [12u32, 48, 192] {
+        let d = scene_dir(&small_with("steps", "count", &count.to_string()));
+        let p = d.path();
+        let run_dir = p.join("killed");
+        let mut child = spawn(p, &["run", "scene.toml", "-o", "killed", "-q"]);
+        let third = run_dir.join("step-0003.h5");
+        let deadline = Instant::now() + Duration::from_secs(120);
+        let finished = loop {
+            if exists(&third) {
+                break false;
+            }
+            if child.try_wait().unwrap().is_some() {
+                break true;
+            }
+            assert!(Instant::now() < deadline, "pfem run made no progress");
+            std::thread::sleep(Duration::from_micros(500));
+        };
+        child.kill().unwrap();
+        let status = child.wait().unwrap();
+        let done = steps_of(&run_dir).len() as u32;
+        if finished || status.signal() != Some(libc::SIGKILL) || done == count + 1 {
+            continue; // it finished first: more steps
+        }
+        assert!(done >= 4, "steps 0..=3 exist");
+        eprintln!("killed pfem run of {count} steps after {} step files", done);
+
+        let r = pfem(p, &["resume", "killed", "-q", "--json"]).ok();
+        let o: serde_json::Value = serde_json::from_str(&r.stdout).unwrap();
+        assert_eq!(o["last_step"], count);
+        assert_eq!(o["resumed_from"], done - 1);
+
+        pfem(p, &["run", "scene.toml", "-o", "whole", "-q"]).ok();
+        let (a, b) = (steps_of(&p.join("whole")), steps_of(&run_dir));
+        assert_eq!(a.len(), count as usize + 1);
+        assert_eq!(b.len(), a.len());
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(data_hash(x), data_hash(y), "{}", y.display());
+        }
+        let r = pfem(p, &["diff", a.last().unwrap().to_str().unwrap(), b.last().unwrap().to_str().unwrap()]);
+        assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+        return;
+    }
+    panic!("pfem run always finished before it could be killed");
+}
