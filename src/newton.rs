@@ -224,7 +224,7 @@ pub enum SolveError {
     #[error("bad element at step start: {0}")]
     BadElement(ElementError),
     /// Newton failed after all allowed cuts.
-    #[error("load step failed in sub-increment {sub_increment} (load factor {load_factor}), iteration {iteration}, worst element {worst_element:?}: {reason} ({cuts} cuts done)")]
+    #[error("load step failed in sub-increment {sub_increment} (load factor {load_factor}), iteration {iteration}, worst element {}: {reason} ({cuts} cuts done)", .worst_element.map_or_else(|| "unknown".to_string(), |e| e.to_string()))]
     NotConverged {
         sub_increment: u32,
         load_factor: f64,

@@ -79,7 +79,7 @@ fn geometry_error(st: &State, e: GeometryError) -> Error {
             format!("particles id {} and id {} are at the same position ({x}, {y})", id(first), id(second))
         }
         GeometryError::NonFinite { index, x, y } => format!("particle id {} has a non-finite coordinate ({x}, {y})", id(index)),
-        GeometryError::OutOfRange { index, .. } => format!("particle id {}: {e}", id(index)),
+        GeometryError::OutOfRange { index, .. } => e.to_string().replacen(&format!("particle {index} "), &format!("particle id {} ", id(index)), 1),
         other => other.to_string(),
     })
 }

@@ -13,19 +13,26 @@ use std::path::Path;
 use common::*;
 use pfem::state::{Data, State};
 
-/// Exit code of bad input (src/error.rs).
+/// Exit codes of src/error.rs: bad input, numerical failure, output not written.
 const BAD_INPUT: i32 = 2;
+const NUMERICAL: i32 = 3;
+const WRITE_FAILED: i32 = 4;
 
 /// Run `args` (which write `-o out`) twice: without an output file (none may
 /// appear, the folder stays as it was) and over an existing valid state file
 /// (it must stay byte-identical). Both runs must fail with `needles`.
 #[track_caller]
 fn fails_cleanly(dir: &Path, args: &[&str], out: &str, needles: &[&str]) {
+    fails_cleanly_with(dir, args, out, BAD_INPUT, needles)
+}
+
+#[track_caller]
+fn fails_cleanly_with(dir: &Path, args: &[&str], out: &str, code: i32, needles: &[&str]) {
     let out_path = dir.join(out);
     let _ = fs::remove_file(&out_path);
     let before = listing(dir);
     let r = pfem(dir, args);
-    assert_error(&r, BAD_INPUT, needles);
+    assert_error(&r, code, needles);
     assert!(!out_path.exists(), "{out} was created by a failing command");
     assert_eq!(listing(dir), before, "the folder changed (leftover files?)");
 
@@ -34,7 +41,7 @@ fn fails_cleanly(dir: &Path, args: &[&str], out: &str, needles: &[&str]) {
     fs::write(&out_path, &sentinel).unwrap();
     let before = listing(dir);
     let r = pfem(dir, args);
-    assert_error(&r, BAD_INPUT, needles);
+    assert_error(&r, code, needles);
     assert_eq!(fs::read(&out_path).unwrap(), sentinel, "{out} was changed by a failing command");
     assert_eq!(listing(dir), before, "the folder changed (leftover files?)");
     fs::remove_file(&out_path).unwrap();
@@ -285,7 +292,10 @@ fn detect_refuses_invalid_particle_sets() {
         x[9][0] = 1e300;
         st.set_points("/particles/x", &x);
     });
-    run("far.h5", &["far.h5", "id 109", "exact-arithmetic range"]);
+    run("far.h5", &["far.h5", "particle id 109 at (1e300", "exact-arithmetic range"]);
+    // Only the id names the particle (its row, 9, would be a different particle's id).
+    let r = pfem(p, &["detect", "far.h5", "-o", "o.h5"]);
+    assert!(!r.stderr.contains("particle 9 "), "{}", r.stderr);
 
     edit(&p.join("a.h5"), &p.join("nan.h5"), |st| {
         let mut x = st.points("/particles/x").unwrap();
@@ -351,4 +361,54 @@ fn bad_output_paths() {
     let r = pfem(p, &["detect", "a.h5", "-o", "sub"]);
     assert_error(&r, BAD_INPUT, &["sub", "folder"]);
     assert_eq!(listing(p), before);
+}
+
+/// A scene whose top is pushed down by 1.5 times the block's height in one
+/// step: every attempt inverts elements.
+fn crushing() -> tempfile::TempDir {
+    let d = scene_dir(&small_with("steps", "count", "1").replace("displace = { uy = 0.8 }", "displace = { uy = -6.0 }"));
+    pfem(d.path(), &["init", "scene.toml", "-o", "a.h5"]).ok();
+    pfem(d.path(), &["detect", "a.h5", "-o", "d.h5"]).ok();
+    pfem(d.path(), &["mesh", "d.h5", "-o", "m.h5"]).ok();
+    d
+}
+
+#[test]
+fn numerical_failure_exits_3_without_output() {
+    let d = crushing();
+    let p = d.path();
+    fails_cleanly_with(p, &["solve", "m.h5", "--max-cuts", "2", "-o", "o.h5"], "o.h5", NUMERICAL, &["m.h5", "load step 1", "element", "inverted"]);
+    let r = pfem(p, &["solve", "m.h5", "--max-cuts", "2", "-o", "o.h5"]);
+    assert!(!r.stderr.contains("Some("), "Rust debug formatting in a message: {}", r.stderr);
+    // Bad solver options are bad input, before any work.
+    fails_cleanly(p, &["solve", "m.h5", "--tol", "0", "-o", "o.h5"], "o.h5", &["m.h5", "--tol 0", "(0, 1)"]);
+    fails_cleanly(p, &["solve", "m.h5", "--max-iter", "0", "-o", "o.h5"], "o.h5", &["m.h5", "--max-iter 0"]);
+
+    // `pfem run`: the finished steps stay, the message says how to go on.
+    let r = pfem(p, &["run", "scene.toml", "-o", "run", "-q"]);
+    assert_error(&r, NUMERICAL, &["run", "load step 1", "steps 0..=0 are complete", "pfem resume"]);
+    let files: Vec<String> = fs::read_dir(p.join("run")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert_eq!(files, ["step-0000.h5"]);
+}
+
+#[test]
+fn unwritable_output_exits_4() {
+    let d = staged();
+    // /proc exists (the folder check passes) but no file can be created in it.
+    let r = pfem(d.path(), &["detect", "a.h5", "-o", "/proc/pfem-test.h5"]);
+    assert_error(&r, WRITE_FAILED, &["/proc/pfem-test.h5", "writing failed"]);
+    assert!(!Path::new("/proc/pfem-test.h5").exists());
+}
+
+/// A bad scene given to `pfem run` must not leave anything behind either:
+/// the run folder is created only once the scene is known to be valid.
+#[test]
+fn run_with_a_bad_scene_creates_no_run_folder() {
+    let d = scene_dir(&SMALL.replace("spacing = 1.0", "spacng = 1.0"));
+    let p = d.path();
+    let before = listing(p);
+    let r = pfem(p, &["run", "scene.toml", "-o", "run"]);
+    assert_error(&r, BAD_INPUT, &["scene.toml", "particles.spacng"]);
+    assert_eq!(listing(p), before);
+    assert!(!p.join("run").exists(), "pfem run created its folder although the scene is invalid");
 }
