@@ -139,34 +139,42 @@ fn steps_of(dir: &Path) -> Vec<PathBuf> {
     v
 }
 
+/// Start `pfem run` of the small scene with `count` steps in a new folder and
+/// SIGKILL it as soon as step-0003.h5 appears. `None` when it finished first.
+fn killed_run(count: u32) -> Option<(tempfile::TempDir, u32)> {
+    let d = scene_dir(&small_with("steps", "count", &count.to_string()));
+    let p = d.path();
+    let run_dir = p.join("killed");
+    let mut child = spawn(p, &["run", "scene.toml", "-o", "killed", "-q"]);
+    let third = run_dir.join("step-0003.h5");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let finished = loop {
+        if exists(&third) {
+            break false;
+        }
+        if child.try_wait().unwrap().is_some() {
+            break true;
+        }
+        assert!(Instant::now() < deadline, "pfem run made no progress");
+        std::thread::sleep(Duration::from_micros(500));
+    };
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    let done = steps_of(&run_dir).len() as u32;
+    if finished || status.signal() != Some(libc::SIGKILL) || done == count + 1 {
+        return None; // it finished first
+    }
+    assert!(done >= 4, "steps 0..=3 exist");
+    eprintln!("killed pfem run of {count} steps after {done} step files");
+    Some((d, done))
+}
+
 #[test]
 fn killed_run_resumes_to_the_uninterrupted_result() {
     for count in [12u32, 48, 192] {
-        let d = scene_dir(&small_with("steps", "count", &count.to_string()));
+        let Some((d, done)) = killed_run(count) else { continue };
         let p = d.path();
         let run_dir = p.join("killed");
-        let mut child = spawn(p, &["run", "scene.toml", "-o", "killed", "-q"]);
-        let third = run_dir.join("step-0003.h5");
-        let deadline = Instant::now() + Duration::from_secs(120);
-        let finished = loop {
-            if exists(&third) {
-                break false;
-            }
-            if child.try_wait().unwrap().is_some() {
-                break true;
-            }
-            assert!(Instant::now() < deadline, "pfem run made no progress");
-            std::thread::sleep(Duration::from_micros(500));
-        };
-        child.kill().unwrap();
-        let status = child.wait().unwrap();
-        let done = steps_of(&run_dir).len() as u32;
-        if finished || status.signal() != Some(libc::SIGKILL) || done == count + 1 {
-            continue; // it finished first: more steps
-        }
-        assert!(done >= 4, "steps 0..=3 exist");
-        eprintln!("killed pfem run of {count} steps after {} step files", done);
-
         let r = pfem(p, &["resume", "killed", "-q", "--json"]).ok();
         let o: serde_json::Value = serde_json::from_str(&r.stdout).unwrap();
         assert_eq!(o["last_step"], count);
@@ -181,6 +189,25 @@ fn killed_run_resumes_to_the_uninterrupted_result() {
         }
         let r = pfem(p, &["diff", a.last().unwrap().to_str().unwrap(), b.last().unwrap().to_str().unwrap()]);
         assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+        return;
+    }
+    panic!("pfem run always finished before it could be killed");
+}
+
+/// After a kill and a resume, `summary.jsonl` has one line per step file,
+/// each step once (src/run.rs documents "one JSON line per finished step").
+#[test]
+fn killed_run_summary_has_every_step_once() {
+    for count in [12u32, 48, 192] {
+        let Some((d, _)) = killed_run(count) else { continue };
+        let p = d.path();
+        pfem(p, &["resume", "killed", "-q"]).ok();
+        let text = fs::read_to_string(p.join("killed/summary.jsonl")).unwrap();
+        let steps: Vec<u64> = text
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap_or_else(|e| panic!("bad line {l:?}: {e}"))["step"].as_u64().unwrap())
+            .collect();
+        assert_eq!(steps, (1..=count as u64).collect::<Vec<_>>(), "summary.jsonl steps after kill + resume");
         return;
     }
     panic!("pfem run always finished before it could be killed");
