@@ -318,11 +318,21 @@ fn runs_are_bit_identical_and_equal_the_stage_chain() {
     let r = pfem(p, &["diff", s1[3].to_str().unwrap(), s1[4].to_str().unwrap()]);
     assert_eq!(r.code, 1);
 
-    // The single-stage commands give the same final state as `pfem run`.
+    // The single-stage commands give the same final state as `pfem run`,
+    // and the same intermediate states as `pfem run --keep-stages`.
     let last = chain(p, 4);
     let r = pfem(p, &["diff", last.to_str().unwrap(), s1[4].to_str().unwrap()]);
     assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
     assert_eq!(data_hash(&last), data_hash(&s1[4]));
+    pfem(p, &["run", "scene.toml", "-o", "kept", "-q", "--keep-stages"]).ok();
+    for s in 1..=4 {
+        assert_eq!(data_hash(&p.join(format!("kept/step-000{s}.h5"))), data_hash(&s1[s]), "--keep-stages changed step {s}");
+        assert_eq!(data_hash(&p.join(format!("c-{s}-project.h5"))), data_hash(&s1[s]), "chain step {s}");
+        for st in ["detect", "mesh", "solve"] {
+            let (a, b) = (p.join(format!("c-{s}-{st}.h5")), p.join(format!("kept/stages/step-000{s}-{st}.h5")));
+            assert_eq!(data_hash(&a), data_hash(&b), "{}", b.display());
+        }
+    }
 
     // A changed material changes the solution; the diff names the worst value.
     pfem(p, &["run", "scene.toml", "-o", "soft", "-q", "--set", "material.mu=500.0", "--until", "1"]).ok();
