@@ -393,3 +393,27 @@ fn resume_skips_a_broken_last_step_file() {
         assert_eq!(data_hash(&a), data_hash(&b));
     }
 }
+
+#[test]
+fn pipeline_scenes_make_valid_states() {
+    let pipelines = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines");
+    let mut scenes: Vec<PathBuf> = fs::read_dir(&pipelines).unwrap().map(|e| e.unwrap().path().join("scene.toml")).filter(|p| p.is_file()).collect();
+    scenes.sort();
+    assert!(scenes.len() >= 4, "{scenes:?}");
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    for sc in &scenes {
+        let name = sc.parent().unwrap().file_name().unwrap().to_string_lossy().to_string();
+        let mut prev = p.join(format!("{name}-init.h5"));
+        pfem(p, &["init", sc.to_str().unwrap(), "-o", prev.to_str().unwrap()]).ok();
+        assert_valid(p, &prev);
+        for st in ["detect", "mesh", "solve", "project"] {
+            let out = p.join(format!("{name}-{st}.h5"));
+            pfem(p, &[st, prev.to_str().unwrap(), "-o", out.to_str().unwrap()]).ok();
+            assert_valid(p, &out);
+            prev = out;
+        }
+        let j = json(&pfem(p, &["info", "--json", prev.to_str().unwrap()]).ok());
+        assert_eq!(j["scene"].as_str(), Some(name.as_str()), "the run is named after its folder");
+    }
+}
