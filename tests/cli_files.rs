@@ -270,6 +270,21 @@ fn init_is_deterministic_and_diff_names_changes() {
     assert!(r.stderr.contains("1 quantities differ"), "{}", r.stderr);
 }
 
+/// The same scene bytes and parameters give the same data whichever way the
+/// scene file is named on the command line (SPEC.md §9: same input and
+/// parameters -> bit-identical output, so runs can be diffed).
+#[test]
+fn init_data_do_not_depend_on_how_the_scene_path_is_spelled() {
+    let a = scene_dir(SMALL);
+    let p = a.path();
+    let abs = p.join("scene.toml");
+    pfem(p, &["init", "scene.toml", "-o", "rel.h5"]).ok();
+    pfem(p, &["init", abs.to_str().unwrap(), "-o", "abs.h5"]).ok();
+    let r = pfem(p, &["diff", "rel.h5", "abs.h5"]);
+    assert_eq!(r.code, 0, "same scene, other spelling of its path:\n{}{}", r.stdout, r.stderr);
+    assert_eq!(data_hash(&p.join("rel.h5")), data_hash(&p.join("abs.h5")));
+}
+
 #[test]
 fn diff_locates_a_single_changed_value_by_particle_id() {
     let d = scene_dir(SMALL);
