@@ -412,3 +412,23 @@ fn run_with_a_bad_scene_creates_no_run_folder() {
     assert_eq!(listing(p), before);
     assert!(!p.join("run").exists(), "pfem run created its folder although the scene is invalid");
 }
+
+/// A valid state that another program holds open for writing (HDF5's file
+/// lock) is not corrupt: the message must not call it "not an HDF5 file".
+#[test]
+fn locked_input_is_not_called_corrupt() {
+    let d = staged();
+    let p = d.path();
+    // The lock a writer holds (HDF5 takes an exclusive flock on files it
+    // opens for writing), on a close-on-exec descriptor of our own.
+    let holder = fs::OpenOptions::new().read(true).write(true).open(p.join("a.h5")).unwrap();
+    use std::os::fd::AsRawFd;
+    assert_eq!(unsafe { libc::flock(holder.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) }, 0);
+    let r = pfem(p, &["detect", "a.h5", "-o", "o.h5"]);
+    drop(holder);
+    assert_error(&r, BAD_INPUT, &["a.h5", "lock"]);
+    assert!(!r.stderr.contains("not an HDF5 file"), "misleading cause: {}", r.stderr);
+    assert!(!p.join("o.h5").exists());
+    // Once released, the same file is fine.
+    pfem(p, &["detect", "a.h5", "-o", "o.h5"]).ok();
+}
