@@ -432,3 +432,66 @@ fn pipeline_scenes_make_valid_states() {
         assert_eq!(j["scene"].as_str(), Some(name.as_str()), "the run is named after its folder");
     }
 }
+
+/// Reorder the particle rows of a whole state by `perm` (new row k = old row
+/// perm[k]): per-particle arrays are permuted, index tables renumbered; ids,
+/// per-triangle and per-segment rows stay. The same state, stored differently.
+fn permute_particles(st: &mut pfem::state::State, perm: &[usize]) {
+    use pfem::state::Data;
+    let n = perm.len();
+    let mut new_row = vec![0i64; n];
+    for (k, &old) in perm.iter().enumerate() {
+        new_row[old] = k as i64;
+    }
+    let index_tables = ["/boundary/segments", "/mesh/triangles", "/mesh/free", "/mesh/dangling", "/transfer/triangles"];
+    let per_particle = |p: &str| p.starts_with("/particles/") || matches!(p, "/solution/xi" | "/solution/u" | "/solution/reaction" | "/boundary/on_boundary");
+    let paths: Vec<String> = st.data.keys().cloned().collect();
+    for p in paths {
+        let d = st.get(&p).unwrap().clone();
+        let is_index = index_tables.contains(&p.as_str()) || p.starts_with("/sets/");
+        let new = match d {
+            Data::I64(a) if is_index => Data::I64(a.mapv(|i| new_row[i as usize])),
+            d if per_particle(&p) => {
+                assert_eq!(d.shape()[0], n, "{p}");
+                let rows: Vec<usize> = perm.to_vec();
+                match d {
+                    Data::F64(a) => Data::F64(a.select(ndarray::Axis(0), &rows)),
+                    Data::I64(a) => Data::I64(a.select(ndarray::Axis(0), &rows)),
+                    Data::U8(a) => Data::U8(a.select(ndarray::Axis(0), &rows)),
+                }
+            }
+            d => d,
+        };
+        st.set(&p, new);
+    }
+    // Sets stay sorted row lists.
+    let sets: Vec<String> = st.data.keys().filter(|k| k.starts_with("/sets/")).cloned().collect();
+    for s in sets {
+        let mut v = st.i64s(&s).unwrap();
+        v.sort_unstable();
+        st.set_i64(&s, &v);
+    }
+}
+
+/// `pfem diff` matches particles by id: a state with its particle rows
+/// reordered is the same state, at every stage, with either F transfer.
+#[test]
+fn diff_sees_through_a_particle_permutation() {
+    let d = scene_dir(SMALL);
+    let p = d.path();
+    for transfer in ["project", "carry"] {
+        let out = format!("run-{transfer}");
+        pfem(p, &["run", "scene.toml", "-o", &out, "-q", "--until", "2", "--keep-stages", "--set", &format!("solver.transfer={transfer}")]).ok();
+        let n = 25;
+        // A fixed scrambling of the rows: k -> 7k + 3 mod 25 (7 is invertible mod 25).
+        let perm: Vec<usize> = (0..n).map(|k| (7 * k + 3) % n).collect();
+        for f in ["step-0000.h5", "stages/step-0002-detect.h5", "stages/step-0002-mesh.h5", "step-0002.h5"] {
+            let src = p.join(&out).join(f);
+            let dst = p.join(format!("perm-{transfer}.h5"));
+            edit(&src, &dst, |st| permute_particles(st, &perm));
+            assert!(pfem::schema::validate(&read(&dst)).is_empty(), "the permuted {f} is a valid state");
+            let r = pfem(p, &["diff", src.to_str().unwrap(), dst.to_str().unwrap()]);
+            assert_eq!(r.code, 0, "transfer = {transfer}, {f} vs its permutation:\n{}{}", r.stdout, r.stderr);
+        }
+    }
+}
