@@ -1,0 +1,116 @@
+# Shared rules of the example pipelines (included by pipelines/*/Makefile).
+#
+# The load-step loop of the paper (Fig. 1) as a Make dependency graph, one
+# file per stage and step, made by the four stage commands:
+#
+#   $(OUT)/step-0000.h5                pfem init SCENE
+#   $(OUT)/step-NNNN-detect.h5         pfem detect  $(OUT)/step-(NNNN-1).h5
+#   $(OUT)/step-NNNN-mesh.h5           pfem mesh    $(OUT)/step-NNNN-detect.h5
+#   $(OUT)/step-NNNN-solve.h5          pfem solve   $(OUT)/step-NNNN-mesh.h5
+#   $(OUT)/step-NNNN.h5                pfem project $(OUT)/step-NNNN-solve.h5
+#
+# pfem writes every output atomically (temporary file, then rename) and exits
+# non-zero without touching the output on failure, so after a failure `make`
+# redoes only what is missing. `make -j` is safe: each file has one rule and
+# the steps form a chain.
+#
+# Variables (all overridable on the command line):
+#   PFEM    pfem binary                 (default: the repository's release build)
+#   PY      python with h5py/numpy/matplotlib (default: the repository's .venv)
+#   SMALL=1 reduced size: SMALL_SPACING / SMALL_STEPS of the pipeline, output in out-small/
+#   SPACING particles.spacing override  (default: the scene's)
+#   STEPS   steps.count override        (default: the scene's)
+#   SET     more `--set KEY=VALUE` overrides for init and run, e.g. SET="--set alpha_shape.alpha=1.1"
+#   OUT     output folder               (default: out, or out-small with SMALL=1)
+#
+# Targets: all (every step + figures), steps (every step), run (the same with
+# `pfem run` into $(OUT)/run), check (pfem diff of the two final states),
+# figures, separation ($(OUT)/separation.json), clean.
+
+ROOT    := $(abspath $(dir $(lastword $(MAKEFILE_LIST)))/..)
+PFEM    ?= $(ROOT)/target/release/pfem
+PY      ?= $(if $(wildcard $(ROOT)/.venv/bin/python),$(ROOT)/.venv/bin/python,python3)
+SCENE   ?= scene.toml
+SCRIPTS := $(ROOT)/scripts
+
+# steps.count of the scene file (the [steps] table's `count = N`).
+SCENE_STEPS := $(shell awk '/^\[/{s=($$0 ~ /^\[steps\]/)} s && $$1=="count" {print $$3; exit}' $(SCENE))
+
+ifeq ($(SMALL),1)
+SPACING ?= $(SMALL_SPACING)
+STEPS   ?= $(SMALL_STEPS)
+OUT     ?= out-small
+FIGDIR  ?= $(OUT)/figures
+endif
+STEPS   ?= $(SCENE_STEPS)
+OUT     ?= out
+FIGDIR  ?= figures
+
+# Overrides given to init and run (both see the same resolved scene).
+SETS := $(if $(SPACING),--set particles.spacing=$(SPACING)) --set steps.count=$(STEPS) $(SET)
+
+export PFEM
+
+# "NNNN:PPPP" pairs (step and the step before), 0001:0000 .. STEPS.
+PAIRS := $(shell seq 1 $(STEPS) | awk '{printf "%04d:%04d ", $$1, $$1-1}')
+LAST  := $(shell printf %04d $(STEPS))
+FINAL := $(OUT)/step-$(LAST).h5
+
+.PHONY: all steps run check figures separation clean clean-all
+.DELETE_ON_ERROR:
+
+all: steps figures
+
+steps: $(FINAL)
+
+# The parameters as a file that changes only when they do: a changed SET,
+# SPACING or STEPS re-runs init and everything after it.
+$(OUT)/params.txt: FORCE
+	@mkdir -p $(OUT)
+	@echo '$(SETS)' | cmp -s - $@ || echo '$(SETS)' > $@
+FORCE:
+
+$(OUT)/step-0000.h5: $(SCENE) $(OUT)/params.txt
+	$(PFEM) init $(SCENE) -o $@ $(SETS)
+
+define STEP_RULES
+$(OUT)/step-$(1)-detect.h5: $(OUT)/step-$(2).h5
+	$$(PFEM) detect $$< -o $$@ $$(DETECT_OPTS)
+$(OUT)/step-$(1)-mesh.h5: $(OUT)/step-$(1)-detect.h5
+	$$(PFEM) mesh $$< -o $$@
+$(OUT)/step-$(1)-solve.h5: $(OUT)/step-$(1)-mesh.h5
+	$$(PFEM) solve $$< -o $$@ $$(SOLVE_OPTS)
+$(OUT)/step-$(1).h5: $(OUT)/step-$(1)-solve.h5
+	$$(PFEM) project $$< -o $$@
+endef
+$(foreach p,$(PAIRS),$(eval $(call STEP_RULES,$(word 1,$(subst :, ,$(p))),$(word 2,$(subst :, ,$(p))))))
+
+# The same simulation in one process. pfem run refuses a folder that holds a
+# run, so it writes into a temporary folder that is renamed when complete.
+# --keep-stages keeps the detect file of a step where the body came apart.
+run: $(OUT)/run/outcome.json
+$(OUT)/run/outcome.json: $(SCENE) $(OUT)/params.txt
+	rm -rf $(OUT)/run $(OUT)/run.tmp $(OUT)/run.json.tmp
+	@mkdir -p $(OUT)
+	$(PFEM) run $(SCENE) -o $(OUT)/run.tmp --keep-stages -q --json $(SETS) > $(OUT)/run.json.tmp
+	mv $(OUT)/run.json.tmp $(OUT)/run.tmp/outcome.json
+	mv $(OUT)/run.tmp $(OUT)/run
+
+# Same final state from the stage pipeline and from pfem run. pfem run stops
+# when the body has come apart; the stage pipeline goes on (every particle is
+# free, nothing moves), so the run's last step file is compared with the
+# pipeline's file of the same step.
+check: $(OUT)/run/outcome.json $(FINAL)
+	@last=$$(ls $(OUT)/run/step-*.h5 | tail -1); name=$$(basename $$last); \
+	echo "pfem diff $$last $(OUT)/$$name"; \
+	$(PFEM) diff $$last $(OUT)/$$name && echo "check: identical ($$name)"
+
+separation: $(OUT)/separation.json
+$(OUT)/separation.json: $(FINAL) $(SCRIPTS)/pfemio.py
+	$(PY) $(SCRIPTS)/pfemio.py $(OUT) > $@.tmp && mv $@.tmp $@
+
+clean:
+	rm -rf $(OUT)
+
+clean-all:
+	rm -rf out out-small

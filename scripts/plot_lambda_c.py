@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""Contour of lambda_C,max (largest eigenvalue of C = F^T F at each triangle's
+Gauss point, /gauss/eig_C[:,0]) on the deformed mesh (/particles/x,
+/mesh/triangles), colour bar from 1 to the critical value 4 alpha^2
+(alpha = /boundary@alpha; larger values in the 'over' colour), boundary
+segments (/boundary/segments) drawn in black.
+
+    plot_lambda_c.py STATE.h5 -o fig.png            one state file
+    plot_lambda_c.py RUNDIR --step critical -o fig.png
+        a run folder: 'critical' = the last load step before the first lost
+        boundary segment (or the last step that still has a mesh), 'last', or
+        a step number. Segments lost at the next detection are drawn in red.
+
+Off-screen (matplotlib Agg). One Gauss point per linear triangle, so the
+field is drawn flat per triangle, as the paper's Figs. 8-11.
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import pfemio  # noqa: E402
+
+
+def pick_step(rundir, which):
+    steps, _ = pfemio.load_run(rundir)
+    if which == "last":
+        return steps[max(steps)], None
+    if which not in ("critical",):
+        k = int(which)
+        return steps[k], None
+    sep = pfemio.separation(rundir)
+    meshed = [k for k, s in steps.items() if k > 0 and len(s.get("triangles", [])) > 0]
+    if sep.get("first_separation"):
+        n = sep["first_separation"]["step"]
+        k = max([m for m in meshed if m <= n - 1] or [min(steps)])
+        lost = next(s["lost"] for s in sep["steps"] if s["step"] == n)
+        return steps[k], lost
+    return steps[max(meshed) if meshed else max(steps)], None
+
+
+def plot(st, out, undeformed=False, lost=None, title=None):
+    x = st["X0"] if undeformed else st["x"]
+    tri = st.get("triangles", np.zeros((0, 3), int))
+    eig = st.get("eig_C", np.zeros((0, 2)))
+    alpha = st.get("alpha", 1.0)
+    crit = 4 * alpha * alpha
+    w = x[:, 0].max() - x[:, 0].min()
+    h = x[:, 1].max() - x[:, 1].min()
+    fig_h = 6.0
+    fig_w = min(max(fig_h * w / max(h, 1e-9) + 1.6, 3.5), 10)
+    fig, ax = plt.subplots(figsize=(fig_w, fig_h), dpi=110)
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_over("red")
+    if len(tri):
+        pc = ax.tripcolor(x[:, 0], x[:, 1], tri, facecolors=eig[:, 0], cmap=cmap, vmin=1.0, vmax=crit, edgecolors="none")
+        cb = fig.colorbar(pc, ax=ax, extend="max", shrink=0.85)
+        cb.set_label(r"$\lambda_{C,\max}$  (limit $4\alpha^2$ = %.3g)" % crit)
+    segs = st.get("segments", np.zeros((0, 2), int))
+    if len(segs):
+        ax.add_collection(LineCollection(x[segs], colors="k", linewidths=0.8))
+    if lost:
+        rows = {int(v): k for k, v in enumerate(st["id"])}
+        ls = [[x[rows[e["ids"][0]]], x[rows[e["ids"][1]]]] for e in lost]
+        ax.add_collection(LineCollection(ls, colors="red", linewidths=2.5, label="lost at next detection"))
+        ax.legend(loc="upper right", fontsize=7)
+    ax.plot(x[:, 0], x[:, 1], ",", color="0.3")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    mx = float(eig[:, 0].max()) if len(eig) else float("nan")
+    ax.set_title(title or f"{st['scene'].get('name', '')}: step {st['step']}{' (undeformed)' if undeformed else ''}, "
+                 f"max $\\lambda_C$ = {mx:.3f}, $\\alpha$ = {alpha:g}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("input", help="state file or run folder")
+    ap.add_argument("-o", "--output", required=True)
+    ap.add_argument("--step", default="critical", help="run folder only: critical | last | N")
+    ap.add_argument("--undeformed", action="store_true", help="draw on the reference positions X0")
+    a = ap.parse_args(argv)
+    p = Path(a.input)
+    if p.is_dir():
+        st, lost = pick_step(p, a.step)
+    else:
+        st, lost = pfemio.read_state(p), None
+    plot(st, a.output, a.undeformed, lost)
+    print(f"{a.output}: step {st['step']}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,82 @@
+#!/usr/bin/env python3
+"""Stretch h/H of the first failing boundary segment against l/L, with the
+critical stretch 2 alpha (paper Figs. 12-14). l/L is the current height over
+the initial height for tension, 1 + tan(gamma) for shear (from the scene).
+
+    plot_segment_stretch.py RUNDIR [RUNDIR ...] -o fig.png
+
+The segment is the first one lost (`pfem separation`, or pfemio's Python
+version); its h/H is drawn at the end of every load step, and the detection
+that lost it is marked (positions of the step before). When no segment is lost
+while the body holds together, the segment with the largest stretch at the
+last step that has a mesh is drawn instead, and the step where the mesh
+vanished is marked. Several run folders (an alpha sweep) give one curve each.
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import pfemio  # noqa: E402
+
+
+def first_segment(rundir):
+    """(steps, sep, ids, label, loss_step or None, mesh_gone_step or None)."""
+    steps, _ = pfemio.load_run(rundir)
+    sep = pfemio.separation(rundir)
+    meshed = [k for k, s in steps.items() if k > 0 and len(s.get("triangles", [])) > 0]
+    gone = next((k for k in sorted(steps) if k > 1 and k - 1 in meshed and k not in meshed), None)
+    if gone is None and sep.get("stopped_at"):
+        gone = sep["stopped_at"]
+    fs = sep.get("first_separation")
+    if fs:
+        return steps, sep, fs["ids"], f"first lost segment {fs['ids']} ({fs['cause']})", fs["step"], gone
+    last = max(meshed) if meshed else max(steps)
+    st = steps[last]
+    k = int(np.argmax(st["stretch"]))
+    a, b = st["segments"][k]
+    ids = [int(st["id"][a]), int(st["id"][b])]
+    return steps, sep, ids, f"most stretched segment {ids} (none lost)", None, gone
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("rundirs", nargs="+")
+    ap.add_argument("-o", "--output", required=True)
+    a = ap.parse_args(argv)
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for c, rd in zip(colours, a.rundirs):
+        steps, sep, ids, label, loss, gone = first_segment(rd)
+        hist = pfemio.segment_stretch_history(steps, ids)
+        ks = sorted(hist)
+        lL = [pfemio.l_over_L(steps[k]) for k in ks]
+        al = sep["alpha"]
+        tag = f"$\\alpha$={al:g}: " if len(a.rundirs) > 1 else ""
+        ax.plot(lL, [hist[k] for k in ks], "o-", ms=3, color=c, label=tag + label)
+        ax.axhline(2 * al, color=c, ls="--", lw=1, label=tag + rf"$2\alpha$ = {2*al:g}")
+        if loss is not None and loss - 1 in hist:
+            ax.plot([pfemio.l_over_L(steps[loss - 1])], [hist[loss - 1]], "x", ms=12, mew=2, color=c)
+            ax.annotate(f"lost at detection of step {loss}", (pfemio.l_over_L(steps[loss - 1]), hist[loss - 1]),
+                        textcoords="offset points", xytext=(8, -14), fontsize=7, color=c)
+        if gone is not None and gone - 1 in steps:
+            ax.axvline(pfemio.l_over_L(steps[gone - 1]), color=c, ls=":", lw=1,
+                       label=tag + f"mesh falls apart at step {gone}")
+    kind = pfemio.scene_kind(next(iter(pfemio.load_run(a.rundirs[0])[0].values()))["scene"])
+    ax.set_xlabel("l/L = 1 + tan $\\gamma$" if kind == "shear" else "l/L (current / initial height)")
+    ax.set_ylabel("segment stretch h/H")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(a.output)
+    print(a.output)
+
+
+if __name__ == "__main__":
+    main()
