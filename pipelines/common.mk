@@ -63,12 +63,12 @@ all: steps figures
 
 steps: $(FINAL)
 
-# The parameters as a file that changes only when they do: a changed SET,
-# SPACING or STEPS re-runs init and everything after it.
-$(OUT)/params.txt: FORCE
-	@mkdir -p $(OUT)
-	@echo '$(SETS)' | cmp -s - $@ || echo '$(SETS)' > $@
-FORCE:
+# The parameters as a file that changes only when they do (written while the
+# Makefile is read, so `make -n` tells the truth too): a changed SET, SPACING
+# or STEPS re-runs init and everything after it.
+ifeq ($(filter clean clean-all,$(MAKECMDGOALS)),)
+_params := $(shell mkdir -p $(OUT) && (echo '$(SETS)' | cmp -s - $(OUT)/params.txt || echo '$(SETS)' > $(OUT)/params.txt))
+endif
 
 $(OUT)/step-0000.h5: $(SCENE) $(OUT)/params.txt
 	$(PFEM) init $(SCENE) -o $@ $(SETS)

@@ -59,7 +59,14 @@ def main(argv=None):
         lL = [pfemio.l_over_L(steps[k]) for k in ks]
         al = sep["alpha"]
         tag = f"$\\alpha$={al:g}: " if len(a.rundirs) > 1 else ""
-        ax.plot(lL, [hist[k] for k in ks], "o-", ms=3, color=c, label=tag + label)
+        hv = [hist[k] for k in ks]
+        if loss is not None:
+            # up to the detection that lost it; afterwards (no longer a segment) faint
+            cut = next((i for i, k in enumerate(ks) if k >= loss - 1), len(ks) - 1) + 1
+            ax.plot(lL[:cut], hv[:cut], "o-", ms=3, color=c, label=tag + label)
+            ax.plot(lL[cut - 1:], hv[cut - 1:], ":", lw=1, color=c, alpha=0.5)
+        else:
+            ax.plot(lL, hv, "o-", ms=3, color=c, label=tag + label)
         ax.axhline(2 * al, color=c, ls="--", lw=1, label=tag + rf"$2\alpha$ = {2*al:g}")
         if loss is not None and loss - 1 in hist:
             ax.plot([pfemio.l_over_L(steps[loss - 1])], [hist[loss - 1]], "x", ms=12, mew=2, color=c)

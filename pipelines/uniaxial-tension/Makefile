@@ -1,5 +1,5 @@
 # Paper Figs. 8 and 12: block in uniaxial tension; `make sweep` for alpha 0.9, 1.0, 1.1. See README.md.
-SMALL_STEPS   := 10
+SMALL_STEPS   := 9
 SMALL_SPACING := 1.0
 include ../common.mk
 
