@@ -46,8 +46,10 @@ test-python: $(STAMP)/system venv
 	$(CARGO) build --locked
 	PFEM_BIN=$(CURDIR)/target/debug/pfem $(PY) -m pytest -q scripts/tests
 
+# The punched strip end to end (full size, four stage commands per step), its
+# figures in pipelines/punched-strip/figures/ and the first separation printed.
 demo: release venv
-	$(MAKE) -C pipelines/punched-strip PFEM=$(CURDIR)/target/release/pfem PY=$(CURDIR)/$(PY)
+	$(MAKE) -C pipelines/punched-strip PFEM=$(CURDIR)/target/release/pfem PY=$(CURDIR)/$(PY) all summary
 
 clean:
 	rm -rf build target/pfem-tmp

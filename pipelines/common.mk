@@ -56,7 +56,7 @@ PAIRS := $(shell seq 1 $(STEPS) | awk '{printf "%04d:%04d ", $$1, $$1-1}')
 LAST  := $(shell printf %04d $(STEPS))
 FINAL := $(OUT)/step-$(LAST).h5
 
-.PHONY: all steps run check figures separation clean clean-all
+.PHONY: all steps run check figures separation summary clean clean-all
 .DELETE_ON_ERROR:
 
 all: steps figures
@@ -108,6 +108,13 @@ check: $(OUT)/run/outcome.json $(FINAL)
 separation: $(OUT)/separation.json
 $(OUT)/separation.json: $(FINAL) $(SCRIPTS)/pfemio.py
 	$(PY) $(SCRIPTS)/pfemio.py $(OUT) > $@.tmp && mv $@.tmp $@
+
+# The first separation event, printed.
+summary: $(OUT)/separation.json
+	@$(PY) -c "import json; d = json.load(open('$(OUT)/separation.json')); f = d['first_separation']; \
+	print('alpha', d['alpha'], '| first lost segment:', 'none' if not f else \
+	'detection of step %d, ids %s, h/H %.4f (before %.4f), cause %s, reference midpoint %s' % (f['step'], f['ids'], f['stretch'], f['stretch_before'], f['cause'], [round(v, 3) for v in f['X0_midpoint']]), \
+	'| body came apart at step', d['stopped_at'] or '-')"
 
 clean:
 	rm -rf $(OUT)

@@ -55,7 +55,7 @@ def plot(st, out, undeformed=False, lost=None, title=None):
     w = x[:, 0].max() - x[:, 0].min()
     h = x[:, 1].max() - x[:, 1].min()
     fig_h = 6.0
-    fig_w = min(max(fig_h * w / max(h, 1e-9) + 1.6, 3.5), 10)
+    fig_w = min(max(fig_h * w / max(h, 1e-9) + 1.8, 4.6), 10)
     fig, ax = plt.subplots(figsize=(fig_w, fig_h), dpi=110)
     cmap = plt.get_cmap("viridis").copy()
     cmap.set_over("red")
@@ -76,7 +76,7 @@ def plot(st, out, undeformed=False, lost=None, title=None):
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
     mx = float(eig[:, 0].max()) if len(eig) else float("nan")
-    ax.set_title(title or f"{st['scene'].get('name', '')}: step {st['step']}{' (undeformed)' if undeformed else ''}, "
+    ax.set_title(title or f"{st['scene'].get('name', '')}: step {st['step']}{' (undeformed)' if undeformed else ''}\n"
                  f"max $\\lambda_C$ = {mx:.3f}, $\\alpha$ = {alpha:g}", fontsize=9)
     fig.tight_layout()
     fig.savefig(out)

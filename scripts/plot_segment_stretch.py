@@ -52,6 +52,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    ymax = 0.0
     for c, rd in zip(colours, a.rundirs):
         steps, sep, ids, label, loss, gone = first_segment(rd)
         hist = pfemio.segment_stretch_history(steps, ids)
@@ -68,6 +69,16 @@ def main(argv=None):
         else:
             ax.plot(lL, hv, "o-", ms=3, color=c, label=tag + label)
         ax.axhline(2 * al, color=c, ls="--", lw=1, label=tag + rf"$2\alpha$ = {2*al:g}")
+        # this segment's own critical stretch |h| = 2r: 2 alpha h_min / H (= 2 alpha for H = h_min)
+        s0 = steps[min(steps)]
+        rows = {int(v): k for k, v in enumerate(s0["id"])}
+        H = float(np.hypot(*(s0["X0"][rows[ids[0]]] - s0["X0"][rows[ids[1]]])))
+        hmin = sep["r"] / al
+        if abs(H - hmin) > 1e-9 * hmin:
+            ax.axhline(2 * al * hmin / H, color=c, ls="-.", lw=1,
+                       label=tag + rf"$2\alpha\,h_{{min}}/H$ = {2*al*hmin/H:.3f} (this segment, H = {H:.4g})")
+        top = max(2 * al * 1.25, max(hv[:cut]) * 1.15 if loss is not None else max(hv) * 1.1)
+        ymax = max(ymax, top)
         if loss is not None and loss - 1 in hist:
             ax.plot([pfemio.l_over_L(steps[loss - 1])], [hist[loss - 1]], "x", ms=12, mew=2, color=c)
             ax.annotate(f"lost at detection of step {loss}", (pfemio.l_over_L(steps[loss - 1]), hist[loss - 1]),
@@ -78,6 +89,7 @@ def main(argv=None):
     kind = pfemio.scene_kind(next(iter(pfemio.load_run(a.rundirs[0])[0].values()))["scene"])
     ax.set_xlabel("l/L = 1 + tan $\\gamma$" if kind == "shear" else "l/L (current / initial height)")
     ax.set_ylabel("segment stretch h/H")
+    ax.set_ylim(0.95, ymax)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
