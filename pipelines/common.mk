@@ -93,7 +93,7 @@ $(OUT)/run/outcome.json: $(SCENE) $(OUT)/params.txt
 	rm -rf $(OUT)/run $(OUT)/run.tmp $(OUT)/run.json.tmp
 	@mkdir -p $(OUT)
 	$(PFEM) run $(SCENE) -o $(OUT)/run.tmp --keep-stages -q --json $(SETS) > $(OUT)/run.json.tmp
-	mv $(OUT)/run.json.tmp $(OUT)/run.tmp/outcome.json
+	sed "s|run.tmp/|run/|g" $(OUT)/run.json.tmp > $(OUT)/run.tmp/outcome.json && rm $(OUT)/run.json.tmp
 	mv $(OUT)/run.tmp $(OUT)/run
 
 # Same final state from the stage pipeline and from pfem run. pfem run stops

@@ -46,7 +46,7 @@ def pick_step(rundir, which):
     return steps[max(meshed) if meshed else max(steps)], None
 
 
-def plot(st, out, undeformed=False, lost=None, title=None):
+def plot(st, out, undeformed=False, lost=None, title=None, auto_range=False):
     x = st["X0"] if undeformed else st["x"]
     tri = st.get("triangles", np.zeros((0, 3), int))
     eig = st.get("eig_C", np.zeros((0, 2)))
@@ -60,9 +60,10 @@ def plot(st, out, undeformed=False, lost=None, title=None):
     cmap = plt.get_cmap("viridis").copy()
     cmap.set_over("red")
     if len(tri):
-        pc = ax.tripcolor(x[:, 0], x[:, 1], tri, facecolors=eig[:, 0], cmap=cmap, vmin=1.0, vmax=crit, edgecolors="none")
-        cb = fig.colorbar(pc, ax=ax, extend="max", shrink=0.85)
-        cb.set_label(r"$\lambda_{C,\max}$  (limit $4\alpha^2$ = %.3g)" % crit)
+        vmax = float(eig[:, 0].max()) if auto_range else crit
+        pc = ax.tripcolor(x[:, 0], x[:, 1], tri, facecolors=eig[:, 0], cmap=cmap, vmin=1.0, vmax=vmax, edgecolors="none")
+        cb = fig.colorbar(pc, ax=ax, extend="neither" if auto_range else "max", shrink=0.85)
+        cb.set_label(r"$\lambda_{C,\max}$  (limit $4\alpha^2$ = %.3g%s)" % (crit, ", not reached: own range" if auto_range else ""))
     segs = st.get("segments", np.zeros((0, 2), int))
     if len(segs):
         ax.add_collection(LineCollection(x[segs], colors="k", linewidths=0.8))
@@ -89,13 +90,14 @@ def main(argv=None):
     ap.add_argument("-o", "--output", required=True)
     ap.add_argument("--step", default="critical", help="run folder only: critical | last | N")
     ap.add_argument("--undeformed", action="store_true", help="draw on the reference positions X0")
+    ap.add_argument("--auto-range", action="store_true", help="colour bar from 1 to the largest value (not 4 alpha^2)")
     a = ap.parse_args(argv)
     p = Path(a.input)
     if p.is_dir():
         st, lost = pick_step(p, a.step)
     else:
         st, lost = pfemio.read_state(p), None
-    plot(st, a.output, a.undeformed, lost)
+    plot(st, a.output, a.undeformed, lost, auto_range=a.auto_range)
     print(f"{a.output}: step {st['step']}")
 
 

@@ -6,7 +6,7 @@ include ../common.mk
 figures: $(FIGDIR)/lambda_c_undeformed.png $(FIGDIR)/lambda_c.png $(FIGDIR)/segment_stretch.png
 $(FIGDIR)/lambda_c_undeformed.png: $(FINAL) $(SCRIPTS)/plot_lambda_c.py $(SCRIPTS)/pfemio.py
 	@mkdir -p $(FIGDIR)
-	$(PY) $(SCRIPTS)/plot_lambda_c.py $(OUT)/step-0001.h5 --undeformed -o $@
+	$(PY) $(SCRIPTS)/plot_lambda_c.py $(OUT)/step-0001.h5 --undeformed --auto-range -o $@
 $(FIGDIR)/lambda_c.png: $(FINAL) $(SCRIPTS)/plot_lambda_c.py $(SCRIPTS)/pfemio.py
 	@mkdir -p $(FIGDIR)
 	$(PY) $(SCRIPTS)/plot_lambda_c.py $(OUT) --step critical -o $@
