@@ -202,10 +202,35 @@ def separation(rundir, pfem=None):
         if p.returncode == 0 and p.stdout.strip().startswith("{"):
             rec = json.loads(p.stdout)
             rec.setdefault("source", "pfem separation")
-            return rec
+            return _complete(rec, rundir)
     except (OSError, subprocess.TimeoutExpired, json.JSONDecodeError):
         pass
     return separation_py(rundir)
+
+
+def _complete(rec, rundir):
+    """Fill the keys the scripts use beyond the documented `pfem separation`
+    fields (X0_midpoint, first_gained, stopped_at, last_step) from the step
+    files, without touching what the Rust command computed."""
+    steps, stopped = load_run(rundir)
+    s0 = steps[min(steps)]
+    rows = _row_of(s0["id"])
+
+    def x0mid(e):
+        if "X0_midpoint" not in e and "ids" in e:
+            a, b = rows[int(e["ids"][0])], rows[int(e["ids"][1])]
+            e["X0_midpoint"] = [float(v) for v in (s0["X0"][a] + s0["X0"][b]) / 2]
+
+    for st in rec.get("steps", []):
+        for e in st.get("lost", []) + st.get("gained", []):
+            x0mid(e)
+    if rec.get("first_separation"):
+        x0mid(rec["first_separation"])
+    if "first_gained" not in rec:
+        rec["first_gained"] = next((dict(e, step=st["step"]) for st in rec.get("steps", []) for e in st.get("gained", [])), None)
+    rec.setdefault("stopped_at", stopped["step"] if stopped is not None else None)
+    rec.setdefault("last_step", max(steps))
+    return rec
 
 
 def _row_of(ids):

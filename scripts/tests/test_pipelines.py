@@ -120,6 +120,8 @@ def test_every_lost_segment_has_its_geometric_cause(runs, example):
     for n, path in sorted(det.items()):
         if n == 0:
             continue
+        if n not in by_step and sep.get("source") == "pfem separation":
+            continue  # the Rust record may leave out the detection where a run stopped
         b = raw(path)
         r = b["r"]
         now = raw(ends[n - 1])  # positions the boundary of step n was detected on
@@ -246,3 +248,29 @@ def test_make_pipeline_equals_pfem_run_and_recovers_from_a_failure(tmp_path):
     # Nothing left to do.
     p = make("-q", "steps", *common, cwd=ex, check=False)
     assert p.returncode == 0
+
+
+def test_pfemio_uses_pfem_separation_when_the_binary_has_it(runs, tmp_path):
+    """A pfem with the `separation` command (faked here with the documented
+    fields only) is used, and the extra keys the scripts need are filled in."""
+    d = runs["simple-shear"]
+    rec = pfemio.separation_py(d)
+    doc = __import__("copy").deepcopy({k: rec[k] for k in ("alpha", "r", "critical_stretch", "critical_lambda_C", "steps", "first_separation")})
+    for st in doc["steps"]:
+        for e in st["lost"] + st["gained"]:
+            e.pop("X0_midpoint", None)
+    doc["first_separation"].pop("X0_midpoint", None)
+    doc["first_separation"]["stretch"] = 123.0  # marks the record as the binary's
+    (tmp_path / "sep.json").write_text(__import__("json").dumps(doc))
+    fake = tmp_path / "pfem"
+    fake.write_text(f"#!/bin/sh\nif [ \"$1\" = separation ]; then cat {tmp_path / 'sep.json'}; exit 0; fi\nexec {PFEM} \"$@\"\n")
+    fake.chmod(0o755)
+    got = pfemio.separation(d, pfem=str(fake))
+    assert got["source"] == "pfem separation"
+    assert got["first_separation"]["stretch"] == 123.0
+    assert got["first_separation"]["X0_midpoint"] == rec["first_separation"]["X0_midpoint"]
+    assert got["first_gained"]["ids"] == rec["first_gained"]["ids"]
+    assert got["last_step"] == rec["last_step"]
+    # and the current binary (no such command yet, or the real one) gives a usable record
+    real = pfemio.separation(d, pfem=PFEM)
+    assert real["first_separation"]["ids"] == rec["first_separation"]["ids"]
