@@ -84,6 +84,36 @@ def plot(st, out, undeformed=False, lost=None, title=None, auto_range=False):
     plt.close(fig)
 
 
+def plot_pyvista(st, out, undeformed=False, lost=None, auto_range=False):
+    """The same picture rendered with pyvista (VTK) off-screen."""
+    import pyvista as pv
+
+    pv.OFF_SCREEN = True
+    x = st["X0"] if undeformed else st["x"]
+    pts = np.column_stack([x, np.zeros(len(x))])
+    tri = st.get("triangles", np.zeros((0, 3), int))
+    eig = st.get("eig_C", np.zeros((0, 2)))
+    crit = 4 * st.get("alpha", 1.0) ** 2
+    p = pv.Plotter(off_screen=True, window_size=(900, 900))
+    if len(tri):
+        mesh = pv.PolyData(pts, np.column_stack([np.full(len(tri), 3), tri]).ravel())
+        mesh.cell_data["lambda_C_max"] = eig[:, 0]
+        vmax = float(eig[:, 0].max()) if auto_range else crit
+        p.add_mesh(mesh, scalars="lambda_C_max", clim=[1.0, vmax], cmap="viridis", above_color="red",
+                   scalar_bar_args={"title": f"lambda_C,max (limit 4 alpha^2 = {crit:.3g})"})
+    segs = st.get("segments", np.zeros((0, 2), int))
+    if len(segs):
+        p.add_mesh(pv.PolyData(pts, lines=np.column_stack([np.full(len(segs), 2), segs]).ravel()), color="black", line_width=2)
+    if lost:
+        rows = {int(v): k for k, v in enumerate(st["id"])}
+        ls = np.array([[rows[e["ids"][0]], rows[e["ids"][1]]] for e in lost])
+        p.add_mesh(pv.PolyData(pts, lines=np.column_stack([np.full(len(ls), 2), ls]).ravel()), color="red", line_width=5)
+    p.view_xy()
+    p.add_text(f"{st['scene'].get('name', '')}: step {st['step']}", font_size=10)
+    p.screenshot(out)
+    p.close()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("input", help="state file or run folder")
@@ -91,13 +121,18 @@ def main(argv=None):
     ap.add_argument("--step", default="critical", help="run folder only: critical | last | N")
     ap.add_argument("--undeformed", action="store_true", help="draw on the reference positions X0")
     ap.add_argument("--auto-range", action="store_true", help="colour bar from 1 to the largest value (not 4 alpha^2)")
+    ap.add_argument("--backend", choices=["matplotlib", "pyvista"], default="matplotlib",
+                    help="renderer (both off-screen; pyvista needs VTK's off-screen support)")
     a = ap.parse_args(argv)
     p = Path(a.input)
     if p.is_dir():
         st, lost = pick_step(p, a.step)
     else:
         st, lost = pfemio.read_state(p), None
-    plot(st, a.output, a.undeformed, lost, auto_range=a.auto_range)
+    if a.backend == "pyvista":
+        plot_pyvista(st, a.output, a.undeformed, lost, auto_range=a.auto_range)
+    else:
+        plot(st, a.output, a.undeformed, lost, auto_range=a.auto_range)
     print(f"{a.output}: step {st['step']}")
 
 

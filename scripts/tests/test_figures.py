@@ -71,3 +71,9 @@ def test_sweep_figure_and_table(tmp_path):
     script("sweep_table.py", *dirs, "-o", tmp_path / "t.md")
     rows = (tmp_path / "t.md").read_text().splitlines()
     assert len(rows) == 4 and rows[2].startswith("| 0.9 |") and rows[3].startswith("| 1.1 |")
+
+
+def test_plot_lambda_c_pyvista_backend(shear, tmp_path):
+    pytest.importorskip("pyvista")
+    script("plot_lambda_c.py", shear, "--step", "critical", "--backend", "pyvista", "-o", tmp_path / "pv.png")
+    assert_png(tmp_path / "pv.png")
