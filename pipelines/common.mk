@@ -40,11 +40,15 @@ ifeq ($(SMALL),1)
 SPACING ?= $(SMALL_SPACING)
 STEPS   ?= $(SMALL_STEPS)
 OUT     ?= out-small
-FIGDIR  ?= $(OUT)/figures
 endif
 STEPS   ?= $(SCENE_STEPS)
 OUT     ?= out
+# The committed figures/ only for the scene as it is; any override draws into $(OUT)/figures.
+ifeq ($(OUT)|$(SET)|$(SPACING)|$(STEPS),out|||$(SCENE_STEPS))
 FIGDIR  ?= figures
+else
+FIGDIR  ?= $(OUT)/figures
+endif
 
 # Overrides given to init and run (both see the same resolved scene).
 SETS := $(if $(SPACING),--set particles.spacing=$(SPACING)) --set steps.count=$(STEPS) $(SET)
@@ -66,7 +70,8 @@ steps: $(FINAL)
 # The parameters as a file that changes only when they do (written while the
 # Makefile is read, so `make -n` tells the truth too): a changed SET, SPACING
 # or STEPS re-runs init and everything after it.
-ifeq ($(filter clean clean-all,$(MAKECMDGOALS)),)
+# (not with -n: a dry run changes nothing; it then plans from the recorded parameters)
+ifeq ($(filter clean clean-all,$(MAKECMDGOALS))$(findstring n,$(firstword -$(MAKEFLAGS))),)
 _params := $(shell mkdir -p $(OUT) && (echo '$(SETS)' | cmp -s - $(OUT)/params.txt || echo '$(SETS)' > $(OUT)/params.txt))
 endif
 
