@@ -9,7 +9,7 @@
 //!   `stretched` when `|h| > 2r` (no circle of radius `r` passes through the
 //!   pair any more), otherwise `particle_in_circle` when each of the two
 //!   circles through the pair (centres `m = (x_i + x_j)/2 ± d n`, eqs. 1–5)
-//!   holds another particle strictly inside (eq. 6; the particles are named),
+//!   holds another particle strictly inside (eq. 6; all of them are named),
 //!   otherwise `tie` (an exact tie decided by the tie rule of SPEC.md §2);
 //! - the continuum prediction `sqrt(N . C N)`, `N = H/|H|`, `C = F^T F` from
 //!   the mean nodal `F` of the pair (eqs. 21–25);
@@ -40,7 +40,7 @@ pub struct Lost {
     pub diameter: f64,
     /// `stretched` | `particle_in_circle` | `tie`.
     pub cause: &'static str,
-    /// For `particle_in_circle`: a particle strictly inside each circle (ids).
+    /// For `particle_in_circle`: every particle strictly inside either circle (ids, ascending).
     pub blocking_ids: Vec<i64>,
     pub continuum_stretch: f64,
     /// Midpoint of the pair at the detection, and in the reference configuration.
@@ -61,6 +61,7 @@ pub struct Gained {
 pub struct StepAnalysis {
     pub step: u32,
     pub t: f64,
+    #[serde(rename = "max_lambda_C")]
     pub max_lambda_c: Option<f64>,
     pub max_segment_stretch: f64,
     pub lost: Vec<Lost>,
@@ -107,22 +108,29 @@ impl Grid {
         }
         Grid { cell, map }
     }
-    /// Smallest index of a point strictly inside the circle (m, r), other than i, j.
-    fn inside(&self, x: &[Point], m: Point, r: f64, i: usize, j: usize) -> Option<usize> {
+    /// Every point strictly inside the circle (m, r), other than i, j, ascending.
+    fn inside_all(&self, x: &[Point], m: Point, r: f64, i: usize, j: usize) -> Vec<usize> {
         let (cx, cy) = ((m[0] / self.cell).floor() as i64, (m[1] / self.cell).floor() as i64);
         let k = (r / self.cell).ceil() as i64 + 1;
-        let mut best: Option<usize> = None;
+        let mut out = Vec::new();
         for gx in cx - k..=cx + k {
             for gy in cy - k..=cy + k {
                 for &p in self.map.get(&(gx, gy)).into_iter().flatten() {
                     let p = p as usize;
                     if p != i && p != j && norm(sub(x[p], m)) < r {
-                        best = Some(best.map_or(p, |b: usize| b.min(p)));
+                        out.push(p);
                     }
                 }
             }
         }
-        best
+        out.sort_unstable();
+        out
+    }
+
+    /// Smallest index of a point strictly inside the circle (m, r), other than i, j.
+    #[cfg(test)]
+    fn inside(&self, x: &[Point], m: Point, r: f64, i: usize, j: usize) -> Option<usize> {
+        self.inside_all(x, m, r, i, j).first().copied()
     }
 }
 
@@ -189,9 +197,12 @@ pub fn analyse(steps: &[(u32, State)]) -> Result<Analysis> {
             let (cause, blocking) = match circle_centres(xi[i], xi[j], r) {
                 None => ("stretched", vec![]),
                 Some(ms) => {
-                    let b: Vec<Option<usize>> = ms.iter().map(|&m| grid.inside(&xi, m, r, i, j)).collect();
-                    if b.iter().all(Option::is_some) {
-                        ("particle_in_circle", b.iter().map(|k| ids[k.unwrap()]).collect())
+                    let b: Vec<Vec<usize>> = ms.iter().map(|&m| grid.inside_all(&xi, m, r, i, j)).collect();
+                    if b.iter().all(|v| !v.is_empty()) {
+                        let mut all: Vec<i64> = b.iter().flatten().map(|&k| ids[k]).collect();
+                        all.sort_unstable();
+                        all.dedup();
+                        ("particle_in_circle", all)
                     } else {
                         ("tie", vec![])
                     }
