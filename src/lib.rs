@@ -38,6 +38,7 @@ pub mod material;
 pub mod element;
 pub mod assembly;
 pub mod newton;
+pub mod contact;
 pub mod projection;
 pub mod run;
 pub mod archive;

@@ -202,6 +202,8 @@ pub struct StepSolution {
     pub n_equations: usize,
     /// Where the time went.
     pub timings: StepTimings,
+    /// Tool contact at the end of the step ([`solve_step_contact`] with a tool only).
+    pub contact: Option<crate::contact::ContactReport>,
 }
 
 /// Wall-clock time spent in the parts of a step (seconds). Informative
@@ -602,11 +604,99 @@ struct Ctx<'a> {
     /// Prescribed increment per dof (NaN = not prescribed).
     presc: Vec<f64>,
     f_ext: Vec<f64>,
+    /// Tool contact (None: the code path is skipped entirely).
+    contact: Option<ContactCtx<'a>>,
+}
+
+/// The contact term of a step: the tool polygon of the current attempt,
+/// the particles that take part, and the value slots of their 2x2 diagonal
+/// blocks (contact couples a particle only to itself, so the element
+/// pattern already holds every entry).
+struct ContactCtx<'a> {
+    c: &'a crate::contact::StepContact,
+    /// Tool polygon at the load factor of the current attempt.
+    poly: std::cell::RefCell<Vec<Point>>,
+    /// Particles in the mesh (free particles do not take part).
+    nodes: Vec<u32>,
+    /// Value slots `[xx, xy, yx, yy]` per entry of `nodes` (NONE if a dof is eliminated).
+    slots: Vec<[u32; 4]>,
+    /// Particles with stabilisation springs (tool-held pieces).
+    stab: Vec<u32>,
+    stab_slots: Vec<[u32; 4]>,
+    /// Bounding box of the swept tool; particles outside skip the polygon test.
+    bbox: [f64; 4],
+}
+
+impl ContactCtx<'_> {
+    /// Adds the contact (and stabilisation) residual and tangent; returns the energy.
+    fn add(&self, xi: &[Point], x: &[Point], r_full: &mut [f64], mut vals: Option<&mut [f64]>) -> f64 {
+        let poly = self.poly.borrow();
+        let eps = self.c.eps;
+        let b = self.bbox;
+        let mut energy = 0.0;
+        for (k, &i) in self.nodes.iter().enumerate() {
+            let xp = x[i as usize];
+            if xp[0] < b[0] || xp[0] > b[2] || xp[1] < b[1] || xp[1] > b[3] {
+                continue;
+            }
+            let (e, r, kk, gp) = crate::contact::particle_term(&poly, xp, eps);
+            if gp.is_none() {
+                continue;
+            }
+            energy += e;
+            r_full[2 * i as usize] += r[0];
+            r_full[2 * i as usize + 1] += r[1];
+            if let Some(v) = vals.as_mut() {
+                add_block(v, &self.slots[k], &kk);
+            }
+        }
+        let ks = self.c.k_stab;
+        for (k, &i) in self.stab.iter().enumerate() {
+            let (xp, x0) = (x[i as usize], xi[i as usize]);
+            let d = [xp[0] - x0[0], xp[1] - x0[1]];
+            energy += 0.5 * ks * (d[0] * d[0] + d[1] * d[1]);
+            r_full[2 * i as usize] += ks * d[0];
+            r_full[2 * i as usize + 1] += ks * d[1];
+            if let Some(v) = vals.as_mut() {
+                add_block(v, &self.stab_slots[k], &[[ks, 0.0], [0.0, ks]]);
+            }
+        }
+        energy
+    }
+}
+
+fn add_block(vals: &mut [f64], s: &[u32; 4], k: &[[f64; 2]; 2]) {
+    for (j, &idx) in s.iter().enumerate() {
+        if idx != NONE {
+            vals[idx as usize] += k[j / 2][j % 2];
+        }
+    }
+}
+
+/// Value slots of the 2x2 diagonal block of particle `i`.
+fn node_slots(pattern: &Pattern, eq: &[u32], i: u32) -> [u32; 4] {
+    let sym = pattern.symbolic();
+    let (cp, ri) = (sym.col_ptr(), sym.row_idx());
+    let mut s = [NONE; 4];
+    for a in 0..2 {
+        for b in 0..2 {
+            let (r, c) = (eq[2 * i as usize + a], eq[2 * i as usize + b]);
+            if r != NONE && c != NONE {
+                let (lo, hi) = (cp[c as usize], cp[c as usize + 1]);
+                if let Ok(pos) = ri[lo..hi].binary_search(&(r as usize)) {
+                    s[2 * a + b] = (lo + pos) as u32;
+                }
+            }
+        }
+    }
+    s
 }
 
 struct Eval {
     energy: f64,
     fint_norm: f64,
+    /// Contact + stabilisation energy (included in `energy`).
+    contact_energy: f64,
 }
 
 impl Ctx<'_> {
@@ -658,12 +748,17 @@ impl Ctx<'_> {
             }
         }
         let fint_norm = r_full.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let mut contact_energy = 0.0;
+        if let Some(cc) = &self.contact {
+            contact_energy = cc.add(self.p.xi, x, r_full, k.as_mut().map(|(_, v)| &mut **v));
+            energy += contact_energy;
+        }
         let mut ext_work = 0.0;
         for d in 0..r_full.len() {
             r_full[d] -= self.f_ext[d];
             ext_work += self.f_ext[d] * x[d / 2][d % 2];
         }
-        Ok(Eval { energy: energy - ext_work, fint_norm })
+        Ok(Eval { energy: energy - ext_work, fint_norm, contact_energy })
     }
 
     fn residual_norm(&self, r_full: &[f64]) -> f64 {
@@ -743,7 +838,30 @@ fn validate(p: &StepProblem) -> Result<(), SolveError> {
 
 /// Solves one load step, reusing (and updating) `reuse`.
 pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolution, SolveError> {
+    solve_step_contact(p, None, reuse)
+}
+
+/// Solves one load step with an optional rigid tool ([`crate::contact`]):
+/// the penalty term is added to the residual and the tangent of every
+/// evaluation, with the tool at the load factor of the current
+/// (sub-)increment; the step starts with
+/// [`crate::contact::StepContact::sub_increments`] equal sub-increments when
+/// the tool's swept box reaches the body; pieces in the swept box that the
+/// held-piece rule would hold get stabilisation springs instead. With
+/// `contact = None` this is exactly [`solve_step_with`].
+pub fn solve_step_contact(p: &StepProblem, contact: Option<&crate::contact::StepContact>, reuse: &mut Reuse) -> Result<StepSolution, SolveError> {
     validate(p)?;
+    if let Some(c) = contact {
+        if !(c.eps > 0.0) || !c.eps.is_finite() || !(c.spacing > 0.0) || !(c.k_stab >= 0.0) || c.path.polygon.len() < 3 {
+            return Err(SolveError::InvalidInput(format!(
+                "tool contact: penalty {} and spacing {} must be > 0, stabilisation {} >= 0, polygon needs >= 3 vertices ({} given)",
+                c.eps,
+                c.spacing,
+                c.k_stab,
+                c.path.polygon.len()
+            )));
+        }
+    }
     let n = p.xi.len();
     let nt = p.triangles.len();
     let mut geoms = Vec::with_capacity(nt);
@@ -774,7 +892,25 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
         presc[d] = pr.increment;
     }
     let mask: Vec<bool> = presc.iter().map(|v| !v.is_nan()).collect();
-    let held_pieces = find_held_pieces(p.xi, p.triangles, &mask);
+    let mut held_pieces = find_held_pieces(p.xi, p.triangles, &mask);
+    // Tool: does its swept box reach the body? Pieces it may push are not held.
+    let mut contact_box = None;
+    let mut stab_nodes: Vec<u32> = Vec::new();
+    let mut stabilised_pieces = 0usize;
+    if let Some(c) = contact {
+        let sb = c.swept_box();
+        let inb = |q: &Point| q[0] >= sb[0] && q[0] <= sb[2] && q[1] >= sb[1] && q[1] <= sb[3];
+        if (0..n).any(|i| in_mesh[i] && inb(&p.xi[i])) {
+            contact_box = Some(sb);
+            let (pushed, kept): (Vec<HeldPiece>, Vec<HeldPiece>) =
+                held_pieces.into_iter().partition(|h| h.nodes.iter().any(|&v| inb(&p.xi[v as usize])));
+            held_pieces = kept;
+            stabilised_pieces = pushed.len();
+            stab_nodes = pushed.iter().flat_map(|h| h.nodes.iter().copied()).collect();
+            stab_nodes.sort_unstable();
+            stab_nodes.dedup();
+        }
+    }
     for h in &held_pieces {
         for &v in &h.nodes {
             presc[2 * v as usize] = 0.0;
@@ -805,7 +941,21 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
             f_ext[2 * tri[a / 2] as usize + a % 2] += b[a];
         }
     }
-    let ctx = Ctx { p, geoms, eq, presc, f_ext };
+    let contact_ctx = match (contact, contact_box) {
+        (Some(c), Some(bbox)) => {
+            let pat = reuse.pattern.as_ref().unwrap();
+            let nodes: Vec<u32> = (0..n as u32).filter(|&i| in_mesh[i as usize]).collect();
+            let slots = nodes.iter().map(|&i| node_slots(pat, &eq, i)).collect();
+            let stab_slots = stab_nodes.iter().map(|&i| node_slots(pat, &eq, i)).collect();
+            Some(ContactCtx { c, poly: std::cell::RefCell::new(c.polygon(0.0)), nodes, slots, stab: stab_nodes, stab_slots, bbox })
+        }
+        _ => None,
+    };
+    let tool_subs = match &contact_ctx {
+        Some(cc) => cc.c.sub_increments(),
+        None => 1,
+    };
+    let ctx = Ctx { p, geoms, eq, presc, f_ext, contact: contact_ctx };
     let tol_abs = p.options.tol_abs.unwrap_or(1e-14 * (p.material.mu + p.material.lambda) * total_area.sqrt());
     let pattern = reuse.pattern.as_ref().unwrap();
     let nnz = pattern.nnz();
@@ -820,7 +970,7 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
     };
     let mut log = Vec::new();
     let mut t_done = 0.0f64;
-    let mut dt = 1.0f64;
+    let mut dt = 1.0f64 / tool_subs as f64;
     let mut cuts = 0u32;
     let mut attempt = 0u32;
     let mut sub_increments = 0u32;
@@ -834,7 +984,10 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
         if t_done >= 1.0 {
             break;
         }
-        let dt_now = dt.min(1.0 - t_done);
+        let mut dt_now = dt.min(1.0 - t_done);
+        if ctx.contact.is_some() && 1.0 - (t_done + dt_now) < 1e-9 * dt_now {
+            dt_now = 1.0 - t_done; // equal tool sub-increments: no round-off sliver at the end
+        }
         let target = t_done + dt_now;
         let x_start = w.x.clone();
         let outcome = newton_attempt(&ctx, pattern, solver, stats, &mut w, t_done, dt_now, attempt, tol_abs, &mut log, &mut worst_fact, &mut timings);
@@ -857,6 +1010,9 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
     }
     // Final state.
     let x = &w.x;
+    if let Some(cc) = &ctx.contact {
+        *cc.poly.borrow_mut() = cc.c.polygon(1.0);
+    }
     let eval = ctx.evaluate(x, &mut w.r_full, None, None).map_err(SolveError::BadElement)?;
     let mut gauss_f = Vec::with_capacity(nt);
     let mut cauchy = Vec::with_capacity(nt);
@@ -875,6 +1031,30 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
         }
     }
     let u = (0..n).map(|i| [x[i][0] - p.xi[i][0], x[i][1] - p.xi[i][1]]).collect();
+    let contact_report = contact.map(|c| {
+        let poly = c.polygon(1.0);
+        let (force_on_tool, n_active, max_penetration, gap, force) = crate::contact::report(&poly, x, &in_mesh, c.eps);
+        let mut stabilisation_force = [0.0; 2];
+        if let Some(cc) = &ctx.contact {
+            for &i in &cc.stab {
+                stabilisation_force[0] -= c.k_stab * (x[i as usize][0] - p.xi[i as usize][0]);
+                stabilisation_force[1] -= c.k_stab * (x[i as usize][1] - p.xi[i as usize][1]);
+            }
+        }
+        crate::contact::ContactReport {
+            force_on_tool,
+            n_active,
+            max_penetration,
+            eps: c.eps,
+            kappa: c.kappa(),
+            gap,
+            force,
+            polygon: poly,
+            tool_sub_increments: tool_subs,
+            stabilised_pieces,
+            stabilisation_force,
+        }
+    });
     Ok(StepSolution {
         u,
         gauss_f,
@@ -887,9 +1067,10 @@ pub fn solve_step_with(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolutio
         factorization: worst_fact,
         held_pieces,
         free_particles,
-        energy: eval.energy + ctx.f_ext.iter().enumerate().map(|(d, f)| f * x[d / 2][d % 2]).sum::<f64>(),
+        energy: eval.energy - eval.contact_energy + ctx.f_ext.iter().enumerate().map(|(d, f)| f * x[d / 2][d % 2]).sum::<f64>(),
         n_equations: n_eq,
         timings,
+        contact: contact_report,
     })
 }
 
@@ -914,6 +1095,9 @@ fn newton_attempt(
 ) -> Result<(), AttemptError> {
     let opts = ctx.p.options;
     let target = t0 + dt;
+    if let Some(cc) = &ctx.contact {
+        *cc.poly.borrow_mut() = cc.c.polygon(target);
+    }
     let elem_err = |it: u32, e: ElementError| -> AttemptError {
         let el = match e {
             ElementError::BadReference { element, .. }
