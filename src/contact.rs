@@ -49,9 +49,9 @@
 //! the elastic one (harmless for the factorisation).
 //!
 //! # Robustness
-//! * The tool may move at most half the smaller of the particle spacing and
-//!   the tool's thickness (its minimum width, [`min_width`]) per
-//!   sub-increment; [`StepContact::sub_increments`] gives the number of
+//! * The tool may move at most `min(h/2, w/4)` per sub-increment (`h` the
+//!   particle spacing, `w` the tool's thickness, its minimum width
+//!   [`min_width`]); [`StepContact::sub_increments`] gives the number of
 //!   equal sub-increments the Newton loop starts with, so no particle can be
 //!   passed through in one increment. Failures still halve as usual.
 //! * A piece of the body that the held-piece rule of [`crate::newton`] would
@@ -300,9 +300,13 @@ impl StepContact {
     }
 
     /// Number of equal sub-increments so that the tool moves at most
-    /// `0.5 min(h, tool width)` in each (at least 1, at most 1024).
+    /// `min(h/2, w/4)` in each (`w` the tool's [`min_width`]; at least 1, at
+    /// most 1024). A particle the tool overruns in one sub-increment is then
+    /// at most a quarter width deep, clearly closer to the face it entered
+    /// by than to the opposite one, so it is pushed back out the right way
+    /// (half the width would be a tie between the two faces).
     pub fn sub_increments(&self) -> u32 {
-        let limit = 0.5 * self.spacing.min(min_width(&self.path.polygon));
+        let limit = (0.5 * self.spacing).min(0.25 * min_width(&self.path.polygon));
         let travel = self.path.max_travel(self.t0, self.t1);
         if !(limit > 0.0) || travel <= limit {
             return 1;
@@ -504,8 +508,8 @@ mod tests {
             spacing: 0.5,
             k_stab: 0.0,
         };
-        // travel 1.0 per step, limit 0.5 * min(0.5, 0.25) = 0.125 -> 8.
-        assert_eq!(c.sub_increments(), 8);
+        // travel 1.0 per step, limit min(0.5 / 2, 0.25 / 4) = 0.0625 -> 16.
+        assert_eq!(c.sub_increments(), 16);
         c.t1 = 0.001;
         assert_eq!(c.sub_increments(), 1);
         let b = c.swept_box();

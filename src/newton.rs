@@ -956,7 +956,12 @@ pub fn solve_step_contact(p: &StepProblem, contact: Option<&crate::contact::Step
         None => 1,
     };
     let ctx = Ctx { p, geoms, eq, presc, f_ext, contact: contact_ctx };
-    let tol_abs = p.options.tol_abs.unwrap_or(1e-14 * (p.material.mu + p.material.lambda) * total_area.sqrt());
+    let mut tol_abs = p.options.tol_abs.unwrap_or(1e-14 * (p.material.mu + p.material.lambda) * total_area.sqrt());
+    if let (Some(c), None, Some(_)) = (contact, p.options.tol_abs, contact_box) {
+        // Round-off floor of the penalty forces eps * g: g is a difference of
+        // positions of size L = sqrt(area), so each carries ~eps * 1e-16 * L.
+        tol_abs += 1e-14 * c.eps * total_area.sqrt() * (n as f64).sqrt();
+    }
     let pattern = reuse.pattern.as_ref().unwrap();
     let nnz = pattern.nnz();
     let mut w = Work {

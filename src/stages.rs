@@ -456,7 +456,16 @@ pub fn solve(input: &State, opts: &SolveOptions) -> Result<(State, Report)> {
         body_force: scene.loads.body_force,
         options,
     };
-    let sol = crate::newton::solve_step(&problem).map_err(|e| Error::Numerical(format!("load step {step}: {e}")))?;
+    // Rigid tool (SPEC §7, [`crate::contact`]): from load factor (step-1)/N to step/N.
+    let tool_step = scene.tool.as_ref().map(|tool| {
+        let h = scene.particles.spacing.unwrap_or_else(|| crate::contact::median_edge_length(&xi, &tris));
+        crate::contact::StepContact::for_step(tool, step as u32, scene.steps.count, material.mu, material.lambda, h)
+    });
+    let sol = match &tool_step {
+        None => crate::newton::solve_step(&problem),
+        Some(c) => crate::newton::solve_step_contact(&problem, Some(c), &mut crate::newton::Reuse::default()),
+    }
+    .map_err(|e| Error::Numerical(format!("load step {step}: {e}")))?;
 
     let mut x: Vec<Point> = xi.iter().zip(&sol.u).map(|(p, u)| [p[0] + u[0], p[1] + u[1]]).collect();
     // Prescribed components land on their total targets bit for bit (x = X0 + u_target),
@@ -506,6 +515,20 @@ pub fn solve(input: &State, opts: &SolveOptions) -> Result<(State, Report)> {
     if scene.output.has(OutputField::Stress) {
         out.set_tensors("/gauss/stress", &sol.cauchy);
     }
+    if let Some(c) = &sol.contact {
+        out.set_f64("/contact/gap", &c.gap);
+        out.set_points("/contact/force", &c.force);
+        out.set_points("/contact/polygon", &c.polygon);
+        let a = "/contact";
+        out.set_attr(a, "force_x", Attr::F64(c.force_on_tool[0]));
+        out.set_attr(a, "force_y", Attr::F64(c.force_on_tool[1]));
+        out.set_attr(a, "n_active", Attr::I64(c.n_active as i64));
+        out.set_attr(a, "max_penetration", Attr::F64(c.max_penetration));
+        out.set_attr(a, "penalty", Attr::F64(c.kappa));
+        out.set_attr(a, "penalty_nodal", Attr::F64(c.eps));
+        out.set_attr(a, "sub_increments", Attr::I64(c.tool_sub_increments as i64));
+        out.set_attr(a, "stabilised_pieces", Attr::I64(c.stabilised_pieces as i64));
+    }
     let s = "/solution";
     out.set_attr(s, "iterations", Attr::I64(sol.log.len() as i64));
     out.set_attr(s, "sub_increments", Attr::I64(sol.sub_increments as i64));
@@ -528,6 +551,13 @@ pub fn solve(input: &State, opts: &SolveOptions) -> Result<(State, Report)> {
             "final_residual": sol.log.last().map(|l| l.residual_norm),
         }),
     };
+    let mut report = report;
+    if let Some(c) = &sol.contact {
+        report.summary["contact"] = json!({
+            "force": c.force_on_tool, "n_active": c.n_active, "max_penetration": c.max_penetration,
+            "penalty": c.kappa, "sub_increments": c.tool_sub_increments, "stabilised_pieces": c.stabilised_pieces,
+        });
+    }
     Ok((out, report))
 }
 
