@@ -306,3 +306,68 @@ fn rotating_wedge_converges_quadratically() {
     let (c1, c2) = (r1 / (r0 * r0), r2 / (r1 * r1));
     assert!(c2 < 10.0 * c1, "not quadratic: {last:?}");
 }
+
+/// A tool driven through the fixed bottom cannot be followed: the step
+/// fails cleanly (an error naming the sub-increment), no panic.
+#[test]
+fn impossible_push_fails_cleanly() {
+    let m = grid(4, 4, W, H, 0.0, 1);
+    let presc = rollers(&m);
+    let mut tool = flat_tool(H, 0.5, 1.2, 100.0 * (MAT.lambda + 2.0 * MAT.mu));
+    tool.spacing = 0.25;
+    let f_old = vec![Mat2::identity(); m.tris.len()];
+    let p = StepProblem {
+        xi: &m.x,
+        triangles: &m.tris,
+        f_old: &f_old,
+        material: MAT,
+        prescribed: &presc,
+        body_force: [0.0, 0.0],
+        options: NewtonOptions { max_cuts: 3, ..Default::default() },
+    };
+    let t = std::time::Instant::now();
+    let err = solve_step_contact(&p, Some(&tool), &mut Reuse::default()).unwrap_err();
+    eprintln!("{err} ({:.2} s)", t.elapsed().as_secs_f64());
+    match err {
+        pfem::newton::SolveError::NotConverged { cuts, .. } => assert_eq!(cuts, 3),
+        e => panic!("unexpected error {e}"),
+    }
+}
+
+/// An L-shaped tool whose reflex vertex meets the block's top-right corner:
+/// the corner particle is in the vertex region (tangent eps I), the top row
+/// and the right column in edge regions; Newton converges quadratically.
+#[test]
+fn reflex_vertex_region_in_a_step() {
+    let m = block();
+    let presc = rollers(&m);
+    let eps = 100.0 * (MAT.lambda + 2.0 * MAT.mu);
+    let polygon = vec![[-0.5, 1.0], [1.0, 1.0], [1.0, -0.5], [1.5, -0.5], [1.5, 1.5], [-0.5, 1.5]];
+    let tool = StepContact {
+        path: ToolPath { polygon, translate: [-0.04, -0.04], rotate: 0.0, about: [0.0, 0.0] },
+        t0: 0.0,
+        t1: 1.0,
+        eps,
+        spacing: 0.1,
+        k_stab: 0.0,
+    };
+    let sol = solve(&m, &presc, Some(&tool));
+    let c = sol.contact.as_ref().unwrap();
+    let corner = m.x.iter().position(|p| *p == [W, H]).unwrap();
+    let xc = [W + sol.u[corner][0], H + sol.u[corner][1]];
+    let g = gap(&c.polygon, xc).expect("corner in contact");
+    assert_eq!(g.region, pfem::contact::Region::Vertex(1));
+    // The top row and the right column.
+    assert_eq!(c.n_active, 21);
+    // Mirror-symmetric about x = y (mesh, rollers, tool): the force too.
+    assert!(c.force_on_tool[0] > 0.0 && (c.force_on_tool[0] - c.force_on_tool[1]).abs() < 1e-8 * c.force_on_tool[1], "{:?}", c.force_on_tool);
+    let last: Vec<f64> = sol.log.iter().filter(|l| l.sub_increment == sol.log.last().unwrap().sub_increment).map(|l| l.residual_norm).collect();
+    eprintln!("reflex: active {}, pen {:.3e}, force {:?}, corner gap {:.3e}, residuals {last:?}", c.n_active, c.max_penetration, c.force_on_tool, g.g);
+    // Consistent tangent: a few iterations per sub-increment, and the last
+    // one gains many orders of magnitude (a wrong vertex tangent would
+    // converge linearly).
+    assert!(last.len() <= 5 && last.len() >= 2, "{last:?}");
+    assert!(last[last.len() - 1] < 1e-6 * last[last.len() - 2], "{last:?}");
+    let per_sub = sol.log.len() as f64 / sol.sub_increments as f64;
+    assert!(per_sub <= 5.0, "{per_sub} iterations per sub-increment");
+}
