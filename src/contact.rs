@@ -308,7 +308,7 @@ impl StepContact {
     pub fn sub_increments(&self) -> u32 {
         let limit = (0.5 * self.spacing).min(0.25 * min_width(&self.path.polygon));
         let travel = self.path.max_travel(self.t0, self.t1);
-        if !(limit > 0.0) || travel <= limit {
+        if limit.is_nan() || limit <= 0.0 || travel <= limit {
             return 1;
         }
         ((travel / limit).ceil() as u32).clamp(1, 1024)
@@ -339,6 +339,10 @@ pub struct ContactReport {
     pub n_active: usize,
     /// Largest remaining penetration.
     pub max_penetration: f64,
+    /// Largest penetration of the step-start positions into the step-start
+    /// tool (what the previous step left, or an overlap the scene starts
+    /// with; above `min(h/2, w/4)` a particle may be pushed out of the wrong face).
+    pub start_penetration: f64,
     /// Nodal penalty `eps` used.
     pub eps: f64,
     /// `kappa = eps / h` (MPa/mm).

@@ -46,6 +46,16 @@
 //!   state returns to the last converged one and the remaining increment is
 //!   halved, at most `max_cuts` times in total. The error then names the
 //!   sub-increment, the iteration and the worst element.
+//! * **Rigid tool** ([`solve_step_contact`], [`crate::contact`]): an
+//!   optional penalty term (residual and consistent 2x2 nodal tangent, the
+//!   tool at the load factor of the current sub-increment, active set
+//!   re-evaluated in every evaluation). When the tool's swept box reaches the
+//!   body, the step starts with equal sub-increments limiting the tool's
+//!   travel, the pieces the rule above would hold but which lie in the swept
+//!   box get weak stabilisation springs instead (so the tool can push them),
+//!   and the absolute tolerance gets the penalty forces' round-off floor
+//!   `1e-14 eps sqrt(area) sqrt(n)`. Without a tool (or with one that never
+//!   comes near) none of this runs and the result is bit-identical.
 
 #![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` deliberately rejects NaN too
 
@@ -1046,10 +1056,12 @@ pub fn solve_step_contact(p: &StepProblem, contact: Option<&crate::contact::Step
                 stabilisation_force[1] -= c.k_stab * (x[i as usize][1] - p.xi[i as usize][1]);
             }
         }
+        let (_, _, start_penetration, _, _) = crate::contact::report(&c.polygon(0.0), p.xi, &in_mesh, c.eps);
         crate::contact::ContactReport {
             force_on_tool,
             n_active,
             max_penetration,
+            start_penetration,
             eps: c.eps,
             kappa: c.kappa(),
             gap,

@@ -524,6 +524,9 @@ pub fn solve(input: &State, opts: &SolveOptions) -> Result<(State, Report)> {
         out.set_attr(a, "force_y", Attr::F64(c.force_on_tool[1]));
         out.set_attr(a, "n_active", Attr::I64(c.n_active as i64));
         out.set_attr(a, "max_penetration", Attr::F64(c.max_penetration));
+        out.set_attr(a, "start_penetration", Attr::F64(c.start_penetration));
+        out.set_attr(a, "stabilisation_force_x", Attr::F64(c.stabilisation_force[0]));
+        out.set_attr(a, "stabilisation_force_y", Attr::F64(c.stabilisation_force[1]));
         out.set_attr(a, "penalty", Attr::F64(c.kappa));
         out.set_attr(a, "penalty_nodal", Attr::F64(c.eps));
         out.set_attr(a, "sub_increments", Attr::I64(c.tool_sub_increments as i64));

@@ -26,6 +26,7 @@ fn run_press_scene_reports_contact_each_step() {
     let out = pfem::run::run(&scene, &[], dir.path(), &opts).expect("run");
     assert_eq!(out.last_step, 4);
     let (w, h, spacing) = (10.0, 10.0, 1.0);
+    let mut prev_pen = 0.0;
     for k in 1..=4u32 {
         let st = State::read(&pfem::run::step_path(dir.path(), k)).unwrap();
         let fy = st.attr_f64("/contact", "force_y").unwrap();
@@ -33,6 +34,10 @@ fn run_press_scene_reports_contact_each_step() {
         let pen = st.attr_f64("/contact", "max_penetration").unwrap();
         let kappa = st.attr_f64("/contact", "penalty").unwrap();
         let n_active = st.attr_i64("/contact", "n_active").unwrap();
+        // The step starts where the previous one ended (the tool touching at step 1).
+        let start = st.attr_f64("/contact", "start_penetration").unwrap();
+        assert!((start - prev_pen).abs() <= 1e-15, "step {k}: start {start} vs previous {prev_pen}");
+        prev_pen = pen;
         assert_eq!(n_active, 11, "step {k}: the top row is in contact");
         assert!((kappa - 100.0 * (LAMBDA + 2.0 * MU) / spacing).abs() < 1e-9 * kappa);
         let d = 0.5 * k as f64;
