@@ -182,7 +182,7 @@ pub fn validate(st: &State) -> Vec<Problem> {
     for g in sc["groups"].as_array().unwrap() {
         let gpath = g["path"].as_str().unwrap();
         let from = g["required_from"].as_str().and_then(stage_rank).unwrap_or(0);
-        let required = rank.map(|r| r >= from).unwrap_or(false);
+        let required = g["optional"].as_bool() != Some(true) && rank.map(|r| r >= from).unwrap_or(false);
         let present = st.data.keys().any(|k| k.starts_with(&format!("{gpath}/")))
             || st.attrs.keys().any(|(gp, _)| gp == gpath);
         if !required && !present {
@@ -193,7 +193,7 @@ pub fn validate(st: &State) -> Vec<Problem> {
             continue;
         }
         for a in g["attributes"].as_array().into_iter().flatten() {
-            if required {
+            if required || present {
                 check_attr(st, gpath, a, &mut out);
             }
         }

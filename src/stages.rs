@@ -196,7 +196,7 @@ pub fn detect(input: &State, opts: &DetectOptions) -> Result<(State, Report)> {
     };
 
     let mut out = input.clone();
-    for g in ["/boundary", "/mesh", "/gauss", "/solution"] {
+    for g in ["/boundary", "/mesh", "/gauss", "/solution", "/contact"] {
         out.remove_group(g);
     }
     set_scene(&mut out, &scene);

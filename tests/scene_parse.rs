@@ -53,21 +53,26 @@ fn every_example_scene_parses_and_round_trips() {
 fn example_scenes_have_the_documented_values() {
     let st = Scene::from_file(root().join("pipelines/single-triangle/scene.toml")).unwrap();
     assert_eq!(st.particles.shape, Shape::Triangle);
-    assert_eq!(st.particles.vertices, Some(DEFAULT_TRIANGLE));
+    let v = st.particles.vertices.expect("the resolved triangle scene has its vertices");
     // Top node pulled to a stretch beyond 2 alpha.
     let uy = st.bc.iter().find_map(|b| b.displace.as_ref().and_then(|d| d.uy)).unwrap();
-    let h = DEFAULT_TRIANGLE[2][1] - DEFAULT_TRIANGLE[0][1];
+    let h = v[2][1] - v[0][1];
     assert!((h + uy) / h > 2.0 * st.alpha_shape.alpha);
 
     let ut = Scene::from_file(root().join("pipelines/uniaxial-tension/scene.toml")).unwrap();
     let uy = ut.bc.iter().find_map(|b| b.displace.as_ref().and_then(|d| d.uy)).unwrap();
     let l_over_l = (ut.particles.height.unwrap() + uy) / ut.particles.height.unwrap();
-    assert!((l_over_l - 2.6).abs() < 1e-12);
+    // 1.0 -> 2.55 in 40 steps: no step lands exactly on 2 alpha = 1.8, 2.0, 2.2 (the sweep).
+    assert!((l_over_l - 2.55).abs() < 1e-12);
     assert_eq!(ut.steps.count, 40);
+    for alpha in [0.9, 1.0, 1.1] {
+        let k = (2.0 * alpha - 1.0) / ((l_over_l - 1.0) / 40.0);
+        assert!((k - k.round()).abs() > 1e-6, "a step lands on 2 alpha = {}", 2.0 * alpha);
+    }
 
     let ss = Scene::from_file(root().join("pipelines/simple-shear/scene.toml")).unwrap();
     let a = ss.bc.iter().find_map(|b| b.affine).unwrap();
-    assert!((1.0 + a[0][1] - 2.5).abs() < 1e-12, "l/L = 1 + tan gamma");
+    assert!((1.0 + a[0][1] - 2.2).abs() < 1e-12, "l/L = 1 + tan gamma");
 
     let ps = Scene::from_file(root().join("pipelines/punched-strip/scene.toml")).unwrap();
     assert_eq!(ps.name, "punched-strip");

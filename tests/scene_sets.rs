@@ -124,6 +124,8 @@ fn increments_reach_the_targets_without_drift() {
     let x0 = points(&s);
     let sets = resolve_sets(&s, &x0, "scene.toml").unwrap();
     let n = s.steps.count;
+    let height = s.particles.height.unwrap();
+    let uy_total = s.bc.iter().find_map(|b| b.displace.as_ref().and_then(|d| d.uy)).unwrap();
     let mut x = x0.clone();
     let mut seed = 7u64;
     let top = &sets.per_bc[2];
@@ -139,7 +141,7 @@ fn increments_reach_the_targets_without_drift() {
         }
         let t = step as f64 / n as f64;
         for &p in top {
-            assert!((x[p as usize][1] - (20.0 + 32.0 * t)).abs() < 1e-12);
+            assert!((x[p as usize][1] - (height + uy_total * t)).abs() < 1e-12);
         }
         // Perturb every dof: the next increments must correct it (total targets).
         for q in x.iter_mut() {
@@ -163,25 +165,26 @@ fn affine_bc_maps_x0_by_the_interpolated_matrix() {
     let x0 = points(&s);
     let sets = resolve_sets(&s, &x0, "scene.toml").unwrap();
     let n = s.steps.count;
+    let a12 = s.bc[1].affine.expect("bc[1] of the shear scene is affine")[0][1];
     for step in [1, n / 2, n] {
         let t = step as f64 / n as f64;
         let mut x = x0.clone();
         apply(&mut x, &prescribed_increments(&s, &sets, &x0, &x0, step).unwrap());
         for &p in sets.per_bc[1].iter().chain(&sets.per_bc[2]) {
             let xr = x0[p as usize];
-            // x = (I + t (A - I)) X with A = [[1, 1.5], [0, 1]].
-            let want = [xr[0] + t * 1.5 * xr[1], xr[1]];
+            // x = (I + t (A - I)) X with A = [[1, a12], [0, 1]].
+            let want = [xr[0] + t * a12 * xr[1], xr[1]];
             assert!(dist(x[p as usize], want) < 1e-12, "step {step} particle {p}");
         }
         for &p in &sets.per_bc[0] {
             assert_eq!(x[p as usize], x0[p as usize]);
         }
     }
-    // At the end the sides are tilted by gamma: tan gamma = 1.5.
+    // At the end the sides are tilted by gamma: tan gamma = a12.
     let mut x = x0.clone();
     apply(&mut x, &prescribed_increments(&s, &sets, &x0, &x0, n).unwrap());
     let left_top = sets.per_bc[1].iter().map(|&p| p as usize).find(|&p| x0[p][1] == 10.0).unwrap();
-    assert!((x[left_top][0] / 10.0 - 1.5).abs() < 1e-12);
+    assert!((x[left_top][0] / 10.0 - a12).abs() < 1e-12);
 }
 
 #[test]
