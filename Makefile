@@ -42,8 +42,11 @@ test: test-rust test-python
 test-rust: $(STAMP)/system
 	$(CARGO) test --locked
 
+# `cargo test --no-run` builds target/debug/pfem with the same feature set as
+# test-rust (a plain `cargo build` would resolve dev-dependency features
+# differently and recompile the dependencies).
 test-python: $(STAMP)/system venv
-	$(CARGO) build --locked
+	$(CARGO) test --locked --no-run
 	PFEM_BIN=$(CURDIR)/target/debug/pfem $(PY) -m pytest -q scripts/tests
 
 # The punched strip end to end (full size, four stage commands per step), its
