@@ -1,0 +1,282 @@
+//! Benchmark of the mechanical core: one Newton iteration (assembly,
+//! factorisation, solve) and a whole load step, at about 1e3, 1e4, 1e5 nodes.
+//!
+//! `cargo bench --bench solve` runs every size in one process and prints our
+//! side only. `scripts/bench_solve.sh` runs each size with `--write DIR`, then
+//! the scikit-fem peer `scripts/bench_solve_peer.py` on the files written
+//! here (same nodes, triangles, boundary conditions, material, tolerance), and
+//! prints the table of ratios peer/ours and the check `max|u_ours - u_peer| /
+//! max|u|`.
+//!
+//! Options: `--m M --runs K [--write DIR]` (one size; `M x M` nodes).
+//!
+//! The problem: the unit square, `M x M` nodes `(i h, j h)`, `h = 1/(M-1)`,
+//! node `j M + i`; each cell split along its `(i,j)-(i+1,j+1)` diagonal into
+//! two counter-clockwise linear triangles. Plane strain neo-Hooke of SPEC §4
+//! (`mu = 925`, `lambda = 2160`). Bottom row `u_y = 0`, node 0 `u_x = 0`, top
+//! row clamped in x and pulled by `u_y = 0.1` (10 % stretch) in one step, from
+//! the stress-free state (`F_old = I`). Newton tolerance `1e-10` relative
+//! (`NewtonOptions::default()`), sequential factorisation.
+//!
+//! Measured (wall clock, median of `K` runs):
+//! * `step`: [`pfem::newton::solve_step`] with a fresh cache (it builds the
+//!   pattern and the symbolic factorisation, runs the predictor and the Newton
+//!   iterations with their line-search residuals, and the final evaluation);
+//! * one Newton iteration at the converged state, timed piece by piece with
+//!   the same library pieces `solve_step` uses: `asm` = element loop
+//!   ([`pfem::element::evaluate`] + [`pfem::element::stiffness`]) scattering K
+//!   through [`pfem::assembly::Pattern`] and the residual into the reduced
+//!   right-hand side; `fact` = faer's numeric sparse Cholesky LL^T (AMD
+//!   ordering, symbolic part reused as in `solve_step`); `solve` = the two
+//!   triangular solves. `iter = asm + fact + solve`. The symbolic
+//!   factorisation and the pattern build (done once per mesh) are reported
+//!   apart as `sym` and `pattern`.
+
+use std::io::Write;
+use std::time::Instant;
+
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::reborrow::Reborrow;
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymmetricOrdering};
+use faer::{Conj, MatMut, Par, Side};
+use pfem::assembly::{Pattern, NONE};
+use pfem::element::{self, RefGeometry};
+use pfem::material::NeoHooke;
+use pfem::newton::{solve_step, NewtonOptions, Prescribed, StepProblem};
+use pfem::{Mat2, Point};
+
+const MAT: NeoHooke = NeoHooke { mu: 925.0, lambda: 2160.0 };
+const STRETCH: f64 = 0.1;
+
+/// Nodes and counter-clockwise triangles of the `m x m` block.
+fn block(m: usize) -> (Vec<Point>, Vec<[u32; 3]>) {
+    let h = 1.0 / (m - 1) as f64;
+    let mut pts = Vec::with_capacity(m * m);
+    for j in 0..m {
+        for i in 0..m {
+            pts.push([i as f64 * h, j as f64 * h]);
+        }
+    }
+    let id = |i: usize, j: usize| (j * m + i) as u32;
+    let mut tris = Vec::with_capacity(2 * (m - 1) * (m - 1));
+    for j in 0..m - 1 {
+        for i in 0..m - 1 {
+            tris.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            tris.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    (pts, tris)
+}
+
+/// Bottom `u_y = 0`, node 0 `u_x = 0`, top `u_x = 0`, `u_y = 0.1 y_top`.
+fn boundary(m: usize, pts: &[Point]) -> Vec<Prescribed> {
+    let mut bc = vec![Prescribed { node: 0, comp: 0, increment: 0.0 }];
+    for i in 0..m {
+        bc.push(Prescribed { node: i as u32, comp: 1, increment: 0.0 });
+    }
+    for i in 0..m {
+        let n = (m - 1) * m + i;
+        bc.push(Prescribed { node: n as u32, comp: 0, increment: 0.0 });
+        bc.push(Prescribed { node: n as u32, comp: 1, increment: STRETCH * pts[n][1] });
+    }
+    bc
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn write_f64_pairs(path: &str, v: &[Point]) {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("create file"));
+    for p in v {
+        f.write_all(&p[0].to_le_bytes()).unwrap();
+        f.write_all(&p[1].to_le_bytes()).unwrap();
+    }
+}
+
+struct IterTimes {
+    asm: f64,
+    fact: f64,
+    solve: f64,
+}
+
+/// One Newton iteration at state `x` with the library pieces; returns the
+/// times and `||du||` (a checksum).
+#[allow(clippy::too_many_arguments)]
+fn iteration(
+    tris: &[[u32; 3]],
+    geoms: &[RefGeometry],
+    eq: &[u32],
+    pat: &Pattern,
+    sym: &faer::sparse::linalg::cholesky::SymbolicCholesky<usize>,
+    l_values: &mut [f64],
+    mem: &mut MemBuffer,
+    x: &[Point],
+    kvals: &mut [f64],
+    rhs: &mut [f64],
+) -> (IterTimes, f64) {
+    let f_old = Mat2::identity();
+    let t0 = Instant::now();
+    kvals.iter_mut().for_each(|v| *v = 0.0);
+    rhs.iter_mut().for_each(|v| *v = 0.0);
+    for (t, tri) in tris.iter().enumerate() {
+        let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
+        let st = element::evaluate(t, &geoms[t], xe, &f_old, &MAT).expect("admissible state");
+        for a in 0..6 {
+            let e = eq[2 * tri[a / 2] as usize + a % 2];
+            if e != NONE {
+                rhs[e as usize] -= st.f_int[a];
+            }
+        }
+        let ke = element::stiffness(&st);
+        pat.add_element(kvals, t, &ke);
+    }
+    let t1 = Instant::now();
+    let a = pat.matrix(kvals);
+    let llt = sym
+        .factorize_numeric_llt::<f64>(l_values, a, Side::Lower, Default::default(), Par::Seq, MemStack::new(mem), Default::default())
+        .expect("tangent is positive definite here");
+    let t2 = Instant::now();
+    let n = rhs.len();
+    llt.solve_in_place_with_conj(Conj::No, MatMut::from_column_major_slice_mut(rhs, n, 1), Par::Seq, MemStack::new(mem));
+    let t3 = Instant::now();
+    let norm = rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
+    assert!(norm.is_finite());
+    (IterTimes { asm: (t1 - t0).as_secs_f64(), fact: (t2 - t1).as_secs_f64(), solve: (t3 - t2).as_secs_f64() }, norm)
+}
+
+fn case(m: usize, runs: usize, write: Option<&str>) {
+    let (pts, tris) = block(m);
+    let bc = boundary(m, &pts);
+    let f_old = vec![Mat2::identity(); tris.len()];
+    let problem = StepProblem {
+        xi: &pts,
+        triangles: &tris,
+        f_old: &f_old,
+        material: MAT,
+        prescribed: &bc,
+        body_force: [0.0, 0.0],
+        options: NewtonOptions::default(),
+    };
+    // Whole step, fresh cache each run.
+    let mut steps = Vec::new();
+    let mut sol = None;
+    for _ in 0..runs {
+        let t0 = Instant::now();
+        let s = solve_step(&problem).expect("step converges");
+        steps.push(t0.elapsed().as_secs_f64());
+        sol = Some(s);
+    }
+    let sol = sol.unwrap();
+    if std::env::var("BENCH_VERBOSE").is_ok_and(|v| !v.is_empty() && v != "0") {
+        for l in &sol.log {
+            eprintln!("ours iteration {}: ||R_free|| {:.3e} step length {} ({:?})", l.iteration, l.residual_norm, l.step_length, l.factorization);
+        }
+    }
+    let its = sol.timings.solves;
+    let tm = sol.timings;
+    if let Some(dir) = write {
+        std::fs::create_dir_all(dir).expect("create output dir");
+        write_f64_pairs(&format!("{dir}/points.f64"), &pts);
+        let mut f = std::io::BufWriter::new(std::fs::File::create(format!("{dir}/triangles.u32")).unwrap());
+        for t in &tris {
+            for a in t {
+                f.write_all(&a.to_le_bytes()).unwrap();
+            }
+        }
+        write_f64_pairs(&format!("{dir}/u_ours.f64"), &sol.u);
+    }
+    // One iteration, piece by piece, at the converged state.
+    let n = pts.len();
+    let mut presc = vec![false; 2 * n];
+    for p in &bc {
+        presc[2 * p.node as usize + p.comp as usize] = true;
+    }
+    let mut eq = vec![NONE; 2 * n];
+    let mut n_eq = 0usize;
+    for d in 0..2 * n {
+        if !presc[d] {
+            eq[d] = n_eq as u32;
+            n_eq += 1;
+        }
+    }
+    assert_eq!(n_eq, sol.n_equations);
+    let geoms: Vec<RefGeometry> = tris
+        .iter()
+        .enumerate()
+        .map(|(t, tri)| RefGeometry::new(t, [pts[tri[0] as usize], pts[tri[1] as usize], pts[tri[2] as usize]]).unwrap())
+        .collect();
+    let t0 = Instant::now();
+    let pat = Pattern::new(&tris, &eq, n_eq);
+    let t_pattern = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let sym = factorize_symbolic_cholesky(pat.symbolic().rb(), Side::Lower, SymmetricOrdering::Amd, CholeskySymbolicParams::default())
+        .expect("symbolic Cholesky");
+    let t_sym = t0.elapsed().as_secs_f64();
+    let req = StackReq::any_of(&[
+        sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+        sym.solve_in_place_scratch::<f64>(1, Par::Seq),
+    ]);
+    let mut mem = MemBuffer::new(req);
+    let mut l_values = vec![0.0; sym.len_val()];
+    let x: Vec<Point> = pts.iter().zip(&sol.u).map(|(p, u)| [p[0] + u[0], p[1] + u[1]]).collect();
+    let mut kvals = vec![0.0; pat.nnz()];
+    let mut rhs = vec![0.0; n_eq];
+    let mut its_t = Vec::new();
+    let mut checksum = 0.0;
+    for _ in 0..runs.max(3) {
+        let (t, c) = iteration(&tris, &geoms, &eq, &pat, &sym, &mut l_values, &mut mem, &x, &mut kvals, &mut rhs);
+        its_t.push(t);
+        checksum = c;
+    }
+    let asm = median(its_t.iter().map(|t| t.asm).collect());
+    let fact = median(its_t.iter().map(|t| t.fact).collect());
+    let solve = median(its_t.iter().map(|t| t.solve).collect());
+    let iter = median(its_t.iter().map(|t| t.asm + t.fact + t.solve).collect());
+    let umax = sol.u.iter().flat_map(|u| u.iter()).fold(0.0f64, |a, v| a.max(v.abs()));
+    println!(
+        "ours nodes={} eqs={} tris={} runs={} iter={:.6} asm={:.6} fact={:.6} solve={:.6} sym={:.6} pattern={:.6} \
+         step={:.6} its={} step_asm={:.6} step_res={:.6} step_sym={:.6} step_fs={:.6} nnzL={} umax={:.6e} du={:.3e}",
+        n,
+        n_eq,
+        tris.len(),
+        runs,
+        iter,
+        asm,
+        fact,
+        solve,
+        t_sym,
+        t_pattern,
+        median(steps),
+        its,
+        tm.assembly,
+        tm.residual,
+        tm.symbolic,
+        tm.factor_solve,
+        sym.len_val(),
+        umax,
+        checksum
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
+    let get = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
+    if let Some(m) = get("--m") {
+        let m: usize = m.parse().expect("--m M");
+        assert!(m >= 2, "--m must be at least 2");
+        let runs: usize = get("--runs").map_or(3, |s| s.parse().expect("--runs K"));
+        case(m, runs, get("--write").as_deref());
+        return;
+    }
+    println!("# one Newton iteration and a whole step (median of runs), ours only; see scripts/bench_solve.sh for the peer");
+    for (m, runs) in [(32usize, 5usize), (100, 5), (316, 3)] {
+        case(m, runs, None);
+    }
+}
