@@ -9,7 +9,8 @@
 # For each size, in one invocation: our bench writes the mesh and its
 # converged displacement to a temporary directory, then the peer solves the
 # same problem from those files. Both print medians; this script prints the
-# table (ratios peer/ours) and the correctness check.
+# table (ratios peer/ours) and the correctness check. The shares are of the
+# sum of the medians of the parts (so they add up to 100 %).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SIZES=${*:-"32 100 316"}
@@ -40,7 +41,7 @@ for m in $SIZES; do
     -v pa="$(kv "$peer" asm)" -v pc="$(kv "$peer" condense)" -v pl="$(kv "$peer" linsolve)" \
     -v io="$(kv "$ours" its)" -v ip="$(kv "$peer" its)" -v ck="$(kv "$peer" check)" 'BEGIN{
       printf "| %6d | %6d | %8.4f | %8.4f | **%5.1f** | %8.4f | %8.4f | **%5.1f** | %d / %d | %4.1f / %4.1f / %4.1f | %4.1f / %4.1f | %.1e %s |\n",
-        n, e, oi, pi, pi/oi, os, ps, ps/os, io, ip, 100*oa/oi, 100*of/oi, 100*ov/oi, 100*(pa+pc)/pi, 100*pl/pi, ck, (ck < 1e-8 ? "ok" : "FAIL") }')")
+        n, e, oi, pi, pi/oi, os, ps, ps/os, io, ip, 100*oa/(oa+of+ov), 100*of/(oa+of+ov), 100*ov/(oa+of+ov), 100*(pa+pc)/(pa+pc+pl), 100*pl/(pa+pc+pl), ck, (ck < 1e-8 ? "ok" : "FAIL") }')")
 done
 
 echo "| nodes | equations | ours iter [s] | peer iter [s] | peer/ours | ours step [s] | peer step [s] | peer/ours | solves ours / peer | ours asm / fact / solve [%] | peer asm / spsolve [%] | max abs(u_ours - u_peer) / max abs(u) |"
