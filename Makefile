@@ -7,7 +7,7 @@ PY    := $(VENV)/bin/python
 CARGO ?= cargo
 STAMP := build/stamps
 
-.PHONY: all demo test test-rust test-python deps venv release clean bench
+.PHONY: all demo test test-rust test-python deps venv release clean bench bench-deps
 
 all: release
 
@@ -53,6 +53,14 @@ test-python: $(STAMP)/system venv
 # figures in pipelines/punched-strip/figures/ and the first separation printed.
 demo: release venv
 	$(MAKE) -C pipelines/punched-strip PFEM=$(CURDIR)/target/release/pfem PY=$(CURDIR)/$(PY) all summary
+
+# Benchmarks next to their peers (scipy; scikit-fem): see docs/benchmarks-*.md.
+bench-deps: venv
+	$(PY) -m pip install -q -r scripts/requirements-bench.txt
+
+bench: $(STAMP)/system bench-deps
+	PYTHON=$(CURDIR)/$(PY) bash scripts/bench_geometry.sh
+	PYTHON=$(CURDIR)/$(PY) bash scripts/bench_solve.sh
 
 clean:
 	rm -rf build target/pfem-tmp

@@ -3,7 +3,7 @@
 #
 #   bash scripts/bench_geometry.sh [SIZES...]     (default: 10000 100000 1000000)
 #
-# Env: PYTHON (default /tmp/venvtest/bin/python, else python3), KINDS
+# Env: PYTHON (default .venv/bin/python from `make bench-deps`, else python3), KINDS
 # (default "uniform jitter grid"). One process per case and side, so the peak
 # RSS (/usr/bin/time -v "Maximum resident set size") belongs to that case only.
 # Prints each side's line (medians) and the ratios ours/peer.
@@ -11,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 SIZES=${*:-"10000 100000 1000000"}
 KINDS=${KINDS:-"uniform jitter grid"}
-PY=${PYTHON:-/tmp/venvtest/bin/python}
+PY=${PYTHON:-.venv/bin/python}
 [ -x "$PY" ] || PY=python3
 # numpy is slowed by OPENBLAS_CORETYPE on some machines; this work does not use BLAS
 unset OPENBLAS_CORETYPE OPENBLAS_L2_SIZE || true

@@ -4,7 +4,7 @@
 #
 #   bash scripts/bench_solve.sh [M...]     (default: 32 100 316 -> 1024, 10000, 99856 nodes)
 #
-# Env: PYTHON (default /tmp/venvtest/bin/python, else python3; needs numpy,
+# Env: PYTHON (default .venv/bin/python from `make bench-deps`, else python3; needs numpy,
 # scipy, scikit-fem), RUNS (repetitions; default 5, and 3 for M >= 300).
 # For each size, in one invocation: our bench writes the mesh and its
 # converged displacement to a temporary directory, then the peer solves the
@@ -14,7 +14,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SIZES=${*:-"32 100 316"}
-PY=${PYTHON:-/tmp/venvtest/bin/python}
+PY=${PYTHON:-.venv/bin/python}
 [ -x "$PY" ] || PY=python3
 unset OPENBLAS_CORETYPE OPENBLAS_L2_SIZE || true
 
