@@ -43,6 +43,9 @@ pub struct Out {
     /// Print the stage report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Recompute even when the output is up to date (same input, options, program).
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -218,11 +221,36 @@ fn check_output(out: &Path) -> Result<()> {
 }
 
 /// Stamp provenance, write atomically, report on stderr (and stdout with --json).
-pub fn finish(mut st: State, rep: &stages::Report, input_hash: String, out: &Out) -> Result<()> {
+/// `true` (after saying so) when `out` is already what this stage would write.
+fn skip(out: &Out, stage: &str, input_hash: &str, options: &Value) -> bool {
+    if out.force || !out.output.is_file() {
+        return false;
+    }
+    let Ok(st) = State::read(&out.output) else { return false };
+    if !provenance::up_to_date(&st, stage, input_hash, options) {
+        return false;
+    }
+    let step = st.attr_i64("/", "step").unwrap_or(0);
+    eprintln!("{stage} step {step}: {} is up to date (same input, options and program): skipped", out.output.display());
+    if out.json {
+        let v = json!({"stage": stage, "step": step, "skipped": true, "output": out.output.display().to_string(), "data_hash": st.attr_str("/provenance", "data_hash")});
+        println!("{}", serde_json::to_string_pretty(&v).unwrap());
+    }
+    true
+}
+
+pub fn finish(mut st: State, rep: &stages::Report, input_hash: String, options: Value, out: &Out) -> Result<()> {
     let cl = command_line();
     provenance::stamp(
         &mut st,
-        provenance::Record { stage: rep.stage, step: rep.step, command_line: &cl, parameters: rep.parameters.clone(), input_hash },
+        provenance::Record {
+            stage: rep.stage,
+            step: rep.step,
+            command_line: &cl,
+            parameters: rep.parameters.clone(),
+            input_hash,
+            options: Some(options),
+        },
     );
     st.write(&out.output)?;
     let summary: Vec<String> = rep
@@ -446,13 +474,23 @@ pub fn run(cli: Cli) -> Result<u8> {
         }
         Command::Init { scene, out, set } => {
             check_output(&out.output)?;
+            let options = json!({"set": set});
+            if let Ok(bytes) = std::fs::read(&scene) {
+                if skip(&out, "init", &crate::state::hex(&<sha2::Sha256 as sha2::Digest>::digest(&bytes)[..]), &options) {
+                    return Ok(0);
+                }
+            }
             let (st, rep, h) = stages::init(&scene, &set)?;
-            finish(st, &rep, h, &out)?;
+            finish(st, &rep, h, options, &out)?;
             Ok(0)
         }
         Command::Detect { input, out, alpha, h_min, method } => {
             check_output(&out.output)?;
             let (st, h) = read_input(&input)?;
+            let options = json!({"alpha": alpha, "h_min": h_min.map(|m| format!("{m:?}")), "method": method.map(|m| format!("{m:?}"))});
+            if skip(&out, "detect", &h, &options) {
+                return Ok(0);
+            }
             let opts = stages::DetectOptions {
                 alpha,
                 h_min_current: h_min.map(|m| matches!(m, HMinArg::Current)),
@@ -462,28 +500,40 @@ pub fn run(cli: Cli) -> Result<u8> {
                 }),
             };
             let (o, rep) = stages::detect(&st, &opts).map_err(|e| in_file(&input, e))?;
-            finish(o, &rep, h, &out)?;
+            finish(o, &rep, h, options, &out)?;
             Ok(0)
         }
         Command::Solve { input, out, tol, max_iter, max_cuts } => {
             check_output(&out.output)?;
             let (st, h) = read_input(&input)?;
+            let options = json!({"tol": tol, "max_iter": max_iter, "max_cuts": max_cuts});
+            if skip(&out, "solve", &h, &options) {
+                return Ok(0);
+            }
             let (o, rep) = stages::solve(&st, &stages::SolveOptions { tol, max_iter, max_cuts }).map_err(|e| in_file(&input, e))?;
-            finish(o, &rep, h, &out)?;
+            finish(o, &rep, h, options, &out)?;
             Ok(0)
         }
         Command::Project { input, out } => {
             check_output(&out.output)?;
             let (st, h) = read_input(&input)?;
+            let options = json!({});
+            if skip(&out, "project", &h, &options) {
+                return Ok(0);
+            }
             let (o, rep) = stages::project(&st).map_err(|e| in_file(&input, e))?;
-            finish(o, &rep, h, &out)?;
+            finish(o, &rep, h, options, &out)?;
             Ok(0)
         }
         Command::Mesh { input, out } => {
             check_output(&out.output)?;
             let (st, h) = read_input(&input)?;
+            let options = json!({});
+            if skip(&out, "mesh", &h, &options) {
+                return Ok(0);
+            }
             let (o, rep) = stages::mesh(&st).map_err(|e| in_file(&input, e))?;
-            finish(o, &rep, h, &out)?;
+            finish(o, &rep, h, options, &out)?;
             Ok(0)
         }
         Command::Info { file, json } => {

@@ -19,6 +19,9 @@ pub struct Record<'a> {
     pub parameters: Value,
     /// Data hash of the input state, or of the scene file for `init`.
     pub input_hash: String,
+    /// The options of the command as given (before resolution), for the
+    /// up-to-date check of a re-run; `None` for stages run inside `pfem run`.
+    pub options: Option<Value>,
 }
 
 fn current(st: &State) -> Option<Value> {
@@ -46,6 +49,21 @@ pub fn history(st: &State) -> Vec<Value> {
     h
 }
 
+/// Whether `out` already holds what a stage would write: written by this
+/// program (version and commit) at this stage from an input with this data
+/// hash and with these options, and its data are intact. Re-running a stage
+/// then does no work (`pfem STAGE` says so); the stages are deterministic, so
+/// the result would be the same.
+pub fn up_to_date(out: &State, stage: &str, input_hash: &str, options: &Value) -> bool {
+    let p = "/provenance";
+    out.attr_str("/", "stage") == Some(stage)
+        && out.attr_str(p, "input_hash") == Some(input_hash)
+        && out.attr_str(p, "options") == Some(options.to_string().as_str())
+        && out.attr_str(p, "program") == Some(PROGRAM)
+        && out.attr_str(p, "git_commit") == Some(GIT_COMMIT)
+        && out.attr_str(p, "data_hash") == Some(out.data_hash().as_str())
+}
+
 /// Set the root `stage`/`step`, move the previous record into the history,
 /// write the new record and finally the data hash (so call it last).
 pub fn stamp(st: &mut State, rec: Record) {
@@ -61,6 +79,9 @@ pub fn stamp(st: &mut State, rec: Record) {
     st.set_attr(p, "parameters", Attr::Str(rec.parameters.to_string()));
     st.set_attr(p, "input_hash", Attr::Str(rec.input_hash));
     st.set_attr(p, "history", Attr::Str(Value::Array(hist).to_string()));
+    if let Some(o) = rec.options {
+        st.set_attr(p, "options", Attr::Str(o.to_string()));
+    }
     let h = st.data_hash();
     st.set_attr(p, "data_hash", Attr::Str(h));
 }

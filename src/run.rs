@@ -75,7 +75,7 @@ pub fn step_files(dir: &Path) -> Vec<(u32, PathBuf)> {
 fn stamp(mut st: State, rep: &Report, input_hash: String, cl: &str) -> State {
     provenance::stamp(
         &mut st,
-        provenance::Record { stage: rep.stage, step: rep.step, command_line: cl, parameters: rep.parameters.clone(), input_hash },
+        provenance::Record { stage: rep.stage, step: rep.step, command_line: cl, parameters: rep.parameters.clone(), input_hash, options: None },
     );
     st
 }
