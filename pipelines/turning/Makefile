@@ -1,0 +1,18 @@
+# Paper Sec. 6.1, Figs. 17-19: turning of a hollow shaft by a rigid wedge, alpha = 1.0. `make` (or `make run`). See README.md.
+SMALL_STEPS   := 40
+SMALL_SPACING := 0.5
+include ../common.mk
+
+figures: $(FIGDIR)/lambda_c_tool.png $(FIGDIR)/eigvec.png $(FIGDIR)/critical_segment.png $(FIGDIR)/turning.gif
+$(FIGDIR)/lambda_c_tool.png: $(FINAL) $(SCRIPTS)/plot_tool.py $(SCRIPTS)/pfemio.py
+	@mkdir -p $(FIGDIR)
+	$(PY) $(SCRIPTS)/plot_tool.py $(OUT) --step last --zoom 3.5 -o $@
+$(FIGDIR)/eigvec.png: $(FINAL) $(SCRIPTS)/plot_eigvec.py $(SCRIPTS)/pfemio.py
+	@mkdir -p $(FIGDIR)
+	$(PY) $(SCRIPTS)/plot_eigvec.py $(OUT) -o $@
+$(FIGDIR)/critical_segment.png: $(FINAL) $(SCRIPTS)/plot_critical_segment.py $(SCRIPTS)/pfemio.py
+	@mkdir -p $(FIGDIR)
+	$(PY) $(SCRIPTS)/plot_critical_segment.py $(OUT) -o $@
+$(FIGDIR)/turning.gif: $(FINAL) $(SCRIPTS)/animate.py $(SCRIPTS)/plot_tool.py
+	@mkdir -p $(FIGDIR)
+	$(PY) $(SCRIPTS)/animate.py $(OUT) -o $@ --frames 20 --zoom 3.5
