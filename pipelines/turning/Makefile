@@ -1,6 +1,6 @@
 # Paper Sec. 6.1, Figs. 17-19: turning of a hollow shaft by a rigid wedge, alpha = 1.0. `make` (or `make run`). See README.md.
-SMALL_STEPS   := 40
-SMALL_SPACING := 0.5
+SMALL_STEPS   := 16
+SMALL_SPACING := 0.25
 include ../common.mk
 
 figures: $(FIGDIR)/lambda_c_tool.png $(FIGDIR)/eigvec.png $(FIGDIR)/critical_segment.png $(FIGDIR)/turning.gif

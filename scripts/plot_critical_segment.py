@@ -1,0 +1,114 @@
+#!/usr/bin/env python3
+"""Stretch h/H of the critical boundary segment over the load steps, paper
+Fig. 19. The critical segment is the run's first lost segment by stretch
+(`pfem separation`: first_separation; its ids are a particle pair). Drawn
+per step file (positions at the end of the step):
+
+  h/H                  |x_a - x_b| / |X_a - X_b| of the pair
+  sqrt(N . C N)        continuum stretch along the segment (N = H/|H|) in the
+                       adjacent element (the mesh triangle holding both particles)
+  sqrt(lambda_C,max)   of that element: the largest stretch anywhere in it
+  2 alpha h_min / H    the alpha criterion: the segment leaves the alpha-shape
+                       when h exceeds the alpha-circle diameter 2 r = 2 alpha h_min
+                       (the paper says "reaching the critical value alpha"; in
+                       terms of h/H with H = h_min the line is at 2 alpha).
+
+The loss is detected at the step after the last drawn step where the pair is
+still a segment (vertical dotted line). Also prints a JSON record.
+
+    plot_critical_segment.py RUNDIR -o fig.png
+"""
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import h5py
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import pfemio  # noqa: E402
+import plot_tool  # noqa: E402
+
+
+def element_of(st, ra, rb):
+    """Row of the triangle holding particle rows ra and rb, or None."""
+    tri = st.get("triangles")
+    if tri is None or not len(tri):
+        return None
+    k = np.nonzero((tri == ra).any(1) & (tri == rb).any(1))[0]
+    return int(k[0]) if len(k) else None
+
+
+def history(rundir):
+    sep = pfemio.separation(rundir)
+    f = sep.get("first_separation")
+    if not f:
+        raise SystemExit(f"{rundir}: no lost segment")
+    ids = f["ids"]
+    out = {"ids": ids, "loss_step": f["step"], "cause": f["cause"], "stretch_at_loss": f["stretch"],
+           "alpha": sep["alpha"], "steps": []}
+    for k, path in pfemio.step_files(rundir).items():
+        if k == 0 or k >= f["step"]:
+            continue
+        st = plot_tool.read(path)
+        rows = {int(v): i for i, v in enumerate(st["id"])}
+        ra, rb = rows[ids[0]], rows[ids[1]]
+        H = st["X0"][ra] - st["X0"][rb]
+        h = st["x"][ra] - st["x"][rb]
+        e = element_of(st, ra, rb)
+        rec = {"step": k, "h_over_H": float(np.hypot(*h) / np.hypot(*H)), "H_over_hmin": float(np.hypot(*H) / st["h_min"])}
+        if e is not None:
+            with h5py.File(path, "r") as hf:
+                Fe = hf["gauss/F"][e]
+            C = Fe.T @ Fe
+            N = H / np.hypot(*H)
+            v = st["eig_vec"][e]
+            Fv = Fe @ v
+            ang_ref = np.degrees(np.arccos(min(1.0, abs(float(N @ v)) / np.hypot(*v))))
+            ang_cur = np.degrees(np.arccos(min(1.0, abs(float(h @ Fv)) / (np.hypot(*h) * np.hypot(*Fv)))))
+            rec.update(element=e, lambda_C_max=float(st["eig_C"][e, 0]), continuum=float(np.sqrt(N @ C @ N)),
+                       angle_ref_deg=float(ang_ref), angle_cur_deg=float(ang_cur))
+        out["steps"].append(rec)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("rundir")
+    ap.add_argument("-o", "--output", required=True)
+    ap.add_argument("--json", default=None, help="also write the record here")
+    a = ap.parse_args(argv)
+    h = history(a.rundir)
+    s = h["steps"]
+    k = [r["step"] for r in s]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=100)
+    ax.plot(k, [r["h_over_H"] for r in s], "o-", ms=3, label="segment $h/H$")
+    ke = [r["step"] for r in s if "continuum" in r]
+    ax.plot(ke, [r["continuum"] for r in s if "continuum" in r], "s--", ms=3, label=r"adjacent element $\sqrt{N\cdot CN}$")
+    ax.plot(ke, [np.sqrt(r["lambda_C_max"]) for r in s if "continuum" in r], "^:", ms=3, label=r"adjacent element $\sqrt{\lambda_{C,\max}}$")
+    crit = 2 * h["alpha"] / s[-1]["H_over_hmin"]
+    ax.axhline(crit, color="r", lw=1, label=r"criterion $2\alpha\,h_{min}/H$ = %.3f" % crit)
+    ax.plot([h["loss_step"]], [h["stretch_at_loss"]], "r*", ms=10, label="at its loss (detection of step %d): %.3f" % (h["loss_step"], h["stretch_at_loss"]))
+    ax.axvline(h["loss_step"], color="0.5", ls=":", lw=1)
+    ax.set_xlabel("load step")
+    ax.set_ylabel("stretch")
+    ax.set_title(f"critical segment {h['ids']} (alpha = {h['alpha']:g}), lost: {h['cause']}", fontsize=10)
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(a.output)
+    txt = json.dumps(h, indent=1)
+    if a.json:
+        Path(a.json).write_text(txt)
+    last = s[-1]
+    print(json.dumps({k2: last.get(k2) for k2 in ("step", "h_over_H", "lambda_C_max", "continuum", "angle_ref_deg", "angle_cur_deg")}
+                     | {"loss_step": h["loss_step"], "stretch_at_loss": h["stretch_at_loss"], "cause": h["cause"]}))
+
+
+if __name__ == "__main__":
+    main()
