@@ -1,0 +1,162 @@
+"""The rigid-tool examples (pipelines/vertical-cutting, pipelines/turning,
+paper Sec. 6.1) in reduced size: the runs finish, the material separates at
+the tool where the stretch is highest, no particle sits inside the tool
+deeper than the reported penetration, and (turning) the critical segment
+leaves the alpha-shape by its stretch h > 2 r while lambda_C stays below
+4 alpha^2 (paper Fig. 19).
+
+The binary is $PFEM_BIN (default target/debug/pfem); each run takes a few
+seconds with the debug build.
+"""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "scripts"))
+import pfemio  # noqa: E402
+import plot_critical_segment  # noqa: E402
+import plot_tool  # noqa: E402
+
+PFEM = os.environ.get("PFEM_BIN", str(ROOT / "target" / "debug" / "pfem"))
+PIPE = ROOT / "pipelines"
+
+# The SMALL=1 sizes of the two Makefiles.
+SMALL = {
+    "vertical-cutting": ["--set", "particles.spacing=0.5", "--set", "steps.count=20"],
+    "turning": ["--set", "particles.spacing=0.25", "--set", "steps.count=16"],
+}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    os.environ.setdefault("PFEM", PFEM)  # pfemio.separation calls `pfem separation`
+    base = tmp_path_factory.mktemp("toolruns")
+    out = {}
+    for ex, args in SMALL.items():
+        d = base / ex
+        p = subprocess.run([PFEM, "run", str(PIPE / ex / "scene.toml"), "-o", str(d), "-q", "--json", *args],
+                           capture_output=True, text=True)
+        assert p.returncode == 0, f"{ex}: {p.stderr}"
+        out[ex] = d
+    return out
+
+
+def dist_to_polygon(p, P):
+    """Distance from point p to the polygon's boundary (brute force over edges)."""
+    best = np.inf
+    for a, b in zip(P, np.roll(P, -1, axis=0)):
+        t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+        best = min(best, float(np.hypot(*(p - a - t * (b - a)))))
+    return best
+
+
+def inside_polygon(p, P):
+    """Even-odd ray casting (independent of the Rust code's test)."""
+    x, y = p
+    c = False
+    for (x1, y1), (x2, y2) in zip(P, np.roll(P, -1, axis=0)):
+        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
+            c = not c
+    return c
+
+
+def first_loss(rundir):
+    """(separation record, first_separation, state of the step before it, rows of the pair, adjacent element)."""
+    sep = pfemio.separation(rundir)
+    f = sep["first_separation"]
+    assert f, f"{rundir}: no boundary segment was lost"
+    st = plot_tool.read(pfemio.step_files(rundir)[f["step"] - 1])
+    rows = {int(v): i for i, v in enumerate(st["id"])}
+    ra, rb = rows[f["ids"][0]], rows[f["ids"][1]]
+    return sep, f, st, ra, rb, plot_critical_segment.element_of(st, ra, rb)
+
+
+@pytest.mark.parametrize("ex", list(SMALL))
+def test_runs_complete_every_step(runs, ex):
+    n = int(SMALL[ex][-1].split("=")[1])
+    files = pfemio.step_files(runs[ex])
+    assert sorted(files) == list(range(n + 1))
+
+
+@pytest.mark.parametrize("ex", list(SMALL))
+def test_first_loss_at_the_tool_in_the_most_stretched_element(runs, ex):
+    sep, f, st, ra, rb, e = first_loss(runs[ex])
+    # The pair was a boundary segment of the step before and is now lost.
+    segs = {tuple(sorted(map(int, st["id"][s]))) for s in st["segments"]}
+    assert tuple(sorted(f["ids"])) in segs
+    # In front of / at the tool: the segment's midpoint (positions at the
+    # detection = end of the step before) within 2 spacings of the tool.
+    mid = 0.5 * (st["x"][ra] + st["x"][rb])
+    assert dist_to_polygon(mid, st["polygon"]) < 2.0 * st["h_min"]
+    # Its element carries the largest lambda_C,max of the whole mesh (the run shows rank 0).
+    assert e is not None
+    lam = st["eig_C"][:, 0]
+    assert lam[e] == lam.max()
+    # Lost because it stretched beyond the alpha-circle diameter: h > 2 r.
+    h = float(np.hypot(*(st["x"][ra] - st["x"][rb])))
+    assert f["cause"] == "stretched"
+    assert h > 2.0 * st["r"]
+
+
+@pytest.mark.parametrize("ex", list(SMALL))
+def test_no_particle_deeper_in_the_tool_than_reported(runs, ex):
+    deepest = 0.0
+    for k, path in pfemio.step_files(runs[ex]).items():
+        if k == 0:
+            continue
+        with h5py.File(path, "r") as hf:
+            P = hf["contact/polygon"][()]
+            reported = float(hf["contact"].attrs["max_penetration"])
+            x = hf["particles/x"][()]
+        depth = max([dist_to_polygon(p, P) for p in x if inside_polygon(p, P)] or [0.0])
+        assert depth <= reported * (1 + 1e-9) + 1e-12, f"step {k}: particle {depth} inside the tool, reported {reported}"
+        deepest = max(deepest, depth)
+    # The tool does press into the workpiece (some particle inside it) and the
+    # penalty keeps the penetration well below half a spacing.
+    spacing = float(SMALL[ex][1].split("=")[1])
+    assert 0.0 < deepest < 0.5 * spacing
+
+
+def test_turning_segment_reaches_alpha_criterion_below_lambda_limit(runs):
+    sep, f, st, ra, rb, e = first_loss(runs["turning"])
+    alpha, hmin = sep["alpha"], st["h_min"]
+    H = float(np.hypot(*(st["X0"][ra] - st["X0"][rb])))
+    # Fig. 19: h/H reaches 2 alpha h_min / H (h = 2 r, the alpha-circle diameter) ...
+    assert f["stretch"] >= 2 * alpha * hmin / H
+    # ... while lambda_C,max of the adjacent element, and of every element in
+    # every step up to the loss, stays below the continuum limit 4 alpha^2.
+    assert st["eig_C"][e, 0] < 4 * alpha**2
+    assert max(s["max_lambda_C"] for s in sep["steps"] if s["step"] <= f["step"]) < 4 * alpha**2
+    # The eigenvector of that element is not aligned with the segment (Fig. 18):
+    # the stretch along the segment, sqrt(N.CN) in the element, is below h/H.
+    with h5py.File(pfemio.step_files(runs["turning"])[f["step"] - 1], "r") as hf:
+        F = hf["gauss/F"][e]
+    N = (st["X0"][ra] - st["X0"][rb]) / H
+    v = st["eig_vec"][e]
+    assert abs(abs(float(N @ v)) - 1.0) > 1e-3          # not parallel
+    assert float(np.sqrt(N @ F.T @ F @ N)) < f["stretch"]
+
+
+def test_figure_scripts_and_animation(runs, tmp_path):
+    py = sys.executable
+    S = ROOT / "scripts"
+    cmds = [
+        [S / "plot_tool.py", runs["vertical-cutting"], "--step", "critical", "-o", tmp_path / "a.png"],
+        [S / "plot_critical_segment.py", runs["turning"], "-o", tmp_path / "b.png", "--json", tmp_path / "b.json"],
+        [S / "plot_eigvec.py", runs["turning"], "-o", tmp_path / "c.png"],
+        [S / "animate.py", runs["vertical-cutting"], "-o", tmp_path / "d.gif", "--frames", "3"],
+    ]
+    for c in cmds:
+        p = subprocess.run([py, *map(str, c)], capture_output=True, text=True, env={**os.environ, "PFEM": PFEM})
+        assert p.returncode == 0, p.stderr
+    for name in ("a.png", "b.png", "c.png", "d.gif"):
+        assert (tmp_path / name).stat().st_size > 1000
+    rec = json.loads((tmp_path / "b.json").read_text())
+    assert rec["steps"][-1]["step"] == rec["loss_step"] - 1
