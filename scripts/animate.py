@@ -31,7 +31,7 @@ def main(argv=None):
     ap.add_argument("--fps", type=float, default=4)
     a = ap.parse_args(argv)
     files = pfemio.step_files(a.rundir)
-    ks = sorted(files)
+    ks = sorted(k for k in files if k > 0)  # step 0 (init) has no mesh and no tool pose
     pick = sorted({ks[int(round(i))] for i in np.linspace(0, len(ks) - 1, min(a.frames, len(ks)))})
     fig, ax = plt.subplots(figsize=(5.0, 3.6 if not a.zoom else 4.2), dpi=60)
     w = PillowWriter(fps=a.fps)

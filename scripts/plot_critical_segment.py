@@ -8,6 +8,9 @@ per step file (positions at the end of the step):
   sqrt(N . C N)        continuum stretch along the segment (N = H/|H|) in the
                        adjacent element (the mesh triangle holding both particles)
   sqrt(lambda_C,max)   of that element: the largest stretch anywhere in it
+  (printed, not drawn: lambda_C_max_exact, the largest eigenvalue of C of
+  the element's exact deformation from its three particles' X0 and x; the
+  reported Gauss-point F = F_act F_old uses the projected F_old)
   2 alpha h_min / H    the alpha criterion: the segment leaves the alpha-shape
                        when h exceeds the alpha-circle diameter 2 r = 2 alpha h_min
                        (the paper says "reaching the critical value alpha"; in
@@ -71,6 +74,10 @@ def history(rundir):
             Fv = Fe @ v
             ang_ref = np.degrees(np.arccos(min(1.0, abs(float(N @ v)) / np.hypot(*v))))
             ang_cur = np.degrees(np.arccos(min(1.0, abs(float(h @ Fv)) / (np.hypot(*h) * np.hypot(*Fv)))))
+            t3 = st["triangles"][e]
+            Fx = np.column_stack([st["x"][t3[1]] - st["x"][t3[0]], st["x"][t3[2]] - st["x"][t3[0]]]) @ np.linalg.inv(
+                np.column_stack([st["X0"][t3[1]] - st["X0"][t3[0]], st["X0"][t3[2]] - st["X0"][t3[0]]]))
+            rec["lambda_C_max_exact"] = float(np.linalg.eigvalsh(Fx.T @ Fx)[-1])
             rec.update(element=e, lambda_C_max=float(st["eig_C"][e, 0]), continuum=float(np.sqrt(N @ C @ N)),
                        angle_ref_deg=float(ang_ref), angle_cur_deg=float(ang_cur))
         out["steps"].append(rec)
@@ -106,7 +113,7 @@ def main(argv=None):
     if a.json:
         Path(a.json).write_text(txt)
     last = s[-1]
-    print(json.dumps({k2: last.get(k2) for k2 in ("step", "h_over_H", "lambda_C_max", "continuum", "angle_ref_deg", "angle_cur_deg")}
+    print(json.dumps({k2: last.get(k2) for k2 in ("step", "h_over_H", "lambda_C_max", "lambda_C_max_exact", "continuum", "angle_ref_deg", "angle_cur_deg")}
                      | {"loss_step": h["loss_step"], "stretch_at_loss": h["stretch_at_loss"], "cause": h["cause"]}))
 
 

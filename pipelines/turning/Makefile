@@ -6,7 +6,7 @@ include ../common.mk
 figures: $(FIGDIR)/lambda_c_tool.png $(FIGDIR)/eigvec.png $(FIGDIR)/critical_segment.png $(FIGDIR)/turning.gif
 $(FIGDIR)/lambda_c_tool.png: $(FINAL) $(SCRIPTS)/plot_tool.py $(SCRIPTS)/pfemio.py
 	@mkdir -p $(FIGDIR)
-	$(PY) $(SCRIPTS)/plot_tool.py $(OUT) --step last --zoom 3.5 -o $@
+	$(PY) $(SCRIPTS)/plot_tool.py $(OUT) --step last --zoom 2.0 -o $@
 $(FIGDIR)/eigvec.png: $(FINAL) $(SCRIPTS)/plot_eigvec.py $(SCRIPTS)/pfemio.py
 	@mkdir -p $(FIGDIR)
 	$(PY) $(SCRIPTS)/plot_eigvec.py $(OUT) -o $@
@@ -15,4 +15,4 @@ $(FIGDIR)/critical_segment.png: $(FINAL) $(SCRIPTS)/plot_critical_segment.py $(S
 	$(PY) $(SCRIPTS)/plot_critical_segment.py $(OUT) -o $@
 $(FIGDIR)/turning.gif: $(FINAL) $(SCRIPTS)/animate.py $(SCRIPTS)/plot_tool.py
 	@mkdir -p $(FIGDIR)
-	$(PY) $(SCRIPTS)/animate.py $(OUT) -o $@ --frames 20 --zoom 3.5
+	$(PY) $(SCRIPTS)/animate.py $(OUT) -o $@ --frames 20 --zoom 2.5

@@ -29,7 +29,7 @@ PIPE = ROOT / "pipelines"
 
 # The SMALL=1 sizes of the two Makefiles.
 SMALL = {
-    "vertical-cutting": ["--set", "particles.spacing=0.5", "--set", "steps.count=20"],
+    "vertical-cutting": ["--set", "particles.spacing=0.5", "--set", "steps.count=18"],
     "turning": ["--set", "particles.spacing=0.25", "--set", "steps.count=16"],
 }
 
@@ -142,6 +142,17 @@ def test_turning_segment_reaches_alpha_criterion_below_lambda_limit(runs):
     v = st["eig_vec"][e]
     assert abs(abs(float(N @ v)) - 1.0) > 1e-3          # not parallel
     assert float(np.sqrt(N @ F.T @ F @ N)) < f["stretch"]
+    # The element's exact deformation (from its three particles' X0 and x)
+    # maps H to h, so its lambda_C,max >= (h/H)^2 (Rayleigh quotient) and here
+    # exceeds 4 alpha^2: the reported value is low because F = F_act F_old uses
+    # the projected F_old (eqs. 13-19).
+    t = st["triangles"][e]
+    dx = np.column_stack([st["x"][t[1]] - st["x"][t[0]], st["x"][t[2]] - st["x"][t[0]]])
+    dX = np.column_stack([st["X0"][t[1]] - st["X0"][t[0]], st["X0"][t[2]] - st["X0"][t[0]]])
+    Fx = dx @ np.linalg.inv(dX)
+    lam_exact = float(np.linalg.eigvalsh(Fx.T @ Fx)[-1])
+    assert lam_exact >= f["stretch"] ** 2 * (1 - 1e-9)
+    assert lam_exact > 4 * alpha**2
 
 
 def test_figure_scripts_and_animation(runs, tmp_path):
