@@ -164,10 +164,12 @@ def test_figure_scripts_and_animation(runs, tmp_path):
         [S / "plot_eigvec.py", runs["turning"], "-o", tmp_path / "c.png"],
         [S / "animate.py", runs["vertical-cutting"], "-o", tmp_path / "d.gif", "--frames", "3"],
     ]
+    subprocess.run([PFEM, "archive", str(runs["turning"]), "-o", str(tmp_path / "arch.h5")], check=True, capture_output=True)
+    cmds.append([S / "animate.py", tmp_path / "arch.h5", "-o", tmp_path / "e.gif", "--frames", "2", "--zoom", "2"])
     for c in cmds:
         p = subprocess.run([py, *map(str, c)], capture_output=True, text=True, env={**os.environ, "PFEM": PFEM})
         assert p.returncode == 0, p.stderr
-    for name in ("a.png", "b.png", "c.png", "d.gif"):
+    for name in ("a.png", "b.png", "c.png", "d.gif", "e.gif"):
         assert (tmp_path / name).stat().st_size > 1000
     rec = json.loads((tmp_path / "b.json").read_text())
     assert rec["steps"][-1]["step"] == rec["loss_step"] - 1
