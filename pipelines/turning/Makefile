@@ -1,6 +1,10 @@
 # Paper Sec. 6.1, Figs. 17-19: turning of a hollow shaft by a rigid wedge, alpha = 1.0. `make` (or `make run`). See README.md.
 SMALL_STEPS   := 16
 SMALL_SPACING := 0.25
+# SMALL=1: 16 deg in 16 steps with 0.4 mm feed (the scene's path at 0.25 deg per step needs 86 steps).
+ifeq ($(SMALL),1)
+SET ?= --set tool.rotate_deg=-16.0 --set 'tool.translate=[0.0,-0.4]'
+endif
 include ../common.mk
 
 figures: $(FIGDIR)/lambda_c_tool.png $(FIGDIR)/eigvec.png $(FIGDIR)/critical_segment.png $(FIGDIR)/turning.gif
