@@ -30,7 +30,8 @@ PIPE = ROOT / "pipelines"
 # The SMALL=1 sizes of the two Makefiles.
 SMALL = {
     "vertical-cutting": ["--set", "particles.spacing=0.5", "--set", "steps.count=18"],
-    "turning": ["--set", "particles.spacing=0.25", "--set", "steps.count=16"],
+    "turning": ["--set", "particles.spacing=0.25", "--set", "steps.count=16",
+                "--set", "tool.rotate_deg=-16.0", "--set", "tool.translate=[0.0,-0.4]"],
 }
 
 
@@ -80,7 +81,7 @@ def first_loss(rundir):
 
 @pytest.mark.parametrize("ex", list(SMALL))
 def test_runs_complete_every_step(runs, ex):
-    n = int(SMALL[ex][-1].split("=")[1])
+    n = int(SMALL[ex][3].split("=")[1])
     files = pfemio.step_files(runs[ex])
     assert sorted(files) == list(range(n + 1))
 
