@@ -160,6 +160,7 @@ pub enum Command {
         json: bool,
     },
     /// Show what a state file holds: step, stage, sizes, provenance.
+    #[command(visible_alias = "inspect")]
     Info {
         file: PathBuf,
         /// Print JSON on stdout.
