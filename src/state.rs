@@ -475,6 +475,7 @@ impl State {
         }
         let name = file.file_name().ok_or_else(|| io("output path has no file name".into()))?;
         let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+        remove_dead_temporaries(&dir, &name.to_string_lossy());
         let result = (|| -> Result<(), String> {
             let h = hdf5::File::create(&tmp).map_err(|e| one_line(&e))?;
             write_tree(&h, self, if archive { 1 } else { COMPRESS_ABOVE }).map_err(|e| one_line(&e))?;
@@ -499,6 +500,23 @@ impl State {
             let _ = d.sync_all();
         }
         Ok(())
+    }
+}
+
+/// Remove `.NAME.tmp-PID` files left by writers of the same output that were
+/// killed (their process no longer exists). Only where `/proc` tells which
+/// processes live; a temporary file of a live process is never touched.
+fn remove_dead_temporaries(dir: &Path, name: &str) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let prefix = format!(".{name}.tmp-");
+    for entry in fs::read_dir(dir).into_iter().flatten().flatten() {
+        let fname = entry.file_name().to_string_lossy().to_string();
+        let Some(pid) = fname.strip_prefix(&prefix).and_then(|p| p.parse::<u32>().ok()) else { continue };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = fs::remove_file(entry.path());
+        }
     }
 }
 

@@ -125,6 +125,8 @@ fn killed_write_leaves_the_previous_file_intact() {
     pfem(p, &["detect", "out.h5", "-o", "out.h5"]).ok();
     let r = pfem(p, &["validate", "out.h5"]);
     assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+    // That write also removed the dead writer's temporary file.
+    assert!(!tmps[0].exists(), "the killed writer's {} is cleaned up by the next write", tmps[0].display());
 }
 
 fn steps_of(dir: &Path) -> Vec<PathBuf> {
