@@ -277,6 +277,25 @@ pub fn finish(mut st: State, rep: &stages::Report, input_hash: String, options: 
     Ok(())
 }
 
+/// One stage command: check the output path, read the input, skip when the
+/// output is up to date, otherwise run `stage` and write its result.
+fn stage_command(
+    input: &Path,
+    out: &Out,
+    name: &str,
+    options: Value,
+    stage: impl FnOnce(&State) -> Result<(State, stages::Report)>,
+) -> Result<u8> {
+    check_output(&out.output)?;
+    let (st, h) = read_input(input)?;
+    if skip(out, name, &h, &options) {
+        return Ok(0);
+    }
+    let (o, rep) = stage(&st).map_err(|e| in_file(input, e))?;
+    finish(o, &rep, h, options, out)?;
+    Ok(0)
+}
+
 fn read_input(p: &Path) -> Result<(State, String)> {
     let st = State::read(p)?;
     let h = st.data_hash();
@@ -486,12 +505,7 @@ pub fn run(cli: Cli) -> Result<u8> {
             Ok(0)
         }
         Command::Detect { input, out, alpha, h_min, method } => {
-            check_output(&out.output)?;
-            let (st, h) = read_input(&input)?;
             let options = json!({"alpha": alpha, "h_min": h_min.map(|m| format!("{m:?}")), "method": method.map(|m| format!("{m:?}"))});
-            if skip(&out, "detect", &h, &options) {
-                return Ok(0);
-            }
             let opts = stages::DetectOptions {
                 alpha,
                 h_min_current: h_min.map(|m| matches!(m, HMinArg::Current)),
@@ -500,43 +514,14 @@ pub fn run(cli: Cli) -> Result<u8> {
                     MethodArg::Pairs => crate::alpha_shape::Method::Pairs,
                 }),
             };
-            let (o, rep) = stages::detect(&st, &opts).map_err(|e| in_file(&input, e))?;
-            finish(o, &rep, h, options, &out)?;
-            Ok(0)
+            stage_command(&input, &out, "detect", options, |st| stages::detect(st, &opts))
         }
         Command::Solve { input, out, tol, max_iter, max_cuts } => {
-            check_output(&out.output)?;
-            let (st, h) = read_input(&input)?;
             let options = json!({"tol": tol, "max_iter": max_iter, "max_cuts": max_cuts});
-            if skip(&out, "solve", &h, &options) {
-                return Ok(0);
-            }
-            let (o, rep) = stages::solve(&st, &stages::SolveOptions { tol, max_iter, max_cuts }).map_err(|e| in_file(&input, e))?;
-            finish(o, &rep, h, options, &out)?;
-            Ok(0)
+            stage_command(&input, &out, "solve", options, |st| stages::solve(st, &stages::SolveOptions { tol, max_iter, max_cuts }))
         }
-        Command::Project { input, out } => {
-            check_output(&out.output)?;
-            let (st, h) = read_input(&input)?;
-            let options = json!({});
-            if skip(&out, "project", &h, &options) {
-                return Ok(0);
-            }
-            let (o, rep) = stages::project(&st).map_err(|e| in_file(&input, e))?;
-            finish(o, &rep, h, options, &out)?;
-            Ok(0)
-        }
-        Command::Mesh { input, out } => {
-            check_output(&out.output)?;
-            let (st, h) = read_input(&input)?;
-            let options = json!({});
-            if skip(&out, "mesh", &h, &options) {
-                return Ok(0);
-            }
-            let (o, rep) = stages::mesh(&st).map_err(|e| in_file(&input, e))?;
-            finish(o, &rep, h, options, &out)?;
-            Ok(0)
-        }
+        Command::Project { input, out } => stage_command(&input, &out, "project", json!({}), stages::project),
+        Command::Mesh { input, out } => stage_command(&input, &out, "mesh", json!({}), stages::mesh),
         Command::Info { file, json } => {
             let st = State::read(&file)?;
             let v = info_json(&file, &st);
