@@ -86,6 +86,23 @@ pub struct AlphaShape {
     pub edge_kind: Vec<EdgeKind>,
 }
 
+/// The centres of the two circles of radius `r` through `a` and `b`, the
+/// first for the ordering `(a, b)`, the second for `(b, a)`; `None` when
+/// `|h| > 2r` (no such circle). Paper eqs. (1)–(5):
+/// `h = a - b`, `n = (-h_y, h_x) / |h|`, `d = sqrt(r^2 - |h|^2 / 4)`,
+/// `m = (a + b) / 2 ± d n`.
+pub fn circle_centres(a: Point, b: Point, r: f64) -> Option<[Point; 2]> {
+    let h = [a[0] - b[0], a[1] - b[1]]; // eq. (1)
+    let hn = (h[0] * h[0] + h[1] * h[1]).sqrt();
+    if hn > 2.0 * r {
+        return None;
+    }
+    let n = [-h[1] / hn, h[0] / hn]; // eq. (2)
+    let d = (r * r - hn * hn / 4.0).max(0.0).sqrt(); // eq. (3)
+    let mid = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+    Some([[mid[0] + d * n[0], mid[1] + d * n[1]], [mid[0] - d * n[0], mid[1] - d * n[1]]]) // eq. (5)
+}
+
 /// `h_min`: the smallest distance between two distinct particles, as the
 /// shortest Delaunay edge. Same validation as [`triangulate`].
 pub fn h_min(points: &[Point]) -> Result<f64, GeometryError> {
@@ -253,16 +270,9 @@ pub fn alpha_shape_pairs(points: &[Point], r: f64) -> Result<AlphaShape, Geometr
                         continue;
                     }
                     let xj = points[j as usize];
-                    let h = [xi[0] - xj[0], xi[1] - xj[1]]; // eq. (1)
-                    let hn = (h[0] * h[0] + h[1] * h[1]).sqrt();
-                    if hn > 2.0 * r {
+                    let Some([m_ij, m_ji]) = circle_centres(*xi, xj, r) else {
                         continue;
-                    }
-                    let n = [-h[1] / hn, h[0] / hn]; // eq. (2)
-                    let d = (r * r - hn * hn / 4.0).max(0.0).sqrt(); // eq. (3)
-                    let mid = [(xi[0] + xj[0]) / 2.0, (xi[1] + xj[1]) / 2.0];
-                    let m_ij = [mid[0] + d * n[0], mid[1] + d * n[1]]; // eq. (5), ordering (i, j)
-                    let m_ji = [mid[0] - d * n[0], mid[1] - d * n[1]]; // ordering (j, i)
+                    };
                     let e_ij = empty(m_ij, i, j);
                     let e_ji = empty(m_ji, i, j);
                     match (e_ij, e_ji) {

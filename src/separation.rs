@@ -24,6 +24,7 @@ use std::collections::{BTreeSet, HashMap};
 
 use serde::Serialize;
 
+use crate::alpha_shape::circle_centres;
 use crate::error::{Error, Result};
 use crate::state::State;
 use crate::{Mat2, Point};
@@ -132,19 +133,6 @@ impl Grid {
     fn inside(&self, x: &[Point], m: Point, r: f64, i: usize, j: usize) -> Option<usize> {
         self.inside_all(x, m, r, i, j).first().copied()
     }
-}
-
-/// The two circle centres of radius `r` through `a`, `b` (eqs. 1–5), or `None` if `|h| > 2r`.
-pub fn circle_centres(a: Point, b: Point, r: f64) -> Option<[Point; 2]> {
-    let h = sub(a, b);
-    let l = norm(h);
-    if l > 2.0 * r {
-        return None;
-    }
-    let n = [-h[1] / l, h[0] / l];
-    let d = (r * r - l * l / 4.0).max(0.0).sqrt();
-    let mid = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
-    Some([[mid[0] + d * n[0], mid[1] + d * n[1]], [mid[0] - d * n[0], mid[1] - d * n[1]]])
 }
 
 fn key(a: i64, b: i64) -> (i64, i64) {
