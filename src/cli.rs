@@ -110,31 +110,15 @@ pub enum Command {
         /// Override a scene key, e.g. `--set steps.count=5` (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
-        /// Keep the detect/mesh/solve states of every step under stages/.
-        #[arg(long)]
-        keep_stages: bool,
-        /// Stop after this load step.
-        #[arg(long)]
-        until: Option<u32>,
-        /// No per-step lines on stderr.
-        #[arg(long, short)]
-        quiet: bool,
-        /// Print the outcome as JSON on stdout.
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        flags: RunFlags,
     },
     /// Continue a run from its last complete step file.
     Resume {
         /// Run folder written by `pfem run`.
         dir: PathBuf,
-        #[arg(long)]
-        keep_stages: bool,
-        #[arg(long)]
-        until: Option<u32>,
-        #[arg(long, short)]
-        quiet: bool,
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        flags: RunFlags,
     },
     /// Pack every step of a run folder into one compressed file (a VTKHDF time series too).
     Archive {
@@ -192,6 +176,34 @@ pub enum Command {
         #[arg(long, short)]
         verbose: bool,
     },
+}
+
+/// Options shared by `pfem run` and `pfem resume`.
+#[derive(clap::Args, Debug)]
+pub struct RunFlags {
+    /// Keep the detect/mesh/solve states of every step under stages/.
+    #[arg(long)]
+    pub keep_stages: bool,
+    /// Stop after this load step.
+    #[arg(long)]
+    pub until: Option<u32>,
+    /// No per-step lines on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Print the outcome as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl RunFlags {
+    fn options(&self) -> crate::run::RunOptions {
+        crate::run::RunOptions { keep_stages: self.keep_stages, until: self.until, progress: !self.quiet, quiet: self.quiet }
+    }
+    fn print(&self, o: &crate::run::RunOutcome) {
+        if self.json {
+            println!("{}", serde_json::to_string_pretty(o).unwrap());
+        }
+    }
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -476,20 +488,12 @@ pub fn run(cli: Cli) -> Result<u8> {
             }
             Ok(0)
         }
-        Command::Run { scene, output, set, keep_stages, until, quiet, json } => {
-            let opts = crate::run::RunOptions { keep_stages, until, progress: !quiet, quiet };
-            let o = crate::run::run(&scene, &set, &output, &opts)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&o).unwrap());
-            }
+        Command::Run { scene, output, set, flags } => {
+            flags.print(&crate::run::run(&scene, &set, &output, &flags.options())?);
             Ok(0)
         }
-        Command::Resume { dir, keep_stages, until, quiet, json } => {
-            let opts = crate::run::RunOptions { keep_stages, until, progress: !quiet, quiet };
-            let o = crate::run::resume(&dir, &opts)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&o).unwrap());
-            }
+        Command::Resume { dir, flags } => {
+            flags.print(&crate::run::resume(&dir, &flags.options())?);
             Ok(0)
         }
         Command::Init { scene, out, set } => {
