@@ -271,10 +271,14 @@ pub fn finish(mut st: State, rep: &stages::Report, input_hash: String, options: 
         .as_object()
         .map(|m| {
             m.iter()
-                .map(|(k, v)| match v {
-                    Value::Number(n) if n.is_f64() => format!("{k} {:.6}", n.as_f64().unwrap()),
-                    Value::String(s) => format!("{k} {s}"),
-                    other => format!("{k} {other}"),
+                .filter_map(|(k, v)| match v {
+                    Value::Number(n) if n.is_f64() => Some(format!("{k} {:.6}", n.as_f64().unwrap())),
+                    Value::String(s) => Some(format!("{k} {s}")),
+                    Value::Array(a) if a.is_empty() => None,
+                    Value::Array(a) if a.iter().all(|x| x.is_string()) => {
+                        Some(format!("{k}: {}", a.iter().filter_map(|x| x.as_str()).collect::<Vec<_>>().join("; ")))
+                    }
+                    other => Some(format!("{k} {other}")),
                 })
                 .collect()
         })

@@ -130,6 +130,19 @@ pub fn connects_loads(st: &State) -> Result<bool> {
     Ok(moving.intersection(&fixed).next().is_some())
 }
 
+/// The `reused` / `skipped` lists of the stage reports, as `"stage: item"`.
+fn work(reps: &[&Report], key: &str) -> Value {
+    let mut all = Vec::new();
+    for r in reps {
+        if let Some(items) = r.summary.get(key).and_then(|v| v.as_array()) {
+            for it in items.iter().filter_map(|x| x.as_str()) {
+                all.push(Value::String(format!("{}: {it}", r.stage)));
+            }
+        }
+    }
+    Value::Array(all)
+}
+
 fn fmt_summary(step: u32, total: u32, reps: &[&Report], times: &[f64]) -> (String, Value) {
     let g = |r: &Report, k: &str| r.summary.get(k).cloned().unwrap_or(Value::Null);
     let (d, m, s) = (reps[0], reps[1], reps[2]);
@@ -147,13 +160,20 @@ fn fmt_summary(step: u32, total: u32, reps: &[&Report], times: &[f64]) -> (Strin
         "critical_lambda_C": g(s, "critical_lambda_C"),
         "max_stretch": g(d, "max_stretch"),
         "seconds": {"detect": times[0], "mesh": times[1], "solve": times[2], "project": times[3], "write": times[4]},
+        "reused": work(reps, "reused"),
+        "skipped": work(reps, "skipped"),
     });
+    let list = |k: &str| {
+        let items: Vec<&str> = v[k].as_array().map(|a| a.iter().filter_map(|x| x.as_str()).collect()).unwrap_or_default();
+        if items.is_empty() { "nothing".to_string() } else { items.join(", ") }
+    };
     let line = format!(
         "step {step:>4}/{total}: {} particles, {} triangles, {} segments ({} lost), {} Newton it., max lambda_C {:.4} (crit. {:.4}); s: detect {:.3} mesh {:.3} solve {:.3} project {:.3} write {:.3}",
         v["particles"], v["triangles"], v["segments"], v["lost"], v["newton_iterations"],
         v["max_lambda_C"].as_f64().unwrap_or(f64::NAN), v["critical_lambda_C"].as_f64().unwrap_or(f64::NAN),
         times[0], times[1], times[2], times[3], times[4]
     );
+    let line = format!("{line}\n           reused: {}; skipped: {}", list("reused"), list("skipped"));
     (line, v)
 }
 
@@ -271,17 +291,18 @@ fn continue_run(mut st: State, from: u32, dir: &Path, opts: &RunOptions, resumed
     }
     let mut last = from;
     let mut reuse = crate::newton::Reuse::default();
+    let mut geom = stages::GeomCache::default();
     let mut stopped = None;
     for step in from + 1..=until {
         let mut times = [0.0; 5];
         let t = Instant::now();
         let h = st.attr_str("/provenance", "data_hash").unwrap_or("").to_string();
-        let (d, rd) = stages::detect(&st, &Default::default())?;
+        let (d, rd) = stages::detect_with(&st, &Default::default(), &mut geom)?;
         times[0] = t.elapsed().as_secs_f64();
         let keep = |name: &str| opts.keep_stages.then(|| stage_dir.join(format!("step-{step:04}-{name}.h5")));
         let d = stage_out(d, &rd, h, keep("detect"), &cl)?;
         let t = Instant::now();
-        let (m, rm) = stages::mesh(&d)?;
+        let (m, rm) = stages::mesh_with(&d, &geom)?;
         times[1] = t.elapsed().as_secs_f64();
         let m = stage_out(m, &rm, d.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), keep("mesh"), &cl)?;
         if !connects_loads(&m)? {
@@ -305,7 +326,7 @@ fn continue_run(mut st: State, from: u32, dir: &Path, opts: &RunOptions, resumed
         // this step (stamped in memory when not kept) and everything before.
         let p = stamp_write(p, &rp, s.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), &step_path(dir, step), &cl)?;
         times[4] = t.elapsed().as_secs_f64();
-        let (line, v) = fmt_summary(step, total, &[&rd, &rm, &rs], &times);
+        let (line, v) = fmt_summary(step, total, &[&rd, &rm, &rs, &rp], &times);
         append_summary(dir, &v);
         match &bar {
             Some(b) => {

@@ -18,6 +18,7 @@ use crate::alpha_shape::{self, EdgeKind, Method};
 use crate::delaunay::{self, GeometryError};
 use crate::error::{Error, Result};
 use crate::mesh;
+use crate::scene::OutputField;
 use crate::schema;
 use crate::state::{Attr, Data, State};
 use crate::{Mat2, Point};
@@ -112,6 +113,30 @@ fn id_key(ids: &[i64], s: [u32; 2]) -> (i64, i64) {
 /// Segments of the input's boundary (the previous step) that are gone are
 /// recorded as lost, new ones as gained, by particle id.
 pub fn detect(input: &State, opts: &DetectOptions) -> Result<(State, Report)> {
+    detect_with(input, opts, &mut GeomCache::default())
+}
+
+/// What a caller running many steps keeps of the geometry between `detect`
+/// and `mesh` of a step and from one step to the next: the Delaunay
+/// triangulation of the last detected positions and, for the Delaunay
+/// method, the alpha-complex found with it. `mesh` uses them when its input
+/// holds exactly those positions and radius (so it does not triangulate a
+/// second time); the results are the same as without the cache.
+#[derive(Default)]
+pub struct GeomCache {
+    positions: Vec<Point>,
+    tri: Option<delaunay::Triangulation>,
+    complex: Option<(f64, Vec<[u32; 3]>)>,
+}
+
+impl GeomCache {
+    fn triangulation_of(&self, x: &[Point]) -> Option<&delaunay::Triangulation> {
+        self.tri.as_ref().filter(|_| self.positions.as_slice() == x)
+    }
+}
+
+/// [`detect`] with a [`GeomCache`] (see there).
+pub fn detect_with(input: &State, opts: &DetectOptions, cache: &mut GeomCache) -> Result<(State, Report)> {
     let step = require_stage(input, &["init", "project"], "detect")? + 1;
     let mut scene = scene_of(input)?;
     if let Some(a) = opts.alpha {
@@ -143,6 +168,7 @@ pub fn detect(input: &State, opts: &DetectOptions) -> Result<(State, Report)> {
     let n = x.len();
 
     let tri = delaunay::triangulate(&x).map_err(|e| geometry_error(input, e))?;
+    let reused: Vec<String> = Vec::new();
     let h_min = if current {
         tri.shortest_edge(&x)
     } else {
@@ -157,6 +183,10 @@ pub fn detect(input: &State, opts: &DetectOptions) -> Result<(State, Report)> {
         Method::Pairs => alpha_shape::alpha_shape_pairs(&x, r),
     }
     .map_err(|e| geometry_error(input, e))?;
+    cache.positions.clear();
+    cache.positions.extend_from_slice(&x);
+    cache.complex = (method == Method::Delaunay).then(|| (r, shape.triangles.clone()));
+    cache.tri = Some(tri);
 
     let segs = &shape.segments;
     let stretch_of = |s: [u32; 2]| {
@@ -230,6 +260,7 @@ pub fn detect(input: &State, opts: &DetectOptions) -> Result<(State, Report)> {
             "singular": shape.edge_kind.iter().filter(|k| matches!(k, EdgeKind::Singular)).count(),
             "lost": lost.len(), "gained": gained.len(), "h_min": h_min, "r": r,
             "max_stretch": max_stretch, "critical_stretch": 2.0 * alpha,
+            "reused": reused, "skipped": Vec::<String>::new(),
         }),
     };
     Ok((out, report))
@@ -239,6 +270,12 @@ pub fn detect(input: &State, opts: &DetectOptions) -> Result<(State, Report)> {
 /// triangles with circumradius `<= r`, counter-clockwise, with quality figures,
 /// connected pieces, free particles and dangling segments.
 pub fn mesh(input: &State) -> Result<(State, Report)> {
+    mesh_with(input, &GeomCache::default())
+}
+
+/// [`mesh`] using what `detect` left in a [`GeomCache`] when it belongs to
+/// the input's positions and radius.
+pub fn mesh_with(input: &State, cache: &GeomCache) -> Result<(State, Report)> {
     let step = require_stage(input, &["detect"], "mesh")?;
     let x = input.points("/particles/x").map_err(Error::Input)?;
     if input.attr_str("/boundary", "x_hash") != Some(input.hash_of(&["/particles/x"]).as_str()) {
@@ -246,8 +283,18 @@ pub fn mesh(input: &State) -> Result<(State, Report)> {
     }
     let r = input.attr_f64("/boundary", "r").ok_or_else(|| Error::Input("/boundary@r: missing".into()))?;
     let segs = input.index_rows::<2>("/boundary/segments", x.len()).map_err(Error::Input)?;
-    let shape = alpha_shape::alpha_shape(&x, r, Method::Delaunay).map_err(|e| geometry_error(input, e))?;
-    let tris = shape.triangles;
+    let mut reused: Vec<&str> = Vec::new();
+    let tris = match (cache.triangulation_of(&x), &cache.complex) {
+        (Some(_), Some((rc, t))) if *rc == r => {
+            reused.push("alpha-complex of detect");
+            t.clone()
+        }
+        (Some(tri), _) => {
+            reused.push("triangulation of detect");
+            alpha_shape::alpha_shape_of(tri, &x, r).map_err(|e| geometry_error(input, e))?.triangles
+        }
+        _ => alpha_shape::alpha_shape(&x, r, Method::Delaunay).map_err(|e| geometry_error(input, e))?.triangles,
+    };
     let rep = mesh::mesh_report(&x, &tris, &segs);
     let area: Vec<f64> = tris
         .iter()
@@ -289,6 +336,7 @@ pub fn mesh(input: &State) -> Result<(State, Report)> {
             "dangling": rep.dangling.len(), "slivers": rep.n_slivers,
             "min_area": rep.min_area, "max_area": rep.max_area, "min_angle_deg": rep.min_angle_deg,
             "area": rep.total_area, "area_before": area_before,
+            "reused": reused, "skipped": Vec::<String>::new(),
         }),
     };
     Ok((out, report))
@@ -515,7 +563,6 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
     out.set_tensors("/gauss/F", &sol.gauss_f);
     out.set_tensors("/gauss/F_old", &f_old);
     out.set_f64_2d("/gauss/eig_C", &eig.iter().flat_map(|e| [e.l1, e.l2]).collect::<Vec<_>>(), 2);
-    use crate::scene::OutputField;
     if scene.output.has(OutputField::EigVec) {
         out.set_f64_2d("/gauss/eig_vec", &eig.iter().flat_map(|e| e.v1).collect::<Vec<_>>(), 2);
     }
@@ -549,6 +596,27 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
     out.set_attr(s, "energy", Attr::F64(sol.energy));
     let max_lc = eig.iter().map(|e| e.l1).fold(f64::NAN, f64::max);
     let alpha = input.attr_f64("/boundary", "alpha").unwrap_or(scene.alpha_shape.alpha);
+    // What this step did not have to do (the per-step summary lists it).
+    let symbolic_reused = reuse.stats.symbolic_cholesky == before.symbolic_cholesky
+        && reuse.stats.symbolic_lu == before.symbolic_lu
+        && reuse.stats.pattern_builds == before.pattern_builds;
+    let mut reused: Vec<&str> = Vec::new();
+    if symbolic_reused {
+        reused.push("assembly pattern and symbolic factorisation");
+    }
+    if f_old_source == "carried" {
+        reused.push("Gauss-point F of the previous step (exact carry-over, no interpolation)");
+    }
+    let mut skipped: Vec<&str> = Vec::new();
+    if scene.tool.is_none() {
+        skipped.push("contact search (no tool)");
+    }
+    if !scene.output.has(OutputField::EigVec) {
+        skipped.push("eig_vec (not in [output])");
+    }
+    if !scene.output.has(OutputField::Stress) {
+        skipped.push("stress output (not in [output])");
+    }
     let report = Report {
         stage: "solve",
         step,
@@ -559,7 +627,8 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
             "held_pieces": sol.held_pieces.len(), "free": sol.free_particles,
             "max_lambda_C": max_lc, "critical_lambda_C": 4.0 * alpha * alpha,
             "final_residual": sol.log.last().map(|l| l.residual_norm),
-            "symbolic_reused": reuse.stats.symbolic_cholesky == before.symbolic_cholesky && reuse.stats.pattern_builds == before.pattern_builds,
+            "symbolic_reused": symbolic_reused,
+            "reused": reused, "skipped": skipped,
         }),
     };
     let mut report = report;
