@@ -1,9 +1,9 @@
 //! Benchmark of a warm load step of the punched strip, stage by stage, with
 //! the fresh path measured beside it in the same process on the same input.
 //!
-//! `cargo bench --bench step -- [--spacing H] [--steps K] [--count N]`
-//! (defaults: spacing 0.0425 mm = 99,616 particles, K = 5 measured steps of
-//! the scene's N = 40). Step 1 starts cold; every later step is warm: detect
+//! `cargo bench --bench step -- [--scene PATH] [--spacing H] [--steps K] [--count N]`
+//! (defaults: pipelines/punched-strip/scene.toml, spacing 0.04255319149 mm (235 cells across)
+//! particles, K = 5 measured steps of N = 40 in the scene). Step 1 starts cold; every later step is warm: detect
 //! repairs the previous step's Delaunay triangulation ([`GeomCache`]), mesh
 //! takes detect's alpha-complex, solve keeps the assembly pattern and the
 //! symbolic factorisation while the mesh is unchanged ([`Reuse`]). For each
@@ -53,15 +53,16 @@ fn stamp(st: &mut State, rep: &Report, input: &State) -> f64 {
 }
 
 fn main() {
-    let spacing = arg("--spacing").unwrap_or_else(|| "0.0425".into());
+    let spacing = arg("--spacing").unwrap_or_else(|| "0.04255319149".into());
     let steps: u32 = arg("--steps").and_then(|s| s.parse().ok()).unwrap_or(5);
     let count = arg("--count").unwrap_or_else(|| "40".into());
-    let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("pipelines/punched-strip/scene.toml");
+    let scene_rel = arg("--scene").unwrap_or_else(|| "pipelines/punched-strip/scene.toml".into());
+    let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(&scene_rel);
     let sets = vec![format!("particles.spacing={spacing}"), format!("steps.count={count}")];
     let (mut st, rep, _) = stages::init(&scene, &sets).expect("init");
     let empty = State::new();
     stamp(&mut st, &rep, &empty);
-    println!("punched strip, spacing {spacing} mm: {} particles, {count} steps in the scene, {steps} measured", rep.summary["particles"]);
+    println!("{scene_rel}, spacing {spacing} mm: {} particles, {count} steps in the scene, {steps} measured", rep.summary["particles"]);
     let dir = tempfile::tempdir().unwrap();
     let mut geom = GeomCache::default();
     let mut reuse = Reuse::default();

@@ -4,7 +4,9 @@
 //! Run folder layout:
 //! - `step-0000.h5`: the output of `init`;
 //! - `step-NNNN.h5`: the output of `project` of load step `NNNN`, written
-//!   atomically after the step finished; the next step starts from it;
+//!   atomically after the step finished; the next step starts from it (in
+//!   memory: the file is written on a second thread while the next step
+//!   computes, see [`StepWriter`]; a failed write stops the run, exit 4);
 //! - `stages/step-NNNN-{detect,mesh,solve}.h5`: intermediate states, only with
 //!   `--keep-stages`;
 //! - `summary.jsonl`: one JSON line per finished step (what the one-line
@@ -56,12 +58,13 @@ pub fn step_path(dir: &Path, step: u32) -> PathBuf {
     dir.join(format!("step-{step:04}.h5"))
 }
 
-/// The step files of a run folder, ascending.
+/// The step files (regular files `step-NNNN.h5`) of a run folder, ascending.
 pub fn step_files(dir: &Path) -> Vec<(u32, PathBuf)> {
     let mut v: Vec<(u32, PathBuf)> = std::fs::read_dir(dir)
         .into_iter()
         .flatten()
         .flatten()
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
         .filter_map(|e| {
             let name = e.file_name().to_string_lossy().to_string();
             let num = name.strip_prefix("step-")?.strip_suffix(".h5")?;
@@ -80,6 +83,31 @@ fn stamp(mut st: State, rep: &Report, input_hash: String, cl: &str) -> State {
     st
 }
 
+/// Writes the step files on a second thread while the next step computes
+/// (compressing a state of 1e5 particles takes seconds; the solve of the next
+/// step does not need the file). At most one write is in flight; its summary
+/// line is appended and printed when its file is in place, so lines keep
+/// their order and every step a line reports is on disk.
+struct StepWriter {
+    pending: Option<(u32, std::thread::JoinHandle<Result<()>>)>,
+    /// The newest step whose file is complete.
+    last: u32,
+}
+
+impl StepWriter {
+    /// Wait for the write in flight; returns the newest complete step.
+    fn wait(&mut self) -> Result<u32> {
+        if let Some((k, h)) = self.pending.take() {
+            h.join().map_err(|_| {
+                Error::State(crate::state::StateError::Io { file: PathBuf::from(format!("step-{k:04}.h5")), what: "the writer thread panicked".into() })
+            })??;
+            self.last = k;
+        }
+        Ok(self.last)
+    }
+}
+
+#[allow(dead_code)]
 fn stamp_write(st: State, rep: &Report, input_hash: String, path: &Path, cl: &str) -> Result<State> {
     let st = stamp(st, rep, input_hash, cl);
     st.write(path)?;
@@ -272,7 +300,7 @@ pub fn resume(dir: &Path, opts: &RunOptions) -> Result<RunOutcome> {
     Err(Error::Input(format!("{}: no readable step file to resume from", dir.display())))
 }
 
-fn continue_run(mut st: State, from: u32, dir: &Path, opts: &RunOptions, resumed_from: Option<u32>) -> Result<RunOutcome> {
+fn continue_run(st: State, from: u32, dir: &Path, opts: &RunOptions, resumed_from: Option<u32>) -> Result<RunOutcome> {
     let scene = stages::scene_of(&st)?;
     let total = scene.steps.count;
     let until = opts.until.unwrap_or(total).min(total);
@@ -289,56 +317,80 @@ fn continue_run(mut st: State, from: u32, dir: &Path, opts: &RunOptions, resumed
     if opts.keep_stages {
         std::fs::create_dir_all(&stage_dir).map_err(|e| Error::Input(format!("{}: {e}", stage_dir.display())))?;
     }
-    let mut last = from;
     let mut reuse = crate::newton::Reuse::default();
     let mut geom = stages::GeomCache::default();
+    let mut writer = StepWriter { pending: None, last: from };
     let mut stopped = None;
-    for step in from + 1..=until {
-        let mut times = [0.0; 5];
-        let t = Instant::now();
-        let h = st.attr_str("/provenance", "data_hash").unwrap_or("").to_string();
-        let (d, rd) = stages::detect_with(&st, &Default::default(), &mut geom)?;
-        times[0] = t.elapsed().as_secs_f64();
-        let keep = |name: &str| opts.keep_stages.then(|| stage_dir.join(format!("step-{step:04}-{name}.h5")));
-        let d = stage_out(d, &rd, h, keep("detect"), &cl)?;
-        let t = Instant::now();
-        let (m, rm) = stages::mesh_with(&d, &geom)?;
-        times[1] = t.elapsed().as_secs_f64();
-        let m = stage_out(m, &rm, d.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), keep("mesh"), &cl)?;
-        if !connects_loads(&m)? {
-            stopped = Some(format!(
-                "the body has come apart before load step {step}: no mesh piece connects the sets with prescribed motion to the fixed sets; kept steps 0..={last}"
-            ));
-            break;
-        }
-        let t = Instant::now();
-        let (s, rs) = stages::solve_with(&m, &Default::default(), &mut reuse).map_err(|e| match e {
-            Error::Numerical(msg) => Error::Numerical(format!("{msg}; steps 0..={last} are complete in {}; resume with `pfem resume`", dir.display())),
-            other => other,
-        })?;
-        times[2] = t.elapsed().as_secs_f64();
-        let s = stage_out(s, &rs, m.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), keep("solve"), &cl)?;
-        let t = Instant::now();
-        let (p, rp) = stages::project(&s)?;
-        times[3] = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        // Provenance: the step file's history holds detect, mesh and solve of
-        // this step (stamped in memory when not kept) and everything before.
-        let p = stamp_write(p, &rp, s.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), &step_path(dir, step), &cl)?;
-        times[4] = t.elapsed().as_secs_f64();
-        let (line, v) = fmt_summary(step, total, &[&rd, &rm, &rs, &rp], &times);
-        append_summary(dir, &v);
-        match &bar {
-            Some(b) => {
-                b.set_position(step as u64);
-                b.println(&line);
+    let mut st = std::sync::Arc::new(st);
+    let outcome = (|| -> Result<()> {
+        for step in from + 1..=until {
+            let mut times = [0.0; 5];
+            let t = Instant::now();
+            let h = st.attr_str("/provenance", "data_hash").unwrap_or("").to_string();
+            let (d, rd) = stages::detect_with(&st, &Default::default(), &mut geom)?;
+            times[0] = t.elapsed().as_secs_f64();
+            let keep = |name: &str| opts.keep_stages.then(|| stage_dir.join(format!("step-{step:04}-{name}.h5")));
+            let d = stage_out(d, &rd, h, keep("detect"), &cl)?;
+            let t = Instant::now();
+            let (m, rm) = stages::mesh_with(&d, &geom)?;
+            times[1] = t.elapsed().as_secs_f64();
+            let m = stage_out(m, &rm, d.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), keep("mesh"), &cl)?;
+            if !connects_loads(&m)? {
+                let last = writer.wait()?;
+                stopped = Some(format!(
+                    "the body has come apart before load step {step}: no mesh piece connects the sets with prescribed motion to the fixed sets; kept steps 0..={last}"
+                ));
+                return Ok(());
             }
-            None if !opts.quiet => eprintln!("{line}"),
-            None => {}
+            let t = Instant::now();
+            let solved = stages::solve_with(&m, &Default::default(), &mut reuse);
+            let (s, rs) = match solved {
+                Ok(x) => x,
+                Err(Error::Numerical(msg)) => {
+                    let last = writer.wait()?;
+                    return Err(Error::Numerical(format!("{msg}; steps 0..={last} are complete in {}; resume with `pfem resume`", dir.display())));
+                }
+                Err(other) => return Err(other),
+            };
+            times[2] = t.elapsed().as_secs_f64();
+            let s = stage_out(s, &rs, m.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), keep("solve"), &cl)?;
+            let t = Instant::now();
+            let (p, rp) = stages::project(&s)?;
+            times[3] = t.elapsed().as_secs_f64();
+            // Provenance: the step file's history holds detect, mesh and solve of
+            // this step (stamped in memory when not kept) and everything before.
+            let p = std::sync::Arc::new(stamp(p, &rp, s.attr_str("/provenance", "data_hash").unwrap_or("").to_string(), &cl));
+            // One write in flight: the previous step's file is complete before this one starts.
+            writer.wait()?;
+            let (file, job, dir, bar, quiet) = (step_path(dir, step), std::sync::Arc::clone(&p), dir.to_path_buf(), bar.clone(), opts.quiet);
+            let reps = [rd, rm, rs, rp];
+            writer.pending = Some((
+                step,
+                std::thread::spawn(move || -> Result<()> {
+                    let t = Instant::now();
+                    job.write(&file)?;
+                    times[4] = t.elapsed().as_secs_f64();
+                    let (line, v) = fmt_summary(step, total, &[&reps[0], &reps[1], &reps[2], &reps[3]], &times);
+                    append_summary(&dir, &v);
+                    match &bar {
+                        Some(b) => {
+                            b.set_position(step as u64);
+                            b.println(&line);
+                        }
+                        None if !quiet => eprintln!("{line}"),
+                        None => {}
+                    }
+                    Ok(())
+                }),
+            ));
+            st = p;
         }
-        st = p;
-        last = step;
-    }
+        Ok(())
+    })();
+    // Every way out waits for the write in flight, so what is reported as complete is on disk.
+    let waited = writer.wait();
+    outcome?;
+    let last = waited?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }

@@ -214,3 +214,23 @@ fn killed_run_summary_has_every_step_once() {
     }
     panic!("pfem run always finished before it could be killed");
 }
+
+/// Step files are written on a second thread while the next step computes: a
+/// write that fails stops the run with exit 4 after the steps before it are
+/// on disk, and a resume then equals an uninterrupted run.
+#[test]
+fn failed_step_write_stops_the_run_with_exit_4_and_resume_recovers() {
+    let d = scene_dir(SMALL);
+    let p = d.path();
+    fs::create_dir_all(p.join("run/step-0002.h5")).unwrap(); // the rename onto a folder fails
+    let r = pfem(p, &["run", "scene.toml", "-o", "run", "-q"]);
+    assert_error(&r, 4, &["step-0002.h5"]);
+    let steps: Vec<u32> = pfem::run::step_files(&p.join("run")).into_iter().map(|(k, _)| k).collect();
+    assert_eq!(steps, vec![0, 1], "step 1 is complete, step 2 failed, nothing after it");
+    let lines = fs::read_to_string(p.join("run/summary.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), 1, "one summary line per complete step: {lines}");
+    fs::remove_dir(p.join("run/step-0002.h5")).unwrap();
+    pfem(p, &["resume", "run"]).ok();
+    pfem(p, &["run", "scene.toml", "-o", "ref"]).ok();
+    assert_eq!(data_hash(&p.join("run/step-0004.h5")), data_hash(&p.join("ref/step-0004.h5")));
+}
