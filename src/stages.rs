@@ -441,14 +441,46 @@ fn sets_of(st: &State, scene: &crate::scene::Scene, n: usize) -> Result<crate::s
 /// `F_old` at the Gauss points: carried over exactly from the previous step
 /// when `transfer = "carry"` and the mesh has the same triangles, otherwise
 /// interpolated from the nodal `F` (eq. 19). Returns the source's name too.
-fn f_old_of(st: &State, scene: &crate::scene::Scene, tris: &[[u32; 3]], nodal: &[Mat2]) -> Result<(Vec<Mat2>, &'static str)> {
+/// `F_old` at the Gauss points of `tris` (eq. 19), and how it was obtained.
+///
+/// With `solver.transfer = "carry"` every triangle that was already in the
+/// mesh of the previous step (same three particles, kept in `/transfer`)
+/// keeps its exact Gauss-point `F`; only the new triangles get `F_old`
+/// interpolated from the projected nodal `F`. Returns the number carried and
+/// `"carried"` (all), `"partly carried"` or `"interpolated"` (none).
+fn f_old_of(st: &State, scene: &crate::scene::Scene, tris: &[[u32; 3]], nodal: &[Mat2]) -> Result<(Vec<Mat2>, &'static str, usize)> {
+    let mut f_old = crate::projection::interpolate_f_old(tris, nodal);
+    let mut carried = 0;
     if matches!(scene.solver.transfer, crate::scene::Transfer::Carry) && st.has("/transfer/gauss_F") {
         let prev = st.index_rows::<3>("/transfer/triangles", nodal.len()).map_err(Error::Input)?;
-        if prev == tris {
-            return Ok((st.tensors("/transfer/gauss_F").map_err(Error::Input)?, "carried"));
+        let prev_f = st.tensors("/transfer/gauss_F").map_err(Error::Input)?;
+        if prev_f.len() != prev.len() {
+            return Err(Error::Input(format!(
+                "/transfer/gauss_F has {} rows but /transfer/triangles has {}",
+                prev_f.len(),
+                prev.len()
+            )));
+        }
+        let key = |t: &[u32; 3]| {
+            let mut k = *t;
+            k.sort_unstable();
+            k
+        };
+        let mut by_key: Vec<([u32; 3], usize)> = prev.iter().enumerate().map(|(i, t)| (key(t), i)).collect();
+        by_key.sort_unstable();
+        for (e, t) in tris.iter().enumerate() {
+            if let Ok(j) = by_key.binary_search_by(|(k, _)| k.cmp(&key(t))) {
+                f_old[e] = prev_f[by_key[j].1];
+                carried += 1;
+            }
         }
     }
-    Ok((crate::projection::interpolate_f_old(tris, nodal), "interpolated"))
+    let source = match carried {
+        0 => "interpolated",
+        c if c == tris.len() => "carried",
+        _ => "partly carried",
+    };
+    Ok((f_old, source, carried))
 }
 
 /// `solve`: one load step on the input's mesh (SPEC.md §4): neo-Hooke
@@ -493,7 +525,7 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
     let incr = crate::sets::prescribed_increments(&scene, &sets, &x0, &xi, step as u32).map_err(|e| Error::Input(e.to_string()))?;
     let prescribed: Vec<crate::newton::Prescribed> =
         incr.iter().map(|&(node, comp, increment)| crate::newton::Prescribed { node, comp, increment }).collect();
-    let (f_old, f_old_source) = f_old_of(input, &scene, &tris, &nodal)?;
+    let (f_old, f_old_source, f_old_carried) = f_old_of(input, &scene, &tris, &nodal)?;
     let material = crate::material::NeoHooke { mu: scene.material.mu, lambda: scene.material.lambda };
     let options = crate::newton::NewtonOptions {
         tol_rel: scene.solver.tol,
@@ -593,6 +625,7 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
     out.set_attr(s, "factorization", Attr::Str(format!("{:?}", sol.factorization).to_lowercase()));
     out.set_attr(s, "held_pieces", Attr::I64(sol.held_pieces.len() as i64));
     out.set_attr(s, "f_old_source", Attr::Str(f_old_source.into()));
+    out.set_attr(s, "f_old_carried", Attr::I64(f_old_carried as i64));
     out.set_attr(s, "energy", Attr::F64(sol.energy));
     let max_lc = eig.iter().map(|e| e.l1).fold(f64::NAN, f64::max);
     let alpha = input.attr_f64("/boundary", "alpha").unwrap_or(scene.alpha_shape.alpha);
@@ -604,8 +637,9 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
     if symbolic_reused {
         reused.push("assembly pattern and symbolic factorisation");
     }
-    if f_old_source == "carried" {
-        reused.push("Gauss-point F of the previous step (exact carry-over, no interpolation)");
+    let carried_note = format!("exact Gauss-point F of {f_old_carried} of {} triangles (carry-over, not interpolated)", tris.len());
+    if f_old_carried > 0 {
+        reused.push(&carried_note);
     }
     let mut skipped: Vec<&str> = Vec::new();
     if scene.tool.is_none() {
@@ -620,14 +654,14 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
     let report = Report {
         stage: "solve",
         step,
-        parameters: json!({"tol": scene.solver.tol, "max_iter": scene.solver.max_iter, "max_cuts": scene.solver.max_cuts, "transfer": f_old_source}),
+        parameters: json!({"tol": scene.solver.tol, "max_iter": scene.solver.max_iter, "max_cuts": scene.solver.max_cuts, "transfer": scene.solver.transfer}),
         summary: json!({
             "iterations": sol.log.len(), "sub_increments": sol.sub_increments, "cuts": sol.cuts,
             "factorization": format!("{:?}", sol.factorization).to_lowercase(),
             "held_pieces": sol.held_pieces.len(), "free": sol.free_particles,
             "max_lambda_C": max_lc, "critical_lambda_C": 4.0 * alpha * alpha,
             "final_residual": sol.log.last().map(|l| l.residual_norm),
-            "symbolic_reused": symbolic_reused,
+            "symbolic_reused": symbolic_reused, "f_old_source": f_old_source, "f_old_carried": f_old_carried,
             "reused": reused, "skipped": skipped,
         }),
     };
