@@ -62,6 +62,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 PIPE = ROOT / "pipelines" / "work-precision"
 STAGES = ("detect", "mesh", "solve", "project", "write")
+FIELD_PROBLEMS = ("plate", "block")  # displacement fields against a reference
 
 # Sweep definitions. Spacing levels halve (nested square lattices).
 PRESETS = {
@@ -70,6 +71,9 @@ PRESETS = {
         "plate": {"scene": str(PIPE / "plate.toml"), "spacings": [1.0, 0.5, 0.25], "steps": [1, 2, 4, 8, 16],
                   "lattices": ["square", "hex"],
                   "transfers": ["project", "carry"], "ref": {"spacing": 0.125, "steps": 1}},
+        "block": {"scene": str(PIPE / "block.toml"), "spacings": [0.5, 0.25, 0.125], "steps": [1, 2, 4, 8, 16],
+                  "lattices": ["hex"], "transfers": ["project", "carry"],
+                  "ref": {"spacing": 0.0625, "steps": 1, "lattice": "hex"}},
         "strip": {"scene": str(ROOT / "pipelines" / "punched-strip" / "scene.toml"), "spacings": [1.0, 0.5, 0.25],
                   "steps": [10, 20, 40, 80], "transfers": ["project", "carry"],
                   "ref": {"spacing": 0.125, "steps": 80}, "l_over_L_R": 1.2, "until_l_over_L": 1.6},
@@ -80,6 +84,9 @@ PRESETS = {
         "plate": {"scene": str(PIPE / "plate.toml"), "spacings": [1.0, 0.5], "steps": [1, 2, 4],
                   "lattices": ["square", "hex"],
                   "transfers": ["project", "carry"], "ref": {"spacing": 0.25, "steps": 1}},
+        "block": {"scene": str(PIPE / "block.toml"), "spacings": [0.5, 0.25], "steps": [1, 2, 4],
+                  "lattices": ["hex"], "transfers": ["project", "carry"],
+                  "ref": {"spacing": 0.125, "steps": 1, "lattice": "hex"}},
     },
 }
 
@@ -266,27 +273,28 @@ def interp_ref(ref, X0):
     return out
 
 
-def sweep_plate(pfem, cfg, work, repeats, log):
+def sweep_field(pfem, cfg, work, repeats, log, name="plate"):
     scene = cfg["scene"]
     rows, finals = [], {}
     ref = cfg["ref"]
     lattices = cfg.get("lattices", ["square"])
-    settings = [("square", ref["spacing"], ref["steps"], "project", True)]
+    rlat = ref.get("lattice", "square")
+    settings = [(rlat, ref["spacing"], ref["steps"], "project", True)]
     settings += [(lat, h, n, t, False) for lat in lattices for h in cfg["spacings"] for n in cfg["steps"]
                  for t in cfg["transfers"]]
     for lat, h, n, t, is_ref in settings:
         rec, st = run_setting(pfem, scene, work, h, n, t, 1 if is_ref else repeats, lambda last: [last], lattice=lat)
-        rec.update(problem="plate", reference=is_ref)
+        rec.update(problem=name, reference=is_ref)
         log(rec)
         rows.append(rec)
         if rec["status"] == "ok":
             finals[(lat, h, n, t)] = st[rec["last_step"]]
         shutil.rmtree(rec.get("rundir", work / "none"), ignore_errors=True)
-    r = finals[("square", ref["spacing"], ref["steps"], "project")]
+    r = finals[(rlat, ref["spacing"], ref["steps"], "project")]
     # square lattices: the material points every level shares, matched by X0
     one_per_level = {k[1]: v for k, v in finals.items() if k[0] == "square"}
-    keys = common_points(list(one_per_level.values()))
-    u_ref = u_at(r, keys)
+    keys = common_points(list(one_per_level.values())) if rlat == "square" else []
+    u_ref = u_at(r, keys) if keys else None
     for rec in rows:
         lat = rec["lattice"]
         k = (lat, rec["spacing"], rec["steps"], rec["transfer"])
@@ -300,7 +308,7 @@ def sweep_plate(pfem, cfg, work, repeats, log):
             rec["common_points"] = len(keys)
             continue
         one = finals.get((lat, rec["spacing"], 1, "project"))
-        if lat == "square":
+        if lat == "square" and rlat == "square":
             rec["common_points"] = len(keys)
             rec["err_u"] = rel_rms(u_at(s, keys), u_ref)
             pts = keys
@@ -380,13 +388,13 @@ def sweep_strip(pfem, cfg, work, repeats, log):
 def orders(rows):
     """Fitted log-log slopes: error against spacing (per steps, transfer) and
     step error against step count (per spacing, transfer)."""
-    out = {"plate": {"spacing": [], "steps": []}, "strip": {"spacing": [], "steps": []}}
-    for prob, qty, sqty in (("plate", "err_u", "step_err_u"), ("strip", "err_R", None)):
+    out = {p: {"spacing": [], "steps": []} for p in FIELD_PROBLEMS + ("strip",)}
+    for prob, qty, sqty in [(p, "err_u", "step_err_u") for p in FIELD_PROBLEMS] + [("strip", "err_R", None)]:
         rs = [r for r in rows if r.get("problem") == prob and not r.get("reference") and r.get("status") == "ok"]
         for n in sorted({r["steps"] for r in rs}):
             for t in sorted({r["family"] for r in rs}):
                 sel = sorted((r for r in rs if r["steps"] == n and r["family"] == t and qty in r), key=lambda r: r["spacing"])
-                for q in ([qty, "err_R", "err_W"] if prob == "plate" else [qty, "err_sep"]):
+                for q in ([qty, "err_R", "err_W"] if prob in FIELD_PROBLEMS else [qty, "err_sep"]):
                     hs = [r["spacing"] for r in sel if q in r]
                     es = [r[q] for r in sel if q in r]
                     p = fit_order(hs, es)
@@ -442,10 +450,12 @@ def cmd_sweep(a):
                   f"carried {rec.get('carried_steps')} {e}", file=sys.stderr, flush=True)
 
     rows = []
-    problems = [p for p in ("plate", "strip") if p in pre and (not a.only or p in a.only)]
+    problems = [p for p in FIELD_PROBLEMS + ("strip",) if p in pre and (not a.only or p in a.only)]
     for prob in problems:
-        f = sweep_plate if prob == "plate" else sweep_strip
-        rows += f(pfem, pre[prob], work, pre["repeats"], log)
+        if prob == "strip":
+            rows += sweep_strip(pfem, pre[prob], work, pre["repeats"], log)
+        else:
+            rows += sweep_field(pfem, pre[prob], work, pre["repeats"], log, name=prob)
     shutil.rmtree(work, ignore_errors=True)
     res = {"preset": a.preset, "config": pre, "pfem": pfem, "pfem_version": _version(pfem),
            "total_seconds": time.perf_counter() - t0, "rows": rows, "orders": orders(rows)}
@@ -477,7 +487,9 @@ def table(res):
     rows = res["rows"]
     L = []
     for prob, title, cols in (
-        ("plate", "Plate with a hole, l/L = 1.1 (reference: spacing {h}, 1 step)",
+        ("plate", "Plate with a hole, l/L = 1.1 (reference: square lattice, spacing {h}, 1 step)",
+         ["err_u", "err_R", "err_W", "step_err_u"]),
+        ("block", "Clamped block, hex lattice, top pulled up and sideways (reference: hex, spacing {h}, 1 step)",
          ["err_u", "err_R", "err_W", "step_err_u"]),
         ("strip", "Punched strip (reference: spacing {h}, {n} steps for l/L 1 -> 2)",
          ["R_top", "err_R", "sep_lL", "err_sep"])):
@@ -507,7 +519,7 @@ def table(res):
     L.append("### Fitted log-log slopes\n")
     L.append("| problem | against | fixed | quantity | slope | points |")
     L.append("|---|---|---|---|---|---|")
-    for prob in ("plate", "strip"):
+    for prob in FIELD_PROBLEMS + ("strip",):
         for e in o.get(prob, {}).get("spacing", []):
             L.append(f"| {prob} | spacing | {e['steps']} steps, {e['family']} | {e['quantity']} | {e['order']:.2f} | "
                      f"{len(e['spacings'])} |")
@@ -526,6 +538,7 @@ def figure(res, path):
     rows = [r for r in res["rows"] if r.get("status") == "ok" and not r.get("reference")]
     panels = [("plate", "err_u", "plate with a hole, l/L = 1.1: displacement error (rel. RMS)"),
               ("plate", "err_R", "plate with a hole: top reaction force error"),
+              ("block", "err_u", "clamped hex block: displacement error (rel. RMS)"),
               ("strip", "err_R", "punched strip: reaction at l/L = 1.2, rel. error"),
               ("strip", "err_sep", "punched strip: |l/L of first separation - ref|")]
     panels = [p for p in panels if any(r["problem"] == p[0] and p[1] in r for r in rows)]
@@ -585,7 +598,7 @@ def main(argv=None):
         s.add_argument("--out", required=True)
         s.add_argument("--pfem")
         s.add_argument("--repeats", type=int)
-        s.add_argument("--only", nargs="*", choices=["plate", "strip"])
+        s.add_argument("--only", nargs="*", choices=list(FIELD_PROBLEMS) + ["strip"])
         s.add_argument("-q", "--quiet", action="store_true")
         if name == "all":
             s.add_argument("--figure")
