@@ -153,13 +153,24 @@ def _s(v):
 
 
 def carried_steps(rundir, last):
+    """(steps whose F_old was carried over, mean fraction of a step's triangles
+    that the step before had too): the second is what a per-triangle carry
+    could keep; `transfer = "carry"` needs all of them."""
     n = 0
+    prev = None
+    kept = []
     for k in range(1, last + 1):
         p = step_path(rundir, k)
-        if p.exists():
-            with h5py.File(p, "r") as f:
-                n += _s(f["solution"].attrs.get("f_old_source", "")) == "carried"
-    return n
+        if not p.exists():
+            continue
+        with h5py.File(p, "r") as f:
+            n += _s(f["solution"].attrs.get("f_old_source", "")) == "carried"
+            ids = f["particles/id"][()]
+            tri = {tuple(t) for t in np.sort(ids[f["mesh/triangles"][()]], axis=1)}
+        if prev is not None and tri:
+            kept.append(len(tri & prev) / len(tri))
+        prev = tri
+    return n, (float(np.mean(kept)) if kept else None)
 
 
 def top_bc_index(scene_path):
@@ -200,7 +211,8 @@ def run_setting(pfem, scene, work, spacing, steps, transfer, repeats, keep_steps
         if r == 0:
             digest = d
             rec.update(newton_iterations=newton, steps_run=nrun, last_step=last,
-                       stopped=outcome.get("stopped"), carried_steps=carried_steps(out, last))
+                       stopped=outcome.get("stopped"))
+            rec["carried_steps"], rec["triangles_kept"] = carried_steps(out, last)
             top, _, _ = top_bc_index(scene)
             for k in keep_steps(last):
                 if step_path(out, k).exists():
@@ -427,7 +439,7 @@ def orders(rows):
 # ---------------------------------------------------------------- commands
 
 CSV_COLS = ["problem", "reference", "lattice", "spacing", "steps", "transfer", "status", "particles", "triangles", "steps_run",
-            "carried_steps", "newton_iterations", "wall_s", "compute_s", "detect_s", "mesh_s", "solve_s", "project_s",
+            "carried_steps", "triangles_kept", "newton_iterations", "wall_s", "compute_s", "detect_s", "mesh_s", "solve_s", "project_s",
             "write_s", "R_top", "energy", "err_u", "err_R", "err_W", "step_err_u", "step_err_R", "sep_step",
             "sep_lL_step", "sep_lL", "sep_cause", "err_sep", "bit_identical_repeats", "error"]
 
@@ -498,7 +510,7 @@ def table(res):
             continue
         ref = next(r for r in rs if r.get("reference"))
         L.append(f"### {title.format(h=ref['spacing'], n=ref['steps'])}\n")
-        head = ["spacing", "steps", "lattice, transfer", "particles", "carried", "wall s", "detect", "mesh", "solve", "project",
+        head = ["spacing", "steps", "lattice, transfer", "particles", "carried", "tri kept", "wall s", "detect", "mesh", "solve", "project",
                 "write"] + cols
         L.append("| " + " | ".join(head) + " |")
         L.append("|" + "---|" * len(head))
@@ -508,7 +520,8 @@ def table(res):
                 L.append(f"| {r['spacing']:g} | {r['steps']} | {name} | failed: {r.get('error')} |")
                 continue
             cells = [f"{r['spacing']:g}", str(r["steps"]), name, str(r.get("particles", "-")),
-                     f"{r.get('carried_steps', 0)}/{r.get('steps_run', '-')}", fmt(r["wall_s"], ".2f")]
+                     f"{r.get('carried_steps', 0)}/{r.get('steps_run', '-')}", fmt(r.get("triangles_kept"), ".3f"),
+                     fmt(r["wall_s"], ".2f")]
             cells += [fmt(r[f"{k}_s"], ".3f") for k in STAGES]
             for c in cols:
                 v = r.get(c)

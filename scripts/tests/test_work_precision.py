@@ -78,6 +78,10 @@ def test_plate_projection_error_grows_with_steps(plate):
         slope = wp.fit_order([2, 4], d[1:])
         # every step re-smooths the total F: at most linear accumulation
         assert 0.2 <= slope <= 1.2, (h, slope)
+    # square lattice: the tie-broken diagonals of the squares flip as they deform,
+    # so the mesh changes and carry-over cannot apply (all or nothing)
+    r = by(plate, spacing=0.5, steps=4)
+    assert r["carried_steps"] == 0 and r["triangles_kept"] < 1.0
     # the smoothing error is a spacing effect: smaller on the finer lattice
     assert by(plate, spacing=0.5, steps=4)["step_err_u"] < by(plate, spacing=1.0, steps=4)["step_err_u"]
 
@@ -89,6 +93,7 @@ def test_block_carry_is_path_independent_projection_is_not(block):
             c = by(block, spacing=h, steps=n, transfer="carry")
             p = by(block, spacing=h, steps=n, transfer="project")
             assert c["carried_steps"] == n - 1  # the mesh never changes: every later step carries F
+            assert c["triangles_kept"] == 1.0 and p["triangles_kept"] == 1.0
             assert p["carried_steps"] == 0
             assert c["step_err_u"] < 1e-9 and c["step_err_R"] < 1e-9, c
             assert p["step_err_u"] > 1e-3, p
