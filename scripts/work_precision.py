@@ -68,15 +68,15 @@ FIELD_PROBLEMS = ("plate", "block")  # displacement fields against a reference
 PRESETS = {
     "full": {
         "repeats": 3,
-        "plate": {"scene": str(PIPE / "plate.toml"), "spacings": [1.0, 0.5, 0.25], "steps": [1, 2, 4, 8, 16],
-                  "lattices": ["square", "hex"],
-                  "transfers": ["project", "carry"], "ref": {"spacing": 0.125, "steps": 1}},
+        "plate": {"scene": str(PIPE / "plate.toml"), "spacings": [1.0, 0.5, 0.25, 0.125],
+                  "steps": [1, 2, 4, 8, 16], "lattices": ["square", "hex"], "hex_spacings": [1.0, 0.5, 0.25],
+                  "transfers": ["project", "carry"], "ref": {"spacing": 0.0625, "steps": 1}},
         "block": {"scene": str(PIPE / "block.toml"), "spacings": [0.5, 0.25, 0.125], "steps": [1, 2, 4, 8, 16],
                   "lattices": ["hex"], "transfers": ["project", "carry"],
                   "ref": {"spacing": 0.0625, "steps": 1, "lattice": "hex"}},
         "strip": {"scene": str(ROOT / "pipelines" / "punched-strip" / "scene.toml"), "spacings": [1.0, 0.5, 0.25],
                   "steps": [10, 20, 40, 80], "transfers": ["project", "carry"],
-                  "ref": {"spacing": 0.125, "steps": 80}, "l_over_L_R": 1.2, "until_l_over_L": 1.6},
+                  "ref": {"spacing": 0.125, "steps": 80}, "l_over_L_R": 1.2, "until_l_over_L": 1.5},
     },
     # Reduced size for the tests (debug binary, well under a minute).
     "small": {
@@ -200,9 +200,15 @@ def run_setting(pfem, scene, work, spacing, steps, transfer, repeats, keep_steps
         out = work / f"h{spacing:g}-n{steps}-{transfer}-{lattice or 'square'}-{r}"
         wall, outcome = run_once(pfem, scene, out, spacing, steps, transfer, until=until, lattice=lattice)
         if "error" in outcome:
-            rec.update(status="failed", error=outcome["error"])
-            shutil.rmtree(out, ignore_errors=True)
-            return rec, {}
+            done = sorted(int(q.name[5:9]) for q in out.glob("step-[0-9][0-9][0-9][0-9].h5")) if out.exists() else []
+            if outcome["exit"] != 3 or len(done) < 2:
+                rec.update(status="failed", error=outcome["error"])
+                shutil.rmtree(out, ignore_errors=True)
+                return rec, {}
+            # no convergence in a late step (e.g. past the separation): the
+            # completed steps are kept by pfem and are used
+            rec["error"] = outcome["error"]
+            outcome = {"last_step": done[-1], "stopped": "failed: " + outcome["error"]}
         sec, newton, nrun = read_summary(out)
         last = int(outcome["last_step"])
         walls.append(wall)
@@ -226,7 +232,7 @@ def run_setting(pfem, scene, work, spacing, steps, transfer, repeats, keep_steps
         else:
             rec["bit_identical_repeats"] = rec.get("bit_identical_repeats", True) and d == digest
             shutil.rmtree(out, ignore_errors=True)
-    rec["status"] = "ok"
+    rec["status"] = "ok" if "error" not in rec else "partial"
     rec["wall_s"] = statistics.median(walls)
     rec["wall_all_s"] = walls
     for k in STAGES:
@@ -292,14 +298,14 @@ def sweep_field(pfem, cfg, work, repeats, log, name="plate"):
     lattices = cfg.get("lattices", ["square"])
     rlat = ref.get("lattice", "square")
     settings = [(rlat, ref["spacing"], ref["steps"], "project", True)]
-    settings += [(lat, h, n, t, False) for lat in lattices for h in cfg["spacings"] for n in cfg["steps"]
-                 for t in cfg["transfers"]]
+    settings += [(lat, h, n, t, False) for lat in lattices for h in cfg.get(f"{lat}_spacings", cfg["spacings"])
+                 for n in cfg["steps"] for t in cfg["transfers"]]
     for lat, h, n, t, is_ref in settings:
         rec, st = run_setting(pfem, scene, work, h, n, t, 1 if is_ref else repeats, lambda last: [last], lattice=lat)
         rec.update(problem=name, reference=is_ref)
         log(rec)
         rows.append(rec)
-        if rec["status"] == "ok":
+        if rec["status"] in ("ok", "partial"):
             finals[(lat, h, n, t)] = st[rec["last_step"]]
         shutil.rmtree(rec.get("rundir", work / "none"), ignore_errors=True)
     r = finals[(rlat, ref["spacing"], ref["steps"], "project")]
@@ -377,7 +383,7 @@ def sweep_strip(pfem, cfg, work, repeats, log):
         until = math.ceil((cfg["until_l_over_L"] - 1.0) * H / U * n)
         rec, st = run_setting(pfem, scene, work, h, n, t, 1 if is_ref else repeats, lambda last: [kR], until=until)
         rec.update(problem="strip", reference=is_ref)
-        if rec["status"] == "ok":
+        if rec["status"] in ("ok", "partial"):
             if kR in st:
                 rec["R_top"] = st[kR]["R_top"]
                 rec["energy"] = st[kR]["energy"]
@@ -402,7 +408,7 @@ def orders(rows):
     step error against step count (per spacing, transfer)."""
     out = {p: {"spacing": [], "steps": []} for p in FIELD_PROBLEMS + ("strip",)}
     for prob, qty, sqty in [(p, "err_u", "step_err_u") for p in FIELD_PROBLEMS] + [("strip", "err_R", None)]:
-        rs = [r for r in rows if r.get("problem") == prob and not r.get("reference") and r.get("status") == "ok"]
+        rs = [r for r in rows if r.get("problem") == prob and not r.get("reference") and r.get("status") in ("ok", "partial")]
         for n in sorted({r["steps"] for r in rs}):
             for t in sorted({r["family"] for r in rs}):
                 sel = sorted((r for r in rs if r["steps"] == n and r["family"] == t and qty in r), key=lambda r: r["spacing"])
@@ -516,7 +522,7 @@ def table(res):
         L.append("|" + "---|" * len(head))
         for r in sorted(rs, key=lambda r: (not r.get("reference"), r["lattice"] != "square", -r["spacing"], r["steps"], r["transfer"])):
             name = "**ref**" if r.get("reference") else r["family"]
-            if r.get("status") != "ok":
+            if r.get("status") not in ("ok", "partial"):
                 L.append(f"| {r['spacing']:g} | {r['steps']} | {name} | failed: {r.get('error')} |")
                 continue
             cells = [f"{r['spacing']:g}", str(r["steps"]), name, str(r.get("particles", "-")),
@@ -548,7 +554,7 @@ def figure(res, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = [r for r in res["rows"] if r.get("status") == "ok" and not r.get("reference")]
+    rows = [r for r in res["rows"] if r.get("status") in ("ok", "partial") and not r.get("reference")]
     panels = [("plate", "err_u", "plate with a hole, l/L = 1.1: displacement error (rel. RMS)"),
               ("plate", "err_R", "plate with a hole: top reaction force error"),
               ("block", "err_u", "clamped hex block: displacement error (rel. RMS)"),
