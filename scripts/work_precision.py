@@ -426,6 +426,10 @@ def orders(rows):
                                  key=lambda r: r["steps"])
                     ns = [r["steps"] for r in sel]
                     es = [r[sqty] for r in sel]
+                    if es and max(es) < 1e-9:  # round-off: nothing to fit (carry on an unchanged mesh)
+                        out[prob]["steps"].append({"spacing": h, "family": t, "quantity": sqty, "order": None,
+                                                   "steps": ns, "errors": es})
+                        continue
                     p = fit_order(ns, es)
                     if p is not None:
                         out[prob]["steps"].append({"spacing": h, "family": t, "quantity": sqty, "order": p,
@@ -534,19 +538,105 @@ def table(res):
                 cells.append(fmt(v, ".4f") if c in ("sep_lL",) else fmt(v, ".1f") if c == "R_top" else fmt(v))
             L.append("| " + " | ".join(cells) + " |")
         L.append("")
+    L.append("### The frontier: cheapest setting per accuracy target\n")
+    L.append("Pareto-optimal settings (no other setting is both faster and more accurate), by wall time.\n")
+    L.append("| problem | error | settings on the frontier: spacing / steps / lattice, transfer -> wall s : error |")
+    L.append("|---|---|---|")
+    for prob, q in (("plate", "err_u"), ("plate", "err_R"), ("block", "err_u"), ("strip", "err_R"), ("strip", "err_sep")):
+        rs = [r for r in rows if r.get("problem") == prob and not r.get("reference") and r.get(q) is not None
+              and r.get("status") in ("ok", "partial")]
+        if rs:
+            cells = [f"h {r['spacing']:g} / N {r['steps']} / {r['family']} -> {r['wall_s']:.2f} : {r[q]:.3g}"
+                     for r in frontier(rs, q)]
+            L.append(f"| {prob} | {q} | " + "; ".join(cells) + " |")
+    L.append("")
     o = res.get("orders", {})
     L.append("### Fitted log-log slopes\n")
+    L.append("Against spacing: at 1 step (no transfer) and at the most steps; against steps: the step error "
+             "(plate, block: `step_err_u`) or the error (strip) at a fixed spacing.\n")
     L.append("| problem | against | fixed | quantity | slope | points |")
     L.append("|---|---|---|---|---|---|")
     for prob in FIELD_PROBLEMS + ("strip",):
-        for e in o.get(prob, {}).get("spacing", []):
+        sp = o.get(prob, {}).get("spacing", [])
+        keep = {min(e["steps"] for e in sp), max(e["steps"] for e in sp)} if sp and prob != "strip" else None
+        for e in sp:
+            if keep is not None and e["steps"] not in keep:
+                continue
             L.append(f"| {prob} | spacing | {e['steps']} steps, {e['family']} | {e['quantity']} | {e['order']:.2f} | "
                      f"{len(e['spacings'])} |")
         for e in o.get(prob, {}).get("steps", []):
+            slope = f"{e['order']:.2f}" if e["order"] is not None else f"none: round-off (max {max(e['errors']):.1e})"
             L.append(f"| {prob} | steps | spacing {e['spacing']:g}, {e['family']} | {e['quantity']} | "
-                     f"{e['order']:.2f} | {len(e['steps'])} |")
+                     f"{slope} | {len(e['steps'])} |")
     L.append("")
     return "\n".join(L)
+
+
+COLORS = {"square project": "tab:blue", "square carry": "tab:orange", "hex project": "tab:green",
+          "hex carry": "tab:red"}
+MARKERS = {1.0: "o", 0.5: "s", 0.25: "^", 0.125: "D"}
+
+
+def frontier(rs, q):
+    """Pareto frontier: the settings with the smallest error reachable within
+    their wall time (sorted by time; each is more accurate than all faster ones)."""
+    front, best = [], float("inf")
+    for r in sorted(rs, key=lambda r: (r["wall_s"], r[q])):
+        if r[q] < best:
+            front.append(r)
+            best = r[q]
+    return front
+
+
+def _frontier(ax, rs, q):
+    front = [(r["wall_s"], r[q]) for r in frontier(rs, q)]
+    if front:
+        xs, ys = zip(*front)
+        ax.step(xs, ys, where="post", color="k", lw=1.0, alpha=0.45, label="frontier")
+
+
+def _panel_time(ax, rows, prob, q, title, families):
+    rs = [r for r in rows if r["problem"] == prob and r.get(q) is not None and r[q] > 0 and r["family"] in families]
+    for h in sorted({r["spacing"] for r in rs}, reverse=True):
+        for t in families:
+            sel = sorted((r for r in rs if r["spacing"] == h and r["family"] == t), key=lambda r: r["steps"])
+            if not sel:
+                continue
+            ax.loglog([r["wall_s"] for r in sel], [r[q] for r in sel], marker=MARKERS.get(h, "x"), color=COLORS[t],
+                      ls="-" if t.endswith("project") else "--", mfc="none" if t.endswith("carry") else None,
+                      label=f"h={h:g}, {t}")
+            for r in sel:
+                ax.annotate(str(r["steps"]), (r["wall_s"], r[q]), fontsize=6, xytext=(2, 2), textcoords="offset points")
+    _frontier(ax, rs, q)
+    from matplotlib.ticker import NullFormatter
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("wall time of the run, s (median of repeats)", fontsize=8)
+    ax.set_ylabel(q, fontsize=8)
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=6, ncol=2, loc="best")
+
+
+def _panel_steps(ax, rows):
+    """The step error |u(h, N) - u(h, 1)| against N: what the transfer adds."""
+    for prob, fams, ls in (("plate", ["square project"], "-"), ("block", ["hex project", "hex carry"], ":")):
+        rs = [r for r in rows if r["problem"] == prob and r.get("step_err_u") is not None and r["steps"] > 1]
+        for t in fams:
+            for h in sorted({r["spacing"] for r in rs if r["family"] == t}, reverse=True):
+                sel = sorted((r for r in rs if r["spacing"] == h and r["family"] == t), key=lambda r: r["steps"])
+                ys = [max(r["step_err_u"], 1e-16) for r in sel]
+                ax.loglog([r["steps"] for r in sel], ys, marker=MARKERS.get(h, "x"), color=COLORS[t], ls=ls,
+                          mfc="none" if t.endswith("carry") else None, label=f"{prob} h={h:g}, {t}")
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+    ns = sorted({r["steps"] for r in rows if r["problem"] in ("plate", "block") and r["steps"] > 1})
+    ax.xaxis.set_major_locator(FixedLocator(ns))
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("load steps N (same total load)", fontsize=8)
+    ax.set_ylabel("step_err_u = |u(h,N) - u(h,1)| (rel. RMS)", fontsize=8)
+    ax.set_title("step error at a fixed spacing (block, carry: round-off)", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=6, ncol=2)
 
 
 def figure(res, path):
@@ -555,48 +645,29 @@ def figure(res, path):
     import matplotlib.pyplot as plt
 
     rows = [r for r in res["rows"] if r.get("status") in ("ok", "partial") and not r.get("reference")]
-    panels = [("plate", "err_u", "plate with a hole, l/L = 1.1: displacement error (rel. RMS)"),
-              ("plate", "err_R", "plate with a hole: top reaction force error"),
-              ("block", "err_u", "clamped hex block: displacement error (rel. RMS)"),
-              ("strip", "err_R", "punched strip: reaction at l/L = 1.2, rel. error"),
-              ("strip", "err_sep", "punched strip: |l/L of first separation - ref|")]
-    panels = [p for p in panels if any(r["problem"] == p[0] and p[1] in r for r in rows)]
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.4), squeeze=False)
-    markers = {1.0: "o", 0.5: "s", 0.25: "^", 0.125: "D"}
-    colors = {"square project": "tab:blue", "square carry": "tab:orange", "hex project": "tab:green",
-              "hex carry": "tab:red"}
-    for ax, (prob, q, title) in zip(axes[0], panels):
-        rs = [r for r in rows if r["problem"] == prob and q in r and r[q] > 0]
-        # one line per (spacing, transfer): the step count varies along it
-        for h in sorted({r["spacing"] for r in rs}, reverse=True):
-            for t in colors:
-                sel = sorted((r for r in rs if r["spacing"] == h and r["family"] == t), key=lambda r: r["steps"])
-                if not sel:
-                    continue
-                ax.loglog([r["wall_s"] for r in sel], [r[q] for r in sel], marker=markers.get(h, "x"),
-                          color=colors[t], ls="-" if t.endswith("project") else "--",
-                          mfc="none" if t.endswith("carry") else None,
-                          label=f"h={h:g}, {t}")
-                for r in sel:
-                    ax.annotate(str(r["steps"]), (r["wall_s"], r[q]), fontsize=7, xytext=(3, 3), textcoords="offset points")
-        # Pareto frontier over all settings
-        pts = sorted((r["wall_s"], r[q]) for r in rs)
-        front, best = [], float("inf")
-        for w, e in pts:
-            if e < best:
-                front.append((w, e))
-                best = e
-        if front:
-            ax.step(*zip(*front), where="post", color="k", lw=0.8, alpha=0.5, label="frontier")
-        ax.set_xlabel("wall time of the run, s (median of repeats)")
-        ax.set_ylabel(q)
-        ax.set_title(title, fontsize=9)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.suptitle("pfem work-precision (numbers at the markers: load steps)", fontsize=10)
+    sq = ["square project", "square carry"]
+    hx = ["hex project", "hex carry"]
+    panels = [("plate", "err_u", "plate with a hole, l/L 1.1, square lattice: u error", sq),
+              ("plate", "err_u", "plate with a hole, hex lattice (ref. interpolated): u error", hx),
+              ("block", "err_u", "clamped hex block (mesh never changes): u error", hx),
+              ("strip", "err_R", "punched strip: reaction at l/L = 1.2, rel. error", sq),
+              ("strip", "err_sep", "punched strip: |l/L of first separation - ref|", sq)]
+    panels = [p for p in panels if any(r["problem"] == p[0] and r.get(p[1]) is not None for r in rows)]
+    n = len(panels) + 1
+    ncol = 3 if n > 3 else n
+    nrow = math.ceil(n / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(5.4 * ncol, 4.5 * nrow), squeeze=False)
+    flat = list(axes.flat)
+    for ax, (prob, q, title, fams) in zip(flat, panels):
+        _panel_time(ax, rows, prob, q, title, fams)
+    _panel_steps(flat[len(panels)], rows)
+    for ax in flat[len(panels) + 1:]:
+        ax.set_visible(False)
+    fig.suptitle("pfem work-precision: error against run time (numbers at the markers: load steps; "
+                 "filled: project, open/dashed: carry)", fontsize=10)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
 
 
 def cmd_report(a):
