@@ -614,7 +614,8 @@ def _panel_time(ax, rows, prob, q, title, families):
     ax.set_ylabel(q, fontsize=8)
     ax.set_title(title, fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=6, ncol=2, loc="best")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=6, ncol=2, loc="best")
 
 
 def _panel_steps(ax, rows):
@@ -636,7 +637,8 @@ def _panel_steps(ax, rows):
     ax.set_ylabel("step_err_u = |u(h,N) - u(h,1)| (rel. RMS)", fontsize=8)
     ax.set_title("step error at a fixed spacing (block, carry: round-off)", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=6, ncol=2)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=6, ncol=2)
 
 
 def figure(res, path):
@@ -652,7 +654,8 @@ def figure(res, path):
               ("block", "err_u", "clamped hex block (mesh never changes): u error", hx),
               ("strip", "err_R", "punched strip: reaction at l/L = 1.2, rel. error", sq),
               ("strip", "err_sep", "punched strip: |l/L of first separation - ref|", sq)]
-    panels = [p for p in panels if any(r["problem"] == p[0] and r.get(p[1]) is not None for r in rows)]
+    panels = [p for p in panels if any(r["problem"] == p[0] and r.get(p[1]) is not None and r["family"] in p[3]
+                                       for r in rows)]
     n = len(panels) + 1
     ncol = 3 if n > 3 else n
     nrow = math.ceil(n / ncol)
