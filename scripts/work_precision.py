@@ -153,9 +153,9 @@ def _s(v):
 
 
 def carried_steps(rundir, last):
-    """(steps whose F_old was carried over, mean fraction of a step's triangles
-    that the step before had too): the second is what a per-triangle carry
-    could keep; `transfer = "carry"` needs all of them."""
+    """(steps whose F_old was carried over, for all or some triangles; mean
+    fraction of a step's triangles that the step before had too): with
+    `transfer = "carry"` exactly those triangles keep their Gauss-point F."""
     n = 0
     prev = None
     kept = []
@@ -164,7 +164,7 @@ def carried_steps(rundir, last):
         if not p.exists():
             continue
         with h5py.File(p, "r") as f:
-            n += _s(f["solution"].attrs.get("f_old_source", "")) == "carried"
+            n += _s(f["solution"].attrs.get("f_old_source", "")) in ("carried", "partly carried")
             ids = f["particles/id"][()]
             tri = {tuple(t) for t in np.sort(ids[f["mesh/triangles"][()]], axis=1)}
         if prev is not None and tri:

@@ -359,11 +359,14 @@ impl Output {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Transfer {
-    /// Lumped L2 projection to the particles and interpolation back (eqs. 13–19).
-    #[default]
+    /// Lumped L2 projection to the particles and interpolation back (eqs. 13–19)
+    /// for every triangle (the paper's method).
     Project,
-    /// Exact carry-over of the Gauss-point `F` when the next mesh has the same
-    /// triangles; falls back to `project` when the topology changed.
+    /// The default: every triangle the previous mesh had too keeps its exact
+    /// Gauss-point `F`; new triangles get `F_old` by projection (eqs. 13–19).
+    /// Never less accurate than `project` in the work-precision study
+    /// (docs/work-precision.md), at no measurable cost.
+    #[default]
     Carry,
 }
 
@@ -379,13 +382,13 @@ pub struct SolverSpec {
     /// Maximum number of times a step may be halved (sub-increments) before the
     /// solve fails. Default 8 (an increment down to 1/256 of the step).
     pub max_cuts: u32,
-    /// Default `project`.
+    /// Default `carry`.
     pub transfer: Transfer,
 }
 
 impl Default for SolverSpec {
     fn default() -> Self {
-        SolverSpec { tol: 1e-10, max_iter: 25, max_cuts: 8, transfer: Transfer::Project }
+        SolverSpec { tol: 1e-10, max_iter: 25, max_cuts: 8, transfer: Transfer::Carry }
     }
 }
 

@@ -101,7 +101,7 @@ fn defaults_fill_a_minimal_scene() {
     assert_eq!(s.alpha_shape, AlphaShapeSpec { alpha: 1.0, h_min: HMinMode::Reference, method: AlphaMethod::Delaunay });
     assert_eq!(s.loads.body_force, [0.0, 0.0]);
     assert_eq!(s.output.fields, OutputField::ALL.to_vec());
-    assert_eq!(s.solver.transfer, Transfer::Project);
+    assert_eq!(s.solver.transfer, Transfer::Carry);
     assert_eq!(s.particles.origin, [0.0, 0.0]);
     assert_eq!(s.particles.lattice, Some(Lattice::Square));
     assert!(s.tool.is_none() && s.bc.is_empty());
