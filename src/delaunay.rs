@@ -1,24 +1,38 @@
 //! Delaunay triangulation of a particle set, by spade's bulk construction with
-//! exact predicates, converted to a compact, canonical structure.
+//! exact predicates, made unique at ties by a symbolic perturbation, converted
+//! to a compact, canonical structure.
 //!
 //! Output ([`Triangulation`]):
 //! * `triangles[t] = [a, b, c]`: indices into the input slice, counter-clockwise,
 //!   rotated so that `a` is the smallest index; the list is sorted
 //!   lexicographically. This canonical form depends only on the set of triangles,
-//!   so the same input always gives the same triangles in the same order; and
-//!   when the point set has no four co-circular points (the Delaunay
-//!   triangulation is then unique), a permutation of the input gives the same
-//!   triangles up to renaming the indices.
+//!   so the same input always gives the same triangles in the same order.
 //! * `neighbors[t][k]`: the triangle across the edge
 //!   `(triangles[t][k], triangles[t][(k+1) % 3])`, or [`NO_NEIGHBOR`] on the convex
 //!   hull. This makes every pass over the edges O(N).
 //!
-//! With co-circular points (regular grids) the Delaunay triangulation is not
-//! unique; spade's choice is deterministic for a given input order.
+//! With co-circular points (regular grids, rings) the Delaunay triangulation is
+//! not unique. pfem picks one by Simulation of Simplicity ([`crate::flip`]): the
+//! lifted point `i` is raised by an infinitesimal `eps_i`, larger for smaller
+//! indices, and after spade's construction a Lawson pass flips every tie edge
+//! to the perturbed-Delaunay diagonal (of four co-circular points, the diagonal
+//! not incident to the smallest index). The result is therefore a function of
+//! the positions and of the index order only, not of any construction order,
+//! which lets [`crate::flip::retriangulate`] (the warm start from the previous
+//! step) return exactly the same `Triangulation`.
+//!
+//! Permutations: without four co-circular points the Delaunay triangulation is
+//! unique and a permutation of the input gives the same triangles up to
+//! renaming. With co-circular points a permutation gives the same triangles up
+//! to renaming iff it keeps the index order of the smallest point of each tie
+//! decided (see [`crate::flip`]); e.g. reversing the labels of a square grid
+//! flips every cell's diagonal.
 
 use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation as _};
 use thiserror::Error;
 
+use crate::flip::Work;
+pub use crate::flip::{retriangulate, Fallback, WarmReport};
 use crate::predicates::{orient2d, point_in_exact_range, EXACT_MAX, EXACT_MIN};
 use crate::Point;
 
@@ -146,11 +160,19 @@ pub fn find_duplicate(points: &[Point]) -> Option<GeometryError> {
     })
 }
 
-/// Delaunay triangulation of `points` (exact predicates, see module docs).
+/// Delaunay triangulation of `points` (exact predicates, ties broken by the
+/// symbolic perturbation of [`crate::flip`], see module docs).
 ///
 /// Errors: fewer than 3 points, a non-finite coordinate, a coordinate outside the
 /// exact range, duplicate points (naming both indices), all points collinear.
 pub fn triangulate(points: &[Point]) -> Result<Triangulation, GeometryError> {
+    Ok(triangulate_counting(points)?.0)
+}
+
+/// [`triangulate`], also returning the number of tie-break flips made after
+/// spade's construction (edges of co-circular quadrilaterals whose diagonal
+/// spade chose differently from the perturbation rule).
+pub fn triangulate_counting(points: &[Point]) -> Result<(Triangulation, usize), GeometryError> {
     validate_points(points)?;
     let n = points.len();
     let verts: Vec<Vtx> = points
@@ -171,110 +193,57 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, GeometryError> {
     if dt.num_inner_faces() == 0 {
         return Err(GeometryError::AllCollinear { n });
     }
-    Ok(convert(&dt))
+    let mut work = from_spade(&dt);
+    drop(dt);
+    let flips = work.lawson(points);
+    Ok((work.into_canonical(n), flips))
 }
 
-/// Spade's DCEL -> canonical triangles + neighbours, O(N): triangles are
-/// rotated to start at their smallest index and bucket-sorted by it (counting
-/// sort), then each bucket (a handful of triangles) is sorted by the rest.
-fn convert(dt: &DelaunayTriangulation<Vtx>) -> Triangulation {
+/// Spade's DCEL -> [`Work`] (triangles in spade's face order, neighbours as
+/// positions in that order), O(N).
+fn from_spade(dt: &DelaunayTriangulation<Vtx>) -> Work {
     let nf = dt.num_inner_faces();
-    let nv = dt.num_vertices();
     // Spade's inner faces are 1..=nf (0 is the outer face); raw triangle j is
-    // spade face j + 1 (checked below, falling back to an explicit map).
-    let mut raw: Vec<([u32; 3], [u32; 3])> = Vec::with_capacity(nf);
+    // spade face j + 1 (checked, falling back to an explicit map).
+    let mut tri: Vec<[u32; 3]> = Vec::with_capacity(nf);
+    let mut nbr: Vec<[u32; 3]> = Vec::with_capacity(nf);
     let mut dense = true;
     let mut face_pos: Vec<u32> = Vec::new();
     for f in dt.inner_faces() {
         let fi = f.fix().index();
-        if dense && fi != raw.len() + 1 {
+        if dense && fi != tri.len() + 1 {
             dense = false;
+            face_pos = vec![u32::MAX; dt.num_all_faces()];
+            for j in 0..tri.len() {
+                face_pos[j + 1] = j as u32;
+            }
         }
         if !dense {
-            if face_pos.is_empty() {
-                face_pos = vec![u32::MAX; dt.num_all_faces()];
-                for j in 0..raw.len() {
-                    face_pos[j + 1] = j as u32;
-                }
-            }
-            face_pos[fi] = raw.len() as u32;
+            face_pos[fi] = tri.len() as u32;
         }
         let e = f.adjacent_edges();
-        let v = [
+        tri.push([
             e[0].from().data().idx,
             e[1].from().data().idx,
             e[2].from().data().idx,
-        ];
-        let nb = e.map(|h| {
+        ]);
+        nbr.push(e.map(|h| {
             let g = h.rev().face();
             if g.is_outer() {
                 NO_NEIGHBOR
             } else {
                 g.fix().index() as u32
             }
-        });
-        // rotate so that the smallest index comes first (keeps ccw order)
-        let k = if v[0] < v[1] && v[0] < v[2] {
-            0
-        } else if v[1] < v[2] {
-            1
-        } else {
-            2
-        };
-        raw.push((
-            [v[k], v[(k + 1) % 3], v[(k + 2) % 3]],
-            [nb[k], nb[(k + 1) % 3], nb[(k + 2) % 3]],
-        ));
-    }
-    // counting sort by first vertex: scatter (triangle, spade neighbours, raw
-    // index) into the buckets, then sort each bucket (a handful of triangles)
-    let mut start = vec![0u32; nv + 1];
-    for t in &raw {
-        start[t.0[0] as usize + 1] += 1;
-    }
-    for i in 0..nv {
-        start[i + 1] += start[i];
-    }
-    let mut sorted: Vec<([u32; 3], [u32; 3], u32)> = vec![([0; 3], [0; 3], 0); nf];
-    {
-        let mut fill = start.clone();
-        for (j, t) in raw.iter().enumerate() {
-            let s = &mut fill[t.0[0] as usize];
-            sorted[*s as usize] = (t.0, t.1, j as u32);
-            *s += 1;
-        }
-    }
-    drop(raw);
-    for v in 0..nv {
-        let (a, b) = (start[v] as usize, start[v + 1] as usize);
-        if b - a > 1 {
-            sorted[a..b].sort_unstable_by_key(|x| x.0);
-        }
-    }
-    drop(start);
-    // new position of raw triangle j
-    let mut newpos = vec![0u32; nf];
-    for (t, x) in sorted.iter().enumerate() {
-        newpos[x.2 as usize] = t as u32;
-    }
-    let mut triangles = Vec::with_capacity(nf);
-    let mut neighbors = Vec::with_capacity(nf);
-    for x in &sorted {
-        triangles.push(x.0);
-        neighbors.push(x.1.map(|g| {
-            if g == NO_NEIGHBOR {
-                NO_NEIGHBOR
-            } else if dense {
-                newpos[g as usize - 1]
-            } else {
-                newpos[face_pos[g as usize] as usize]
-            }
         }));
     }
-    Triangulation {
-        triangles,
-        neighbors,
+    for x in nbr.iter_mut() {
+        for g in x.iter_mut() {
+            if *g != NO_NEIGHBOR {
+                *g = if dense { *g - 1 } else { face_pos[*g as usize] };
+            }
+        }
     }
+    Work { tri, nbr }
 }
 
 impl Triangulation {

@@ -27,6 +27,7 @@ pub use error::{Error, Result};
 pub mod cli;
 pub mod alpha_shape;
 pub mod delaunay;
+pub mod flip;
 pub mod mesh;
 pub mod predicates;
 pub mod particles;
