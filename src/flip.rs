@@ -69,7 +69,11 @@
 //!    one edge, and whose opposite vertex is not on the boundary, are **peeled**
 //!    (removed; this keeps a disk and every point a vertex), repeatedly, since a
 //!    peel exposes two more edges. These are the thin triangles between the
-//!    convex hull and a slightly wavy boundary row, which a tiny motion inverts.
+//!    convex hull and a slightly wavy boundary row, which a tiny motion inverts;
+//!    since they are stacked, thin positive boundary triangles (height below a
+//!    quarter of the boundary edge) are peeled too when any triangle is
+//!    inverted, so that inverted ones behind them are reached (any peel that
+//!    keeps a disk is allowed: steps 3 and 5 rebuild what it removed).
 //!    Any other non-positive triangle: fall back to the fresh build.
 //! 3. **Hull fill**: walk the boundary counter-clockwise from the
 //!    lexicographically smallest point (an extreme point, hence a boundary
@@ -490,24 +494,29 @@ fn repair(prev: &Triangulation, points: &[Point], report: &mut WarmReport) -> Re
         for &t in &bad {
             is_bad[t as usize] = true;
         }
+        // the boundary layer first (thin triangles there may hide inverted
+        // ones behind them), then the inverted triangles
         let mut queue: Vec<u32> = bad.clone();
+        queue.extend(bedge.iter().zip(&bnext).filter(|x| *x.1 != NO_NEIGHBOR).map(|x| x.0 .0));
         while let Some(t) = queue.pop() {
             let tu = t as usize;
-            if !is_bad[tu] || w.tri[tu][0] == DEAD {
+            if w.tri[tu][0] == DEAD {
                 continue;
             }
             let nbd = w.nbr[tu].iter().filter(|&&g| g == NO_NEIGHBOR).count();
             if nbd == 0 {
                 continue; // may be exposed by a later peel
             }
-            if nbd > 1 {
-                return Err(Fallback::Inverted { triangle: tu });
-            }
             let k = (0..3).find(|&k| w.nbr[tu][k] == NO_NEIGHBOR).unwrap();
             let x = w.tri[tu];
             let (a, b, c) = (x[k], x[(k + 1) % 3], x[(k + 2) % 3]);
-            if bnext[c as usize] != NO_NEIGHBOR {
-                return Err(Fallback::Inverted { triangle: tu });
+            let peelable = nbd == 1 && bnext[c as usize] == NO_NEIGHBOR;
+            if is_bad[tu] {
+                if !peelable {
+                    return Err(Fallback::Inverted { triangle: tu });
+                }
+            } else if !(peelable && thin(points[a as usize], points[b as usize], points[c as usize])) {
+                continue;
             }
             // remove t: boundary a -> b becomes a -> c -> b
             let g_bc = w.nbr[tu][(k + 1) % 3];
@@ -614,6 +623,18 @@ fn repair(prev: &Triangulation, points: &[Point], report: &mut WarmReport) -> Re
         });
     }
     Ok(w)
+}
+
+/// A positive boundary triangle `(a, b, c)` (boundary edge `a -> b`) is
+/// "thin" if its height over `ab` is below a quarter of `|ab|`: the slivers
+/// between the convex hull and a wavy boundary row. Only a heuristic for which
+/// positive triangles to peel when some are inverted (peeling a triangle that
+/// keeps the disk is always allowed: the hull fill and the flips rebuild it),
+/// so floating point suffices.
+fn thin(a: Point, b: Point, c: Point) -> bool {
+    let (ux, uy) = (b[0] - a[0], b[1] - a[1]);
+    let (vx, vy) = (c[0] - a[0], c[1] - a[1]);
+    ux * vy - uy * vx < 0.25 * (ux * ux + uy * uy)
 }
 
 /// Any vertex on the boundary (the smallest index with a successor).
