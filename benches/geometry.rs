@@ -10,6 +10,20 @@
 //!
 //! Options: `--kind uniform|jitter|grid --n N --runs K [--write FILE]`.
 //!
+//! Warm start (`--warm random|neck`, with `--kind jitter|grid`): the previous
+//! step's triangulation of the point set (not timed) is repaired by
+//! [`pfem::flip::retriangulate`] after one load step's motion, next to the
+//! fresh [`triangulate`] of the moved points, alternating in the same process;
+//! the warm result is checked equal to the fresh one. Motions (spacing 1):
+//! * `random`: every point moved by `U(-1e-3, 1e-3)` in x and y (seed 44);
+//! * `neck`: a smooth load step of a strip in tension, `x' = 1.002 x + 0.001 y`,
+//!   `y' = c + (y - c)(1 - 0.002 exp(-((x - L/2)/(L/6))^2))` about the mid-line
+//!   `c` (a strain increment of about 2e-3 with necking; the straight sides of
+//!   the grid become reflex).
+//! The classification and mesh report after the triangulation are the same
+//! for both paths and timed once per run, so the table gives the Delaunay
+//! ratio and the detect + mesh ratio.
+//!
 //! Point sets (deterministic, spacing about 1):
 //! * `uniform`: N points uniform in `[0, sqrt N]^2` (splitmix64, seed 42);
 //!   `r = 1.0` (a random set's `h_min` is far below the spacing, so
@@ -23,6 +37,7 @@ use std::time::Instant;
 
 use pfem::alpha_shape::alpha_shape_of;
 use pfem::delaunay::triangulate;
+use pfem::flip::retriangulate;
 use pfem::mesh::mesh_report;
 use pfem::Point;
 
@@ -172,6 +187,80 @@ fn case(kind: &str, n: usize, runs: usize, write: Option<&str>) {
     );
 }
 
+fn motion(kind: &str, pts: &[Point]) -> Vec<Point> {
+    match kind {
+        "random" => {
+            let mut r = Rng(44);
+            pts.iter()
+                .map(|p| [p[0] + 1e-3 * (2.0 * r.f() - 1.0), p[1] + 1e-3 * (2.0 * r.f() - 1.0)])
+                .collect()
+        }
+        "neck" => {
+            let (mut xmax, mut ymin, mut ymax) = (f64::MIN, f64::MAX, f64::MIN);
+            for p in pts {
+                xmax = xmax.max(p[0]);
+                ymin = ymin.min(p[1]);
+                ymax = ymax.max(p[1]);
+            }
+            let (l, c) = (xmax, 0.5 * (ymin + ymax));
+            pts.iter()
+                .map(|p| {
+                    let g = (-((p[0] - l / 2.0) / (l / 6.0)).powi(2)).exp();
+                    [1.002 * p[0] + 0.001 * p[1], c + (p[1] - c) * (1.0 - 0.002 * g)]
+                })
+                .collect()
+        }
+        _ => panic!("unknown motion {kind} (random | neck)"),
+    }
+}
+
+fn warm_case(kind: &str, mot: &str, n: usize, runs: usize) {
+    let p0 = points(kind, n);
+    let prev = triangulate(&p0).expect("valid points");
+    let pts = motion(mot, &p0);
+    let (mut tf, mut tw, mut tcm, mut cf, mut cw) = (vec![], vec![], vec![], vec![], vec![]);
+    let mut report = None;
+    for _ in 0..runs {
+        let c0 = cpu_seconds();
+        let t0 = Instant::now();
+        let fresh = triangulate(&pts).expect("valid points");
+        let t1 = Instant::now();
+        let c1 = cpu_seconds();
+        let (warm, rep) = retriangulate(&prev, &pts).expect("valid points");
+        let t2 = Instant::now();
+        let c2 = cpu_seconds();
+        assert!(warm == fresh, "warm != fresh");
+        drop(fresh);
+        let t3 = Instant::now();
+        let hmin = warm.shortest_edge(&pts);
+        let shape = alpha_shape_of(&warm, &pts, 1.3 * hmin).expect("valid r");
+        let _ = mesh_report(&pts, &shape.triangles, &shape.segments);
+        let t4 = Instant::now();
+        tf.push((t1 - t0).as_secs_f64());
+        tw.push((t2 - t1).as_secs_f64());
+        tcm.push((t4 - t3).as_secs_f64());
+        cf.push(c1 - c0);
+        cw.push(c2 - c1);
+        report = Some(rep);
+    }
+    let (f, w, cm) = (median(tf), median(tw), median(tcm));
+    println!(
+        "warm {:6} {:6} {:>8} runs {:2}  fresh {:7.4} s  warm {:7.4} s  ratio {:5.3}  (cpu {:6.3} / {:6.3})  classify+mesh {:7.4} s  detect+mesh ratio {:5.3}  [{}]",
+        kind,
+        mot,
+        pts.len(),
+        runs,
+        f,
+        w,
+        w / f,
+        median(cf),
+        median(cw),
+        cm,
+        (w + cm) / (f + cm),
+        report.unwrap()
+    );
+}
+
 fn main() {
     let args: Vec<String> = std::env::args()
         .skip(1)
@@ -186,7 +275,22 @@ fn main() {
     if let Some(kind) = get("--kind") {
         let n: usize = get("--n").map_or(100_000, |s| s.parse().expect("--n N"));
         let runs: usize = get("--runs").map_or(3, |s| s.parse().expect("--runs K"));
-        case(&kind, n, runs, get("--write").as_deref());
+        if let Some(mot) = get("--warm") {
+            warm_case(&kind, &mot, n, runs);
+        } else {
+            case(&kind, n, runs, get("--write").as_deref());
+        }
+        return;
+    }
+    if args.iter().any(|a| a == "--warm") {
+        println!("# warm start against fresh Delaunay, median of runs");
+        for n in [10_000usize, 100_000] {
+            for kind in ["jitter", "grid"] {
+                for mot in ["random", "neck"] {
+                    warm_case(kind, mot, n, 5);
+                }
+            }
+        }
         return;
     }
     println!("# detect + mesh, median of runs (peak RSS is the process's so far)");
