@@ -20,6 +20,9 @@
 //!   `y' = c + (y - c)(1 - 0.002 exp(-((x - L/2)/(L/6))^2))` about the mid-line
 //!   `c` (a strain increment of about 2e-3 with necking; the straight sides of
 //!   the grid become reflex).
+//! * `none`: no motion (the warm time is then an upper bound of what the
+//!   tie-break Lawson pass adds to the fresh build: a sweep over all edges).
+//!
 //! The classification and mesh report after the triangulation are the same
 //! for both paths and timed once per run, so the table gives the Delaunay
 //! ratio and the detect + mesh ratio.
@@ -36,7 +39,7 @@ use std::io::Write;
 use std::time::Instant;
 
 use pfem::alpha_shape::alpha_shape_of;
-use pfem::delaunay::triangulate;
+use pfem::delaunay::{triangulate, triangulate_counting};
 use pfem::flip::retriangulate;
 use pfem::mesh::mesh_report;
 use pfem::Point;
@@ -210,7 +213,8 @@ fn motion(kind: &str, pts: &[Point]) -> Vec<Point> {
                 })
                 .collect()
         }
-        _ => panic!("unknown motion {kind} (random | neck)"),
+        "none" => pts.to_vec(),
+        _ => panic!("unknown motion {kind} (random | neck | none)"),
     }
 }
 
@@ -218,6 +222,7 @@ fn warm_case(kind: &str, mot: &str, n: usize, runs: usize) {
     let p0 = points(kind, n);
     let prev = triangulate(&p0).expect("valid points");
     let pts = motion(mot, &p0);
+    let tie_flips = triangulate_counting(&pts).expect("valid points").1;
     let (mut tf, mut tw, mut tcm, mut cf, mut cw) = (vec![], vec![], vec![], vec![], vec![]);
     let mut report = None;
     for _ in 0..runs {
@@ -245,7 +250,7 @@ fn warm_case(kind: &str, mot: &str, n: usize, runs: usize) {
     }
     let (f, w, cm) = (median(tf), median(tw), median(tcm));
     println!(
-        "warm {:6} {:6} {:>8} runs {:2}  fresh {:7.4} s  warm {:7.4} s  ratio {:5.3}  (cpu {:6.3} / {:6.3})  classify+mesh {:7.4} s  detect+mesh ratio {:5.3}  [{}]",
+        "warm {:6} {:6} {:>8} runs {:2}  fresh {:7.4} s  warm {:7.4} s  ratio {:5.3}  (cpu {:6.3} / {:6.3})  classify+mesh {:7.4} s  detect+mesh ratio {:5.3}  fresh tie flips {}  [{}]",
         kind,
         mot,
         pts.len(),
@@ -257,6 +262,7 @@ fn warm_case(kind: &str, mot: &str, n: usize, runs: usize) {
         median(cw),
         cm,
         (w + cm) / (f + cm),
+        tie_flips,
         report.unwrap()
     );
 }

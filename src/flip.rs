@@ -119,7 +119,7 @@ const DEAD: u32 = u32::MAX;
 /// to the smallest index is flipped away (module docs).
 #[inline]
 pub fn perturbed_flip(points: &[Point], a: u32, b: u32, c: u32, d: u32) -> bool {
-    let s = incircle(
+    let s = incircle_fast(
         points[a as usize],
         points[b as usize],
         points[c as usize],
@@ -131,6 +131,49 @@ pub fn perturbed_flip(points: &[Point], a: u32, b: u32, c: u32, d: u32) -> bool 
         false
     } else {
         a.min(b) < c.min(d)
+    }
+}
+
+/// The sign of [`incircle`], exact, faster at the ties of axis-aligned
+/// lattices: Shewchuk's static filter (stage A of his adaptive `incircle`,
+/// error bound `(10 + 96 eps) eps * permanent`, `eps = 2^-53`) decides most
+/// calls; when it cannot, four points forming an axis-parallel rectangle (two
+/// x values and two y values, each shared by exactly two of the points) are
+/// exactly co-circular, so `0` is returned without the exact expansion
+/// arithmetic that the adaptive predicate needs to prove a zero (the cells of
+/// square grids, and the mirror-symmetric quadruples of a particle ring, are
+/// such rectangles). Anything else goes to [`incircle`].
+#[inline]
+pub fn incircle_fast(a: Point, b: Point, c: Point, d: Point) -> f64 {
+    const EPS: f64 = f64::EPSILON * 0.5;
+    const ERR_A: f64 = (10.0 + 96.0 * EPS) * EPS;
+    let (adx, ady) = (a[0] - d[0], a[1] - d[1]);
+    let (bdx, bdy) = (b[0] - d[0], b[1] - d[1]);
+    let (cdx, cdy) = (c[0] - d[0], c[1] - d[1]);
+    let (bdxcdy, cdxbdy) = (bdx * cdy, cdx * bdy);
+    let alift = adx * adx + ady * ady;
+    let (cdxady, adxcdy) = (cdx * ady, adx * cdy);
+    let blift = bdx * bdx + bdy * bdy;
+    let (adxbdy, bdxady) = (adx * bdy, bdx * ady);
+    let clift = cdx * cdx + cdy * cdy;
+    let det = alift * (bdxcdy - cdxbdy) + blift * (cdxady - adxcdy) + clift * (adxbdy - bdxady);
+    let permanent = (bdxcdy.abs() + cdxbdy.abs()) * alift
+        + (cdxady.abs() + adxcdy.abs()) * blift
+        + (adxbdy.abs() + bdxady.abs()) * clift;
+    let err = ERR_A * permanent;
+    if det > err || -det > err {
+        return det;
+    }
+    let p = [a, b, c, d];
+    let rect = (0..4).all(|i| {
+        let sx = (0..4).filter(|&j| j != i && p[j][0] == p[i][0]).count();
+        let sy = (0..4).filter(|&j| j != i && p[j][1] == p[i][1]).count();
+        sx == 1 && sy == 1
+    });
+    if rect {
+        0.0
+    } else {
+        incircle(a, b, c, d)
     }
 }
 
@@ -850,6 +893,38 @@ mod tests {
             let t = triangulate(&p).unwrap();
             assert_eq!(t.triangles, brute_delaunay(&p), "{nx}x{ny}");
             t.check(&p).unwrap();
+        }
+    }
+
+    #[test]
+    fn incircle_fast_has_the_sign_of_incircle() {
+        let mut rng = Rng(3);
+        let mut u = || (rng.next() >> 11) as f64 / (1u64 << 53) as f64;
+        let sign = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
+        for k in 0..20000 {
+            // random, rounded-rectangle, near-co-circular and lattice quadruples
+            let q: [Point; 4] = match k % 4 {
+                0 => [[u(), u()], [u(), u()], [u(), u()], [u(), u()]],
+                1 => {
+                    let (x0, x1, y0, y1) = (u(), u(), u(), u());
+                    let mut q = [[x0, y0], [x1, y0], [x1, y1], [x0, y1]];
+                    if k % 8 == 1 {
+                        q[2][0] = x1 + f64::EPSILON * x1; // one ulp off: no tie
+                    }
+                    q
+                }
+                2 => {
+                    let t = [u(), u(), u(), u()].map(|t| t * 6.283);
+                    let (cx, cy, r) = (u(), u(), 0.5 + u());
+                    t.map(|t| [cx + r * t.cos(), cy + r * t.sin()])
+                }
+                _ => [0, 1, 2, 3].map(|_| [(u() * 4.0).floor() * 0.1, (u() * 4.0).floor() * 0.1]),
+            };
+            assert_eq!(
+                sign(incircle_fast(q[0], q[1], q[2], q[3])),
+                sign(incircle(q[0], q[1], q[2], q[3])),
+                "{q:?}"
+            );
         }
     }
 
