@@ -512,3 +512,20 @@ fn repeated_warm_starts_are_deterministic() {
     let b = retriangulate(&t0, &q).unwrap();
     assert_eq!(a, b);
 }
+
+#[test]
+fn long_chain_of_load_steps_stays_warm() {
+    // 40 load steps of a jittered plate with a hole in tension with necking,
+    // plus a small random motion each step: every step equals the fresh
+    // build, and the warm path is used (no fallback)
+    let base = plate_with_hole([0.0, 0.0], 30.0, 10.0, 2.0, 0.5, Lattice::Square).unwrap();
+    let base = jitter(&base, 0.02, 31);
+    let mut steps = vec![base.clone()];
+    for k in 1..=40 {
+        let q = necking(&base, 30.0, 10.0, 0.004 * k as f64, 0.004 * k as f64);
+        steps.push(jitter(&q, 2e-3, 1000 + k));
+    }
+    let reps = chain(&steps, "long chain");
+    let fell: Vec<_> = reps.iter().enumerate().filter(|(_, r)| r.fallback.is_some()).collect();
+    assert!(fell.is_empty(), "{fell:?}");
+}
