@@ -23,10 +23,14 @@
 //!
 //! Permutations: without four co-circular points the Delaunay triangulation is
 //! unique and a permutation of the input gives the same triangles up to
-//! renaming. With co-circular points a permutation gives the same triangles up
-//! to renaming iff it keeps the index order of the smallest point of each tie
-//! decided (see [`crate::flip`]); e.g. reversing the labels of a square grid
-//! flips every cell's diagonal.
+//! renaming. With co-circular points the tie-break depends on the indices: a
+//! permutation gives the same triangles up to renaming if and only if, for
+//! every interior edge of the result whose quadrilateral is co-circular, the
+//! point of smallest index among the four is still off that edge after the
+//! renaming (then the renamed result is still locally perturbed-Delaunay, hence
+//! the unique answer; otherwise that edge fails the test). On a square grid,
+//! row-major, column-major and reversed numberings give the same triangles;
+//! numbering each row right to left gives every cell the other diagonal.
 
 use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation as _};
 use thiserror::Error;

@@ -44,12 +44,13 @@
 //! Both then write the canonical form ([`crate::delaunay::Triangulation`]), so
 //! the two results are equal as `Vec`s.
 //!
-//! The tie-break depends on the indices: renaming the points changes which
-//! diagonal a co-circular quadrilateral gets unless the renaming keeps the
-//! index order within every co-circular group. Precisely, the result is a
-//! function of the positions and of the order of the indices: a permutation of
-//! the input gives the same triangles up to renaming if and only if no tie is
-//! decided differently, which always holds without co-circular quadruples.
+//! The tie-break depends on the indices, not on positions alone: the result is
+//! a function of the positions and of the index order. A permutation of the
+//! input gives the same triangles up to renaming iff, for every interior edge
+//! of the result with a co-circular quadrilateral, the smallest index of the
+//! four is still at an endpoint of the opposite diagonal after renaming (see
+//! [`crate::delaunay`] for examples). Without co-circular quadruples this
+//! always holds.
 //!
 //! # Warm start
 //!
