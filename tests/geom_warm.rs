@@ -529,3 +529,54 @@ fn long_chain_of_load_steps_stays_warm() {
     let fell: Vec<_> = reps.iter().enumerate().filter(|(_, r)| r.fallback.is_some()).collect();
     assert!(fell.is_empty(), "{fell:?}");
 }
+
+#[test]
+fn stress_random_small_sets_and_motions_of_every_size() {
+    // many small sets (random, grids, grids with collinear sides, clustered),
+    // moved by motions from 1e-6 to several spacings, some with single
+    // particles thrown far or onto a neighbour: warm must equal fresh (or give
+    // the same error) and never panic
+    let mut r = Rng(2024);
+    let mut used = [0usize; 2]; // [warm, fallback]
+    for case in 0..1500 {
+        let n = 5 + (r.next_u64() % 60) as usize;
+        let p0: Vec<Point> = match case % 4 {
+            0 => (0..n).map(|_| [r.f(), r.f()]).collect(),
+            1 => {
+                let m = (n as f64).sqrt().ceil() as usize;
+                grid(m, (n + m - 1) / m)
+            }
+            2 => jitter(&grid(7, 4), 0.05, case as u64),
+            _ => (0..n).map(|_| [(r.f() * 6.0).floor(), (r.f() * 6.0).floor() * 0.5]).collect(),
+        };
+        let Ok(t0) = triangulate(&p0) else { continue };
+        let amp = [1e-6, 1e-3, 0.02, 0.1, 0.4, 2.0][(r.next_u64() % 6) as usize];
+        let mut q = jitter(&p0, amp, 7000 + case as u64);
+        match r.next_u64() % 5 {
+            0 => {
+                let i = (r.next_u64() % q.len() as u64) as usize;
+                q[i] = [q[i][0] + 3.0 * r.s(), q[i][1] + 3.0 * r.s()];
+            }
+            1 => {
+                let (i, j) = ((r.next_u64() % q.len() as u64) as usize, (r.next_u64() % q.len() as u64) as usize);
+                q[i] = q[j];
+            }
+            _ => {}
+        }
+        let fresh = triangulate(&q);
+        let warm = retriangulate(&t0, &q);
+        match (&fresh, &warm) {
+            (Ok(f), Ok((w, rep))) => {
+                assert_eq!(w, f, "case {case}: {rep}");
+                used[rep.fallback.is_some() as usize] += 1;
+            }
+            _ => assert_eq!(
+                format!("{fresh:?}"),
+                format!("{:?}", warm.map(|x| x.0)),
+                "case {case}"
+            ),
+        }
+    }
+    eprintln!("stress: warm {} fallback {}", used[0], used[1]);
+    assert!(used[0] > 400 && used[1] > 80, "warm {} / fallback {}", used[0], used[1]);
+}
