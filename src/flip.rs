@@ -915,7 +915,7 @@ mod tests {
                     q
                 }
                 2 => {
-                    let t = [u(), u(), u(), u()].map(|t| t * 6.283);
+                    let t = [u(), u(), u(), u()].map(|t| t * std::f64::consts::TAU);
                     let (cx, cy, r) = (u(), u(), 0.5 + u());
                     t.map(|t| [cx + r * t.cos(), cy + r * t.sin()])
                 }

@@ -305,8 +305,8 @@ fn hull_points_become_interior_and_interior_points_reach_the_hull() {
     // out past it (the top row becomes interior around it)
     let g = grid(12, 8);
     let mut q = g.clone();
-    for i in 3..8 {
-        q[i][1] += 0.2; // bottom side points (j = 0) pushed inward
+    for p in &mut q[3..8] {
+        p[1] += 0.2; // bottom side points (j = 0) pushed inward
     }
     let top = 6 * 12 + 5; // (5, 6), just below the top row
     q[top][1] = 6.9;
@@ -544,7 +544,7 @@ fn stress_random_small_sets_and_motions_of_every_size() {
             0 => (0..n).map(|_| [r.f(), r.f()]).collect(),
             1 => {
                 let m = (n as f64).sqrt().ceil() as usize;
-                grid(m, (n + m - 1) / m)
+                grid(m, n.div_ceil(m))
             }
             2 => jitter(&grid(7, 4), 0.05, case as u64),
             _ => (0..n).map(|_| [(r.f() * 6.0).floor(), (r.f() * 6.0).floor() * 0.5]).collect(),
