@@ -167,8 +167,19 @@ pub fn detect_with(input: &State, opts: &DetectOptions, cache: &mut GeomCache) -
     let ids = input.i64s("/particles/id").map_err(Error::Input)?;
     let n = x.len();
 
-    let tri = delaunay::triangulate(&x).map_err(|e| geometry_error(input, e))?;
-    let reused: Vec<String> = Vec::new();
+    // Warm start (SPEC §2 unchanged): the previous step's triangulation of the
+    // same particles repaired by edge flips; exactly the fresh result.
+    let mut reused: Vec<String> = Vec::new();
+    let (tri, delaunay_how) = match cache.tri.take().filter(|t| cache.positions.len() == n && !t.triangles.is_empty()) {
+        Some(prev) => {
+            let (tri, rep) = delaunay::retriangulate(&prev, &x).map_err(|e| geometry_error(input, e))?;
+            if rep.fallback.is_none() {
+                reused.push(format!("triangulation of the previous step ({rep})"));
+            }
+            (tri, rep.to_string())
+        }
+        None => (delaunay::triangulate(&x).map_err(|e| geometry_error(input, e))?, "fresh".to_string()),
+    };
     let h_min = if current {
         tri.shortest_edge(&x)
     } else {
@@ -260,6 +271,7 @@ pub fn detect_with(input: &State, opts: &DetectOptions, cache: &mut GeomCache) -
             "singular": shape.edge_kind.iter().filter(|k| matches!(k, EdgeKind::Singular)).count(),
             "lost": lost.len(), "gained": gained.len(), "h_min": h_min, "r": r,
             "max_stretch": max_stretch, "critical_stretch": 2.0 * alpha,
+            "delaunay": delaunay_how,
             "reused": reused, "skipped": Vec::<String>::new(),
         }),
     };

@@ -72,7 +72,9 @@ fn listed(v: &serde_json::Value, key: &str, needle: &str) -> bool {
 
 #[test]
 fn run_summary_lists_stage_times_and_what_was_reused_or_skipped() {
-    let scene = format!("{SMALL}[output]\nfields = [\"eig_C\"]\n");
+    // A hex lattice: its Delaunay triangulation has no ties, so the mesh stays
+    // the same over the steps and the solver's caches are reused.
+    let scene = format!("{}[output]\nfields = [\"eig_C\"]\n", small_with("particles", "lattice", "\"hex\""));
     let d = scene_dir(&scene);
     let p = d.path();
     let r = pfem(p, &["run", "scene.toml", "-o", "run"]).ok();
@@ -92,8 +94,10 @@ fn run_summary_lists_stage_times_and_what_was_reused_or_skipped() {
         let tri = |s: u32| read(&p.join(format!("run/step-{s:04}.h5"))).get("/mesh/triangles").cloned();
         let same_mesh = step > 1 && tri(step) == tri(step - 1);
         assert_eq!(listed(v, "reused", "solve: assembly pattern and symbolic factorisation"), same_mesh, "step {step}: {v}");
+        assert_eq!(listed(v, "reused", "detect: triangulation of the previous step"), step > 1, "step {step}: warm detect from step 2 on: {v}");
+        assert_eq!(listed(v, "reused", "solve: exact Gauss-point F of 28 of 28 triangles"), same_mesh, "step {step}: carry-over: {v}");
     }
-    assert!(lines.iter().skip(1).any(|v| listed(v, "reused", "symbolic")), "the 5 x 5 block keeps its mesh: some step must reuse");
+    assert!(lines.iter().skip(1).any(|v| listed(v, "reused", "symbolic")), "the hex block keeps its mesh: some step must reuse");
     // The human line says the same on stderr.
     assert!(r.stderr.contains("reused: mesh: alpha-complex of detect") && r.stderr.contains("skipped: solve: contact search (no tool)"), "{}", r.stderr);
 }
