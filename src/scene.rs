@@ -1172,7 +1172,8 @@ impl Scene {
                         ny
                     }
                 };
-                count = (nx as u64 + 1) * (ny as u64 + 1);
+                // Saturating: a hex row count of a huge height saturates to usize::MAX.
+                count = (nx as u64).saturating_add(1).saturating_mul((ny as u64).saturating_add(1));
                 if shape == Shape::PlateWithHole {
                     let r = c.required(shape, "hole_radius", p.hole_radius)?;
                     c.positive("particles.hole_radius", r)?;
@@ -1214,14 +1215,11 @@ impl Scene {
                 }
                 let nr = crate::particles::cells(ro - ri, s, "(outer_radius - inner_radius)")
                     .map_err(|m| c.err("particles.spacing", m))?;
-                // Each ring has at most 2 pi r / s + 1 points.
-                let est = (0..=nr)
-                    .map(|k| {
-                        let r = ri + (ro - ri) * k as f64 / nr as f64;
-                        (2.0 * std::f64::consts::PI * r / s) as u64 + 1
-                    })
-                    .sum::<u64>();
-                count = est;
+                // Each ring has at most 2 pi r / s + 1 points; summed over the
+                // nr + 1 equally spaced radii in closed form (no loop over up to
+                // 1e9 rings): (nr + 1) (pi (ri + ro) / s + 1).
+                let est = (nr as f64 + 1.0) * (std::f64::consts::PI * (ri + ro) / s + 1.0);
+                count = if est >= u64::MAX as f64 { u64::MAX } else { est as u64 };
             }
             Shape::Triangle => {
                 let v = p.vertices.unwrap_or(DEFAULT_TRIANGLE);
@@ -1232,7 +1230,7 @@ impl Scene {
                 let scale = (0..3)
                     .map(|i| crate::particles::dist(v[i], v[(i + 1) % 3]))
                     .fold(0.0, f64::max);
-                if area.abs() <= 1e-12 * scale * scale {
+                if area.abs() / scale <= 1e-12 * scale {
                     return Err(c.err("particles.vertices", "are collinear (zero area)"));
                 }
                 count = match p.spacing {
@@ -1240,7 +1238,7 @@ impl Scene {
                     Some(s) => {
                         c.positive("particles.spacing", s)?;
                         let n = crate::particles::triangle_divisions(&v, s) as u64;
-                        (n + 1) * (n + 2) / 2
+                        n.saturating_add(1).saturating_mul(n.saturating_add(2)) / 2
                     }
                 };
             }

@@ -309,7 +309,10 @@ pub fn apply_overrides(text: &str, origin: &str, sets: &[String]) -> Result<Stri
             Ok(t) => t["v"].clone(),
             Err(_) => toml::Value::String(v.to_string()),
         };
-        let parts: Vec<&str> = k.trim().split('.').collect();
+        let parts: Vec<&str> = k.trim().split('.').map(str::trim).collect();
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(Error::Input(format!("--set {s}: the key has an empty part (expected KEY=VALUE, e.g. particles.spacing=0.5)")));
+        }
         let mut cur = &mut doc;
         for p in &parts[..parts.len() - 1] {
             cur = cur
