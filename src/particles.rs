@@ -439,9 +439,13 @@ pub fn min_distance(points: &[Point]) -> Option<(f64, u32, u32)> {
     }
     let area = (ext[0] * ext[1]).max(emax * emax / n as f64);
     let mut cell = 2.0 * (area / n as f64).sqrt();
+    if !(cell.is_finite() && cell > 0.0) {
+        // The area under- or overflowed (extents near 1e-300 or 1e300).
+        cell = (emax / (n as f64).sqrt()).max(emax.min(f64::MAX));
+    }
     loop {
-        let gx = ((ext[0] / cell) as usize + 1).min(1 << 20);
-        let gy = ((ext[1] / cell) as usize + 1).min(1 << 20);
+        let gx = ((ext[0] / cell) as usize).saturating_add(1).min(1 << 20);
+        let gy = ((ext[1] / cell) as usize).saturating_add(1).min(1 << 20);
         let key = |p: &Point| {
             let i = (((p[0] - lo[0]) / cell) as usize).min(gx - 1);
             let j = (((p[1] - lo[1]) / cell) as usize).min(gy - 1);

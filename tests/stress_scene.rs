@@ -338,3 +338,24 @@ fn regression_override_with_empty_key() {
         assert!(e.contains(&format!("--set {bad}")) && e.contains("empty part"), "{e}");
     }
 }
+
+/// Found by `random_edge_value_scenes` (long mode): a 1e-300 square made
+/// `min_distance`'s grid cell 0 (the area underflowed) and the cell count
+/// `inf as usize + 1` overflow in `stages::init`.
+#[test]
+fn regression_min_distance_tiny_extent() {
+    let pts = [[0.0, 0.0], [1e-300, 0.0], [0.0, 1e-300], [1e-300, 1e-300]];
+    let (d, a, b) = catch_unwind(|| pfem::particles::min_distance(&pts)).expect("no panic").unwrap();
+    assert_eq!((d, a, b), (1e-300, 0, 1));
+    let pts = [[-1e300, 0.0], [1e300, 0.0], [0.0, 1e300], [0.0, 1.0]];
+    let (d, _, _) = pfem::particles::min_distance(&pts).unwrap();
+    assert_eq!(d, 1e300 - 1.0);
+    let t = "[particles]\nshape = \"rectangle\"\nwidth = 1e-300\nheight = 1e-300\nspacing = 1e-300\n[steps]\ncount = 1\n";
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("tiny.toml");
+    std::fs::write(&f, t).unwrap();
+    match catch_unwind(|| pfem::stages::init(&f, &[])).expect("init does not panic") {
+        Ok(_) => {}
+        Err(e) => assert!(e.to_string().contains("tiny.toml"), "{e}"),
+    }
+}
