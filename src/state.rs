@@ -369,6 +369,9 @@ impl State {
         if !ok_magic {
             return Err(StateError::NotHdf5 { file: file.into(), reason: "no HDF5 signature at the start of the file".into() });
         }
+        let bytes = fs::read(file).map_err(|e| StateError::NotHdf5 { file: file.into(), reason: e.to_string() })?;
+        check_global_heaps(&bytes).map_err(|reason| StateError::NotHdf5 { file: file.into(), reason })?;
+        drop(bytes);
         let h = hdf5::File::open(file).map_err(|e| {
             let reason = one_line(&e);
             if reason.contains("lock") {
@@ -477,7 +480,14 @@ impl State {
         let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
         remove_dead_temporaries(&dir, &name.to_string_lossy());
         let result = (|| -> Result<(), String> {
-            let h = hdf5::File::create(&tmp).map_err(|e| one_line(&e))?;
+            // File format of HDF5 1.8 and later (superblock v2, v2 object
+            // headers, new-style groups): its metadata carries checksums that
+            // HDF5 verifies on open, so a damaged file is refused with an
+            // error instead of crashing the reader (tests/stress_state.rs).
+            let h = hdf5::File::with_options()
+                .with_fapl(|p| p.libver_v18())
+                .create(&tmp)
+                .map_err(|e| one_line(&e))?;
             write_tree(&h, self, if archive { 1 } else { COMPRESS_ABOVE }).map_err(|e| one_line(&e))?;
             if !archive {
                 crate::vtkhdf::write_view(&h, self).map_err(|e| one_line(&e))?;
@@ -518,6 +528,63 @@ fn remove_dead_temporaries(dir: &Path, name: &str) {
             let _ = fs::remove_file(entry.path());
         }
     }
+}
+
+/// Check the global heap collections of an HDF5 file before HDF5 reads it.
+///
+/// HDF5 keeps variable-length data — every string attribute of a state — in
+/// "global heap collections" (signature `GCOL`), the one part of the file
+/// format (1.8 layout, which [`State::write`] uses) without a checksum. HDF5
+/// walks a collection's objects trusting their sizes: a damaged size makes it
+/// read past the collection (a crash, SIGSEGV/SIGABRT) or loop forever (a
+/// size of 0). This walks every collection the way HDF5 does
+/// (`H5HG__cache_heap_deserialize`: a 16-byte header — signature, version 1,
+/// three reserved bytes, 8-byte collection size — then objects of a 16-byte
+/// header — index u16, reference count u16, 4 reserved, 8-byte size — and
+/// data padded to 8 bytes; object 0 is the free space, its size includes its
+/// header) and refuses a collection whose sizes do not add up. Bytes that only
+/// look like a signature (no version 1 and zero reserved bytes after `GCOL`)
+/// are skipped; HDF5 checks the signature and version of what it loads itself.
+fn check_global_heaps(b: &[u8]) -> Result<(), String> {
+    if b.len() < 16 {
+        return Ok(()); // HDF5 reports the truncation itself
+    }
+    // Size of lengths: byte 14 of a version 0/1 superblock, byte 10 of version 2/3.
+    let size_of_lengths = if b[8] < 2 { b[14] } else { b[10] };
+    if size_of_lengths != 8 {
+        return Ok(());
+    }
+    let u64_at = |c: &[u8], p: usize| u64::from_le_bytes(c[p..p + 8].try_into().unwrap());
+    let mut at = 0;
+    while let Some(off) = b[at..].windows(4).position(|w| w == b"GCOL") {
+        let k = at + off;
+        let c = &b[k..];
+        if c.len() < 16 || c[4] != 1 || c[5..8] != [0, 0, 0] {
+            at = k + 4;
+            continue;
+        }
+        let size = u64_at(c, 8);
+        if size < 16 || size > c.len() as u64 {
+            return Err(format!("damaged file: global heap at byte {k} has size {size}, past the end of the file"));
+        }
+        let size = size as usize;
+        let mut p = 16;
+        while p + 16 <= size {
+            let idx = u16::from_le_bytes([c[p], c[p + 1]]);
+            let osize = u64_at(c, p + 8);
+            let need = if idx > 0 { osize.checked_add(16 + 7).map(|v| v & !7) } else { Some(osize) };
+            match need {
+                Some(n) if n > 0 && n <= (size - p) as u64 => p += n as usize,
+                _ => {
+                    return Err(format!(
+                        "damaged file: global heap at byte {k}: object {idx} at offset {p} has size {osize}, outside its collection of {size} bytes"
+                    ))
+                }
+            }
+        }
+        at = k + size;
+    }
+    Ok(())
 }
 
 pub fn hex(bytes: &[u8]) -> String {
