@@ -219,12 +219,19 @@ fn validate_all(points: &[Point]) -> Result<(), GeometryError> {
 pub fn alpha_shape_pairs(points: &[Point], r: f64) -> Result<AlphaShape, GeometryError> {
     check_radius(r)?;
     validate_all(points)?;
-    let cell = 2.0 * r;
     let (x0, y0) = points
         .iter()
         .fold((f64::INFINITY, f64::INFINITY), |(x, y), p| {
             (x.min(p[0]), y.min(p[1]))
         });
+    // Cells of size >= 2r; at most 2^30 per axis, so that cell keys stay far
+    // from i64 saturation and exact enough (a tiny r next to a huge extent,
+    // e.g. 1e-300 against 1e12, made `floor(.) as i64` saturate and `cx + 1`
+    // overflow). Larger cells only compare more pairs.
+    let extent = points
+        .iter()
+        .fold(0.0f64, |e, p| e.max(p[0] - x0).max(p[1] - y0));
+    let cell = (2.0 * r).max(extent / (1u64 << 30) as f64);
     let key = |q: Point| {
         (
             ((q[0] - x0) / cell).floor() as i64,

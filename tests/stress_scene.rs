@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 use pfem::scene::{Scene, SceneError, Shape};
 use proptest::prelude::*;
 use stress::*;
+use stress::Rng;
 
 /// Values a mutation puts in place of a key's value.
 const VALUES: &[&str] = &[
