@@ -7,7 +7,7 @@ PY    := $(VENV)/bin/python
 CARGO ?= cargo
 STAMP := build/stamps
 
-.PHONY: all demo test test-rust test-python deps venv release clean bench bench-deps
+.PHONY: all demo test test-rust test-python deps venv release clean bench bench-deps stress
 
 all: release
 
@@ -53,6 +53,11 @@ test-python: $(STAMP)/system venv
 # figures in pipelines/punched-strip/figures/ and the first separation printed.
 demo: release venv
 	$(MAKE) -C pipelines/punched-strip PFEM=$(CURDIR)/target/release/pfem PY=$(CURDIR)/$(PY) all summary
+
+# Fuzz and numerical stress tests in their long mode (more cases, bigger
+# problems; `make test` runs them at reduced size): see README "Stress tests".
+stress: $(STAMP)/system
+	PFEM_STRESS=long $(CARGO) test --locked --release --test 'stress_*'
 
 # Benchmarks next to their peers (scipy; scikit-fem): see docs/benchmarks-*.md.
 bench-deps: venv
