@@ -1,10 +1,12 @@
 //! Helpers shared by the `stress_*` integration tests (fuzzing and numerical
-//! stress). Included next to `cli_common.rs`:
+//! stress). Included by each of them:
 //!
 //! ```ignore
-//! #[path = "cli_common.rs"] mod common;
 //! #[path = "stress_common.rs"] mod stress;
 //! ```
+//!
+//! It includes `cli_common.rs` itself (as `stress::cli`): a test file must not
+//! include it a second time, or the binary would have two HDF5 fork locks.
 //!
 //! Two sizes: the default (reduced) one runs in `cargo test`; with
 //! `PFEM_STRESS=long` (`make stress`) every test runs more cases and bigger
@@ -17,6 +19,9 @@ use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+
+#[path = "cli_common.rs"]
+pub mod cli;
 
 /// `PFEM_STRESS=long` asks for the long mode.
 pub fn long() -> bool {
@@ -115,12 +120,12 @@ pub struct Outcome {
 
 /// Run `pfem ARGS` in `cwd` with a wall-clock limit; stdout/stderr go through
 /// files in `cwd` (so no pipe can fill up). The spawn holds the HDF5 fork
-/// lock of `cli_common` (see `with_h5` there).
+/// lock of [`cli`] (see `with_h5` there).
 pub fn run_pfem(cwd: &Path, args: &[&str], limit: Duration) -> Outcome {
     let out_p = cwd.join(".stress-stdout");
     let err_p = cwd.join(".stress-stderr");
-    let mut child = crate::common::with_h5(|| {
-        Command::new(crate::common::PFEM)
+    let mut child = cli::with_h5(|| {
+        Command::new(cli::PFEM)
             .current_dir(cwd)
             .args(args)
             .stdin(Stdio::null())

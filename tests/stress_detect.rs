@@ -19,8 +19,6 @@
 //!   the predicates are exact;
 //! * agreement with the pair method where no tie can occur (random jitter,
 //!   margins checked).
-#[path = "cli_common.rs"]
-mod common;
 #[path = "stress_common.rs"]
 mod stress;
 

@@ -7,8 +7,6 @@
 //! enough `stages::init` makes its particles) or rejected with a one-line
 //! error that starts with the scene's name and, for value errors, names the
 //! key. Parsing is cheap whatever the numbers say (bounded time per input).
-#[path = "cli_common.rs"]
-mod common;
 #[path = "stress_common.rs"]
 mod stress;
 
@@ -19,7 +17,6 @@ use std::time::{Duration, Instant};
 use pfem::scene::{Scene, SceneError, Shape};
 use proptest::prelude::*;
 use stress::*;
-use stress::Rng;
 
 /// Values a mutation puts in place of a key's value.
 const VALUES: &[&str] = &[
@@ -146,7 +143,7 @@ fn particle_estimate(s: &Scene) -> Option<f64> {
             None => 3.0,
             Some(sp) => {
                 let v = p.vertices.unwrap();
-                let l = (0..3).map(|i| ((v[i][0] - v[(i + 1) % 3][0]).hypot(v[i][1] - v[(i + 1) % 3][1]))).fold(0.0, f64::max);
+                let l = (0..3).map(|i| (v[i][0] - v[(i + 1) % 3][0]).hypot(v[i][1] - v[(i + 1) % 3][1])).fold(0.0, f64::max);
                 (l / sp + 2.0).powi(2)
             }
         },

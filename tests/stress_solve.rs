@@ -13,8 +13,6 @@
 //!   exact answer is known at every step: the drift of the total mesh area
 //!   and the projection error `max |F_e - sum_I N_I F_I|` stay within bounds
 //!   tied to the Newton tolerance.
-#[path = "cli_common.rs"]
-mod common;
 #[path = "stress_common.rs"]
 mod stress;
 
@@ -22,7 +20,7 @@ use std::fs;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use common::with_h5;
+use stress::cli::with_h5;
 use pfem::state::{Data, State};
 use pfem::Mat2;
 use stress::*;

@@ -12,8 +12,6 @@
 //! code (0..=4), never 101 (panic) or a signal; a failure prints one line;
 //! a failed stage leaves no output file; a stage that succeeds writes a file
 //! that `pfem validate` accepts and that has no NaN.
-#[path = "cli_common.rs"]
-mod common;
 #[path = "stress_common.rs"]
 mod stress;
 
@@ -21,7 +19,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use common::{with_h5, SMALL};
+use stress::cli::{with_h5, SMALL};
 use ndarray::{ArrayD, IxDyn};
 use pfem::state::{Attr, Data, State};
 use stress::*;
