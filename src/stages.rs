@@ -60,10 +60,12 @@ pub fn require_stage(st: &State, expected: &[&str], this: &str) -> Result<i64> {
     Ok(step)
 }
 
-/// The resolved scene stored in the state.
+/// The resolved scene stored in the state, validated like a scene file (a
+/// state edited by hand must not run with e.g. `mu <= 0`); errors read
+/// `/scene@toml: KEY: ...`.
 pub fn scene_of(st: &State) -> Result<crate::scene::Scene> {
     let text = st.attr_str("/scene", "toml").ok_or_else(|| Error::Input("/scene@toml: missing".into()))?;
-    toml::from_str(text).map_err(|e| Error::Input(format!("/scene@toml: {}", crate::state::one_line(&e))))
+    crate::scene::Scene::from_stored(text, "/scene@toml").map_err(|e| Error::Input(e.to_string()))
 }
 
 /// Replace the stored scene (after command-line overrides).

@@ -90,8 +90,8 @@ const SCENE_EDITS: &[(&str, &str)] = &[
     ("alpha = 1.0", "alpha = -1.0"),
     ("alpha = 1.0", "alpha = 1e308"),
     ("alpha = 1.0", "alpha = 1e-300"),
-    ("tol = 1e-10", "tol = 0.0"),
-    ("tol = 1e-10", "tol = nan"),
+    ("tol = 0.0000000001", "tol = 0.0"),
+    ("tol = 0.0000000001", "tol = nan"),
     ("max_iter = 25", "max_iter = 0"),
     ("max_cuts = 8", "max_cuts = 4000000000"),
     ("uy = 0.8", "uy = nan"),
@@ -488,4 +488,43 @@ fn regression_object_header_bit_flips() {
     let tree = codes.iter().take_while(|&&c| c == 2).count();
     assert!(tree >= 20, "object header flips refused: {codes:?}");
     assert!(codes[tree..].iter().all(|&c| c == 0), "a flip outside the tree's headers mattered: {codes:?}");
+}
+
+/// Found by `structural_mutations_of_every_stage_output` (scene edits): the
+/// scene stored in a state (`/scene@toml`) was deserialised without the
+/// scene's validation, so a state edited to `mu = -925`, `alpha = 0`,
+/// `tol = nan`, `max_iter = 0` or `steps.count = 0` was run with those values
+/// (a "successful" solve with a negative shear modulus). Now every stage
+/// validates it like a scene file and names the key.
+#[test]
+fn regression_stored_scene_is_validated() {
+    let dir = tempfile::tempdir().unwrap();
+    let fx = fixtures(dir.path());
+    let edits = [
+        ("mu = 925.0", "mu = -925.0", "material.mu"),
+        ("alpha = 1.0", "alpha = 0.0", "alpha_shape.alpha"),
+        ("tol = 0.0000000001", "tol = nan", "solver.tol"),
+        ("max_iter = 25", "max_iter = 0", "solver.max_iter"),
+        ("count = 4", "count = 0", "steps.count"),
+    ];
+    for (stage, file) in &fx {
+        if *stage == "detect" {
+            continue; // mesh reads nothing of the scene (the solve after it refuses)
+        }
+        let base = with_h5(|| State::read(file)).unwrap();
+        let text = base.attr_str("/scene", "toml").unwrap().to_string();
+        for (from, to, key) in edits {
+            assert!(text.contains(from), "stored scene has no {from:?}:\n{text}");
+            let mut st = base.clone();
+            st.set_attr("/scene", "toml", Attr::Str(text.replacen(from, to, 1)));
+            let m = dir.path().join("scene-edit.h5");
+            with_h5(|| st.write(&m)).unwrap();
+            let next = next_stage(stage);
+            let o = run_pfem(dir.path(), &[next, "scene-edit.h5", "-o", "out.h5"], LIMIT);
+            assert_documented(&o, &format!("{stage} {to}"));
+            assert_eq!(o.code, Some(2), "{next} on a state with {to}: {}", o.stderr);
+            assert!(o.stderr.contains("/scene@toml") && o.stderr.contains(key), "{next} with {to}: {}", o.stderr);
+            assert!(!dir.path().join("out.h5").exists());
+        }
+    }
 }
