@@ -610,9 +610,17 @@ fn read_attrs(loc: &hdf5::Location, gpath: &str, st: &mut State) -> Result<(), S
         let td = a.dtype().and_then(|t| t.to_descriptor()).map_err(|e| one_line(&e))?;
         let scalar = a.ndim() == 0;
         let err = |e: hdf5::Error| format!("{gpath}@{name}: {}", one_line(&e));
+        // hdf5's `as_str` assumes valid UTF-8 without checking (a damaged file
+        // then gives an invalid `&str`: undefined behaviour, a SIGSEGV seen in
+        // tests/stress_state.rs), so the bytes are checked here.
+        let text = |b: &[u8]| {
+            std::str::from_utf8(b)
+                .map(|t| Attr::Str(t.to_string()))
+                .map_err(|e| format!("{gpath}@{name}: not valid UTF-8 text (damaged file?): {e}"))
+        };
         let v = match td {
-            T::VarLenUnicode => Attr::Str(a.read_scalar::<VarLenUnicode>().map_err(err)?.as_str().to_string()),
-            T::VarLenAscii => Attr::Str(a.read_scalar::<VarLenAscii>().map_err(err)?.as_str().to_string()),
+            T::VarLenUnicode => text(a.read_scalar::<VarLenUnicode>().map_err(err)?.as_bytes())?,
+            T::VarLenAscii => text(a.read_scalar::<VarLenAscii>().map_err(err)?.as_bytes())?,
             T::FixedAscii(_) | T::FixedUnicode(_) => {
                 // Fixed-length strings (VTKHDF's Type): read through raw bytes.
                 let n = a.dtype().map_err(err)?.size();

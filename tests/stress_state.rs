@@ -528,3 +528,28 @@ fn regression_stored_scene_is_validated() {
         }
     }
 }
+
+/// Found by `byte_corruption_of_state_files` (long mode): a flipped high bit
+/// in the text of a string attribute (here the stored scene) made it invalid
+/// UTF-8, which hdf5's `VarLenUnicode::as_str` does not check: the invalid
+/// `&str` crashed `pfem detect` with SIGSEGV while parsing the scene. The
+/// reader now checks the bytes and names the attribute.
+#[test]
+fn regression_invalid_utf8_string_attribute() {
+    let dir = tempfile::tempdir().unwrap();
+    let fx = fixtures(dir.path());
+    let bytes = fs::read(&fx[0].1).unwrap();
+    // The stored scene's text starts with `name = "small"`; break its first byte.
+    let at = find_all(&bytes, b"name = \"small\"");
+    assert!(!at.is_empty());
+    let mut b = bytes.clone();
+    b[at[0]] ^= 0x80;
+    fs::write(dir.path().join("utf8.h5"), &b).unwrap();
+    for args in [vec!["validate", "utf8.h5"], vec!["info", "utf8.h5"], vec!["detect", "utf8.h5", "-o", "out.h5"]] {
+        let o = run_pfem(dir.path(), &args, LIMIT);
+        assert_documented(&o, "invalid UTF-8");
+        assert_eq!(o.code, Some(2), "{args:?}: {}", o.stderr);
+        assert!(o.stderr.contains("/scene@toml") && o.stderr.contains("UTF-8"), "{}", o.stderr);
+    }
+    assert!(!dir.path().join("out.h5").exists());
+}
