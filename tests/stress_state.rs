@@ -553,3 +553,26 @@ fn regression_invalid_utf8_string_attribute() {
     }
     assert!(!dir.path().join("out.h5").exists());
 }
+
+/// Found by `structural_mutations_of_every_stage_output` (long mode): a mesh
+/// output edited to `/mesh/area[13] = inf` was accepted by `solve`, which
+/// carried the value into its output. `/mesh/area` is now checked finite by
+/// the schema, so `validate` names it and `solve` refuses the input.
+#[test]
+fn regression_non_finite_mesh_area() {
+    let dir = tempfile::tempdir().unwrap();
+    let fx = fixtures(dir.path());
+    let mut st = with_h5(|| State::read(&fx[2].1)).unwrap();
+    if let Some(Data::F64(a)) = st.data.get_mut("/mesh/area") {
+        a.as_slice_mut().unwrap()[13] = f64::INFINITY;
+    }
+    with_h5(|| st.write(&dir.path().join("area.h5"))).unwrap();
+    let v = run_pfem(dir.path(), &["validate", "area.h5"], LIMIT);
+    assert_eq!(v.code, Some(1));
+    assert!(v.stdout.contains("/mesh/area") && v.stdout.contains("row 13"), "{}", v.stdout);
+    let o = run_pfem(dir.path(), &["solve", "area.h5", "-o", "out.h5"], LIMIT);
+    assert_documented(&o, "inf area");
+    assert_eq!(o.code, Some(2), "{}", o.stderr);
+    assert!(o.stderr.contains("/mesh/area"), "{}", o.stderr);
+    assert!(!dir.path().join("out.h5").exists());
+}
