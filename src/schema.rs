@@ -150,7 +150,9 @@ fn check_values(st: &State, path: &str, d: &Data, spec: &Value, sym: &BTreeMap<S
     }
     if spec["ccw"].as_bool() == Some(true) {
         if let (Ok(x), Some(&n)) = (st.points("/particles/x"), sym.get("N")) {
-            if let Ok(tris) = st.index_rows::<3>(path, n) {
+            // Bounded by x's own length too: a file whose x has fewer rows than
+            // N (a problem reported on its own) must not panic here.
+            if let Ok(tris) = st.index_rows::<3>(path, n.min(x.len())) {
                 if let Some((k, _)) = tris.iter().enumerate().find(|(_, t)| {
                     let [a, b, c] = t.map(|i| x[i as usize]);
                     robust::orient2d(

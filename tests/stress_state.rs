@@ -576,3 +576,27 @@ fn regression_non_finite_mesh_area() {
     assert!(o.stderr.contains("/mesh/area"), "{}", o.stderr);
     assert!(!dir.path().join("out.h5").exists());
 }
+
+/// Found by `structural_mutations_of_every_stage_output` (long mode):
+/// `pfem validate` panicked (exit 101) on a mesh output whose `/particles/x`
+/// had 0 rows: the counter-clockwise check indexed x with the triangles'
+/// indices, bounded by N from `/particles/id` instead of x's length.
+#[test]
+fn regression_validate_short_positions() {
+    let dir = tempfile::tempdir().unwrap();
+    let fx = fixtures(dir.path());
+    for rows in [0usize, 3] {
+        let mut st = with_h5(|| State::read(&fx[2].1)).unwrap();
+        let x = st.points("/particles/x").unwrap();
+        st.set_points("/particles/x", &x[..rows]);
+        let problems = std::panic::catch_unwind(|| pfem::schema::validate(&st)).expect("validate does not panic");
+        assert!(problems.iter().any(|p| p.path == "/particles/x"), "{problems:?}");
+        with_h5(|| st.write(&dir.path().join("short.h5"))).unwrap();
+        for args in [vec!["validate", "short.h5"], vec!["solve", "short.h5", "-o", "out.h5"]] {
+            let o = run_pfem(dir.path(), &args, LIMIT);
+            assert_documented(&o, &format!("{rows} rows"));
+            assert!(o.code == Some(1) || o.code == Some(2), "{args:?}: {}", o.stderr);
+        }
+        assert!(!dir.path().join("out.h5").exists());
+    }
+}
