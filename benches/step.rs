@@ -1,7 +1,7 @@
 //! Benchmark of a warm load step of the punched strip, stage by stage, with
 //! the fresh path measured beside it in the same process on the same input.
 //!
-//! `cargo bench --bench step -- [--scene PATH] [--spacing H] [--steps K] [--count N]`
+//! `cargo bench --bench step -- [--scene PATH] [--spacing H] [--steps K] [--count N] [--set KEY=VALUE ...]`
 //! (defaults: pipelines/punched-strip/scene.toml, spacing 0.04255319149 mm (235 cells across)
 //! particles, K = 5 measured steps of N = 40 in the scene). Step 1 starts cold; every later step is warm: detect
 //! repairs the previous step's Delaunay triangulation ([`GeomCache`]), mesh
@@ -58,11 +58,13 @@ fn main() {
     let count = arg("--count").unwrap_or_else(|| "40".into());
     let scene_rel = arg("--scene").unwrap_or_else(|| "pipelines/punched-strip/scene.toml".into());
     let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(&scene_rel);
-    let sets = vec![format!("particles.spacing={spacing}"), format!("steps.count={count}")];
+    let mut sets = vec![format!("particles.spacing={spacing}"), format!("steps.count={count}")];
+    let argv: Vec<String> = std::env::args().collect();
+    sets.extend(argv.windows(2).filter(|w| w[0] == "--set").map(|w| w[1].clone()));
     let (mut st, rep, _) = stages::init(&scene, &sets).expect("init");
     let empty = State::new();
     stamp(&mut st, &rep, &empty);
-    println!("{scene_rel}, spacing {spacing} mm: {} particles, {count} steps in the scene, {steps} measured", rep.summary["particles"]);
+    println!("{scene_rel} {sets:?}, spacing {spacing} mm: {} particles, {count} steps in the scene, {steps} measured", rep.summary["particles"]);
     let dir = tempfile::tempdir().unwrap();
     let mut geom = GeomCache::default();
     let mut reuse = Reuse::default();

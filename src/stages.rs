@@ -540,8 +540,21 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
     }
     let sets = sets_of(input, &scene, n)?;
     let incr = crate::sets::prescribed_increments(&scene, &sets, &x0, &xi, step as u32).map_err(|e| Error::Input(e.to_string()))?;
-    let prescribed: Vec<crate::newton::Prescribed> =
-        incr.iter().map(|&(node, comp, increment)| crate::newton::Prescribed { node, comp, increment }).collect();
+    // The body has come apart (no mesh piece joins a set with prescribed
+    // motion to a fixed set, [`crate::run::connects_loads`]): the load has no
+    // path any more, so the step applies none. Every particle of the mesh is
+    // held where it is (u = 0, F = F_old; the reactions are the pieces'
+    // unbalanced internal forces). `pfem run` stops before such a step; the
+    // stage commands go on, and each later step repeats the state.
+    let apart = !crate::run::connects_loads(input)?;
+    let prescribed: Vec<crate::newton::Prescribed> = if apart {
+        let mut nodes: Vec<u32> = tris.iter().flatten().copied().collect();
+        nodes.sort_unstable();
+        nodes.dedup();
+        nodes.iter().flat_map(|&node| (0..2u8).map(move |comp| crate::newton::Prescribed { node, comp, increment: 0.0 })).collect()
+    } else {
+        incr.iter().map(|&(node, comp, increment)| crate::newton::Prescribed { node, comp, increment }).collect()
+    };
     let (f_old, f_old_source, f_old_carried) = f_old_of(input, &scene, &tris, &nodal)?;
     let material = crate::material::NeoHooke { mu: scene.material.mu, lambda: scene.material.lambda };
     let options = crate::newton::NewtonOptions {
@@ -643,6 +656,7 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
     out.set_attr(s, "held_pieces", Attr::I64(sol.held_pieces.len() as i64));
     out.set_attr(s, "f_old_source", Attr::Str(f_old_source.into()));
     out.set_attr(s, "f_old_carried", Attr::I64(f_old_carried as i64));
+    out.set_attr(s, "came_apart", Attr::I64(apart as i64));
     out.set_attr(s, "energy", Attr::F64(sol.energy));
     let max_lc = eig.iter().map(|e| e.l1).fold(f64::NAN, f64::max);
     let alpha = input.attr_f64("/boundary", "alpha").unwrap_or(scene.alpha_shape.alpha);
@@ -659,6 +673,9 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
         reused.push(&carried_note);
     }
     let mut skipped: Vec<&str> = Vec::new();
+    if apart {
+        skipped.push("the load (the body has come apart: no mesh piece joins a set with prescribed motion to a fixed set; every particle held)");
+    }
     if scene.tool.is_none() {
         skipped.push("contact search (no tool)");
     }

@@ -71,3 +71,32 @@ fn carry_keeps_the_gauss_f_of_every_kept_triangle_and_projects_the_new_ones() {
     }
     assert!(carried_total > 0 && partly > 0, "the scene must exercise a partial carry-over (carried {carried_total}, partial steps {partly})");
 }
+
+/// After the body has come apart, `pfem run` stops; the stage commands go on
+/// and the solve applies no load: every particle held (u = 0 exactly), the
+/// report says so, and the next steps work on the same positions.
+#[test]
+fn stage_solve_after_the_body_came_apart_holds_everything() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/punched-strip/scene.toml")).unwrap();
+    let d = scene_dir(&text);
+    let p = d.path();
+    let r = pfem(p, &["run", "scene.toml", "-o", "run", "-q", "--set", "particles.spacing=0.5"]).ok();
+    assert!(r.stderr.contains("the body has come apart before load step"), "{}", r.stderr);
+    let last = pfem::run::step_files(&p.join("run")).last().unwrap().clone();
+    let mut prev = last.1.to_str().unwrap().to_string();
+    for k in 1..=2 {
+        for stage in ["detect", "mesh", "solve", "project"] {
+            let out = format!("a{k}-{stage}.h5");
+            let run = pfem(p, &[stage, &prev, "-o", &out]).ok();
+            if stage == "solve" {
+                assert!(run.stderr.contains("the body has come apart"), "{}", run.stderr);
+                let st = read(&p.join(&out));
+                assert_eq!(st.attr_i64("/solution", "came_apart"), Some(1));
+                assert!(st.points("/solution/u").unwrap().iter().all(|u| *u == [0.0, 0.0]), "nothing moves");
+                assert_eq!(st.points("/particles/x").unwrap(), st.points("/solution/xi").unwrap());
+            }
+            prev = out;
+        }
+    }
+    assert!(pfem::schema::validate(&read(&p.join(&prev))).is_empty());
+}
