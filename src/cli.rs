@@ -321,7 +321,17 @@ fn read_input(p: &Path) -> Result<(State, String)> {
 /// The step states of a run folder or an archive, ascending.
 pub fn load_steps(run: &Path) -> Result<Vec<(u32, State)>> {
     if run.is_dir() {
-        crate::run::step_files(run).into_iter().map(|(k, p)| Ok((k, State::read(&p)?))).collect()
+        let mut steps: Vec<(u32, State)> = crate::run::step_files(run).into_iter().map(|(k, p)| Ok((k, State::read(&p)?))).collect::<Result<_>>()?;
+        // A run that stopped because the body came apart detected the boundary
+        // of the next step before stopping; with --keep-stages that detection
+        // is in stages/ and holds the losses that ended the run.
+        if let Some(&(last, _)) = steps.last() {
+            let stop = run.join("stages").join(format!("step-{:04}-detect.h5", last + 1));
+            if stop.is_file() {
+                steps.push((last + 1, State::read(&stop)?));
+            }
+        }
+        Ok(steps)
     } else {
         let a = crate::archive::read(run)?;
         crate::archive::steps_of(&a).into_iter().map(|k| Ok((k, crate::archive::extract(&a, run, k)?))).collect()

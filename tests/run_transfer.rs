@@ -100,3 +100,22 @@ fn stage_solve_after_the_body_came_apart_holds_everything() {
     }
     assert!(pfem::schema::validate(&read(&p.join(&prev))).is_empty());
 }
+
+/// `pfem separation` of a run that stopped because the body came apart
+/// includes the detection that ended it (kept with --keep-stages).
+#[test]
+fn separation_includes_the_detection_that_stopped_the_run() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/punched-strip/scene.toml")).unwrap();
+    let d = scene_dir(&text);
+    let p = d.path();
+    pfem(p, &["run", "scene.toml", "-o", "run", "-q", "--keep-stages", "--set", "particles.spacing=0.5"]).ok();
+    let last = pfem::run::step_files(&p.join("run")).last().unwrap().0;
+    let stop = read(&p.join(format!("run/stages/step-{:04}-detect.h5", last + 1)));
+    let lost = stop.get("/boundary/lost").unwrap().shape()[0];
+    assert!(lost > 0, "the stopping detection loses segments");
+    let r = pfem(p, &["separation", "run", "--json"]).ok();
+    let v: serde_json::Value = serde_json::from_str(&r.stdout).unwrap();
+    let steps = v["steps"].as_array().unwrap();
+    let s = steps.iter().find(|s| s["step"] == serde_json::json!(last + 1)).expect("the stop step is analysed");
+    assert_eq!(s["lost"].as_array().unwrap().len(), lost);
+}
