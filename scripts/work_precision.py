@@ -152,25 +152,40 @@ def _s(v):
     return v.decode() if isinstance(v, bytes) else str(v)
 
 
-def carried_steps(rundir, last):
+def carry_counts(rundir, last):
     """(steps whose F_old was carried over, for all or some triangles; mean
-    fraction of a step's triangles that the step before had too): with
-    `transfer = "carry"` exactly those triangles keep their Gauss-point F."""
+    fraction of a step's triangles that the step before had too; fraction of
+    the triangles of steps 2.. whose F_old was carried, from `/solution`
+    attribute `f_old_carried`; per step k >= 2 the number of triangles the
+    step before had too and the number carried). With `transfer = "carry"`
+    exactly the kept triangles keep their Gauss-point F (per triangle), so
+    the two per-step counts agree."""
     n = 0
     prev = None
     kept = []
+    n_carried = n_tris = 0
+    kept_n, carried_n = [], []
     for k in range(1, last + 1):
         p = step_path(rundir, k)
         if not p.exists():
             continue
         with h5py.File(p, "r") as f:
-            n += _s(f["solution"].attrs.get("f_old_source", "")) in ("carried", "partly carried")
+            sol = f["solution"]
+            n += _s(sol.attrs.get("f_old_source", "")) in ("carried", "partly carried")
             ids = f["particles/id"][()]
-            tri = {tuple(t) for t in np.sort(ids[f["mesh/triangles"][()]], axis=1)}
+            tris = f["mesh/triangles"][()]
+            tri = {tuple(t) for t in np.sort(ids[tris], axis=1)}
+            if k >= 2:
+                c = int(sol.attrs.get("f_old_carried", 0))
+                n_carried += c
+                n_tris += len(tris)
+                carried_n.append(c)
         if prev is not None and tri:
             kept.append(len(tri & prev) / len(tri))
+            kept_n.append(len(tri & prev))
         prev = tri
-    return n, (float(np.mean(kept)) if kept else None)
+    return (n, (float(np.mean(kept)) if kept else None), (n_carried / n_tris if n_tris else None),
+            kept_n, carried_n)
 
 
 def top_bc_index(scene_path):
@@ -218,7 +233,8 @@ def run_setting(pfem, scene, work, spacing, steps, transfer, repeats, keep_steps
             digest = d
             rec.update(newton_iterations=newton, steps_run=nrun, last_step=last,
                        stopped=outcome.get("stopped"))
-            rec["carried_steps"], rec["triangles_kept"] = carried_steps(out, last)
+            (rec["carried_steps"], rec["triangles_kept"], rec["f_carried"], rec["kept_per_step"],
+             rec["carried_per_step"]) = carry_counts(out, last)
             top, _, _ = top_bc_index(scene)
             for k in keep_steps(last):
                 if step_path(out, k).exists():
@@ -449,7 +465,7 @@ def orders(rows):
 # ---------------------------------------------------------------- commands
 
 CSV_COLS = ["problem", "reference", "lattice", "spacing", "steps", "transfer", "status", "particles", "triangles", "steps_run",
-            "carried_steps", "triangles_kept", "newton_iterations", "wall_s", "compute_s", "detect_s", "mesh_s", "solve_s", "project_s",
+            "carried_steps", "triangles_kept", "f_carried", "newton_iterations", "wall_s", "compute_s", "detect_s", "mesh_s", "solve_s", "project_s",
             "write_s", "R_top", "energy", "err_u", "err_R", "err_W", "step_err_u", "step_err_R", "sep_step",
             "sep_lL_step", "sep_lL", "sep_cause", "err_sep", "bit_identical_repeats", "error"]
 
@@ -520,7 +536,7 @@ def table(res):
             continue
         ref = next(r for r in rs if r.get("reference"))
         L.append(f"### {title.format(h=ref['spacing'], n=ref['steps'])}\n")
-        head = ["spacing", "steps", "lattice, transfer", "particles", "carried", "tri kept", "wall s", "detect", "mesh", "solve", "project",
+        head = ["spacing", "steps", "lattice, transfer", "particles", "carried", "tri kept", "F carried", "wall s", "detect", "mesh", "solve", "project",
                 "write"] + cols
         L.append("| " + " | ".join(head) + " |")
         L.append("|" + "---|" * len(head))
@@ -531,6 +547,7 @@ def table(res):
                 continue
             cells = [f"{r['spacing']:g}", str(r["steps"]), name, str(r.get("particles", "-")),
                      f"{r.get('carried_steps', 0)}/{r.get('steps_run', '-')}", fmt(r.get("triangles_kept"), ".3f"),
+                     fmt(r.get("f_carried"), ".3f"),
                      fmt(r["wall_s"], ".2f")]
             cells += [fmt(r[f"{k}_s"], ".3f") for k in STAGES]
             for c in cols:

@@ -6,6 +6,8 @@ physics checks instead of stored numbers:
 - steps: with the projection every load step smooths the total F again, so
   the difference to the one-step solution (no transfer at all) grows with the
   step count and shrinks with the spacing;
+- carry is per triangle: exactly the triangles the previous step had too keep
+  their Gauss-point F (square lattice, whose mesh changes);
 - carry: on a mesh that never changes the carried F = F_act F_old is exactly
   the gradient of the composed map, so the result does not depend on the step
   count (hyperelastic, path independent), while the projection does;
@@ -47,7 +49,7 @@ def by(rows, **kw):
 @pytest.fixture(scope="module")
 def plate(tmp_path_factory):
     cfg = {"scene": str(WP / "plate.toml"), "spacings": [1.0, 0.5], "steps": [1, 2, 4], "lattices": ["square"],
-           "transfers": ["project"], "ref": {"spacing": 0.25, "steps": 1}}
+           "transfers": ["project", "carry"], "ref": {"spacing": 0.25, "steps": 1}}
     return wp.sweep_field(PFEM, cfg, tmp_path_factory.mktemp("plate"), 1, quiet, name="plate")
 
 
@@ -60,7 +62,7 @@ def block(tmp_path_factory):
 
 def test_plate_spacing_converges_at_second_order(plate):
     assert all(r["status"] == "ok" for r in plate)
-    e1, e2 = by(plate, spacing=1.0, steps=1), by(plate, spacing=0.5, steps=1)
+    e1, e2 = by(plate, spacing=1.0, steps=1, transfer="project"), by(plate, spacing=0.5, steps=1, transfer="project")
     assert e1["common_points"] > 50  # the coarse lattice points every level shares, matched by X0
     for q in ("err_u", "err_R", "err_W"):
         assert e1[q] > e2[q] > 0, q
@@ -72,18 +74,34 @@ def test_plate_spacing_converges_at_second_order(plate):
 
 def test_plate_projection_error_grows_with_steps(plate):
     for h in (1.0, 0.5):
-        d = [by(plate, spacing=h, steps=n)["step_err_u"] for n in (1, 2, 4)]
+        d = [by(plate, spacing=h, steps=n, transfer="project")["step_err_u"] for n in (1, 2, 4)]
         assert d[0] == 0.0  # one step: no transfer, the reference of the step error
         assert 0 < d[1] < d[2], (h, d)
         slope = wp.fit_order([2, 4], d[1:])
         # every step re-smooths the total F: at most linear accumulation
         assert 0.2 <= slope <= 1.2, (h, slope)
-    # square lattice: the tie-broken diagonals of the squares flip as they deform,
-    # so the mesh changes and carry-over cannot apply (all or nothing)
-    r = by(plate, spacing=0.5, steps=4)
+    # square lattice: the tie-broken diagonals of the squares flip as they
+    # deform, so the mesh changes from step to step
+    r = by(plate, spacing=0.5, steps=4, transfer="project")
     assert r["triangles_kept"] < 1.0
     # the smoothing error is a spacing effect: smaller on the finer lattice
-    assert by(plate, spacing=0.5, steps=4)["step_err_u"] < by(plate, spacing=1.0, steps=4)["step_err_u"]
+    assert (by(plate, spacing=0.5, steps=4, transfer="project")["step_err_u"]
+            < by(plate, spacing=1.0, steps=4, transfer="project")["step_err_u"])
+
+
+def test_plate_carry_keeps_exactly_the_triangles_the_previous_step_had(plate):
+    # per-triangle carry: a triangle of step k keeps its exact Gauss-point F
+    # iff step k-1 had the same three particles; the projection carries none
+    for h in (1.0, 0.5):
+        for n in (2, 4):
+            c = by(plate, spacing=h, steps=n, transfer="carry")
+            p = by(plate, spacing=h, steps=n, transfer="project")
+            assert len(c["kept_per_step"]) == n - 1
+            assert c["carried_per_step"] == c["kept_per_step"], (h, n)
+            assert p["carried_per_step"] == [0] * (n - 1)
+            assert c["carried_steps"] == sum(k > 0 for k in c["kept_per_step"])
+            # the diagonals flip, but most triangles survive a step: carry is partial
+            assert 0 < c["f_carried"] < 1.0, c["f_carried"]
 
 
 def test_block_carry_is_path_independent_projection_is_not(block):
