@@ -2,7 +2,7 @@
 """Work-precision study of pfem: error against run time over particle
 spacing, load-step count and the F transfer (`solver.transfer`).
 
-Two problems (scene files in pipelines/work-precision/):
+Three problems (scene files in pipelines/work-precision/ and pipelines/punched-strip/):
 
 - `plate`: the plate with a hole (10 x 20 mm, hole radius 2.5, square
   lattice, alpha 1.1) in tension to l/L = 1.1 (moderate strain, no
@@ -28,7 +28,17 @@ Two problems (scene files in pipelines/work-precision/):
   `2r/H` (cause `stretched`), `sep_lL_step` is the last intact state (step
   n-1) as the pipelines report it. Reference: the finest spacing with the most
   steps (here the transfer error and the step quantisation of the event
-  compete; the table shows both).
+  compete; the table shows both), once with `project` (`err_R`, `err_sep`)
+  and once with `carry` (`err_sep_c`); the reaction also against ONE load
+  step to l/L = 1.2 at the plate's reference spacing (`err_R1`: no transfer,
+  path independent before any separation, like the plate's reference).
+- `block`: a clamped block on a hex lattice whose mesh never changes.
+
+`carried` counts the steps with `/solution@f_old_source` "carried" or
+"partly carried"; `f_carried` is the fraction of the triangles of steps 2..
+whose Gauss-point F was carried (`/solution@f_old_carried`), `tri kept` the
+mean fraction of a step's triangles the step before had too (per-triangle
+carry keeps exactly those).
 
 Wall time per stage (detect, mesh, solve, project, write) is the sum over the
 steps of `summary.jsonl`; `wall_s` is the process's wall time. With
@@ -76,7 +86,8 @@ PRESETS = {
                   "ref": {"spacing": 0.0625, "steps": 1, "lattice": "hex"}},
         "strip": {"scene": str(ROOT / "pipelines" / "punched-strip" / "scene.toml"), "spacings": [1.0, 0.5, 0.25],
                   "steps": [10, 20, 40, 80], "transfers": ["project", "carry"],
-                  "ref": {"spacing": 0.125, "steps": 80}, "l_over_L_R": 1.2, "until_l_over_L": 1.5},
+                  "ref": {"spacing": 0.125, "steps": 80}, "l_over_L_R": 1.2, "until_l_over_L": 1.5,
+                  "ref_R1": {"spacing": 0.0625}, "ref_carry": True},
     },
     # Reduced size for the tests (debug binary, well under a minute).
     "small": {
@@ -388,32 +399,55 @@ def sep_event(pfem, rundir, N, U, H):
 
 
 def sweep_strip(pfem, cfg, work, repeats, log):
+    """The strip's settings against up to three references: `ref` (finest
+    spacing, most steps, project: `err_R`, `err_sep`), optionally `ref_R1`
+    (the top reaction at l/L_R solved in ONE load step at its spacing: no
+    transfer, and path independent as long as nothing has separated, like the
+    plate's reference: `err_R1`) and `ref_carry` (the `ref` setting with
+    `transfer = "carry"`: `err_sep_c`, the separation without the
+    projection's drift)."""
     scene = cfg["scene"]
     top, U, H = top_bc_index(scene)
     rows = []
     ref = cfg["ref"]
-    settings = [(ref["spacing"], ref["steps"], "project", True)]
-    settings += [(h, n, t, False) for h in cfg["spacings"] for n in cfg["steps"] for t in cfg["transfers"]]
-    for h, n, t, is_ref in settings:
+    settings = [(ref["spacing"], ref["steps"], "project", "ref")]
+    if cfg.get("ref_carry"):
+        settings.append((ref["spacing"], ref["steps"], "carry", "ref_carry"))
+    if cfg.get("ref_R1"):
+        n1 = U / (H * (cfg["l_over_L_R"] - 1.0))  # steps.count whose first step ends at l/L_R
+        assert abs(n1 - round(n1)) < 1e-9, n1
+        settings.append((cfg["ref_R1"]["spacing"], round(n1), "project", "ref_R1"))
+    settings += [(h, n, t, None) for h in cfg["spacings"] for n in cfg["steps"] for t in cfg["transfers"]]
+    for h, n, t, role in settings:
         kR = round((cfg["l_over_L_R"] - 1.0) * H / U * n)
-        until = math.ceil((cfg["until_l_over_L"] - 1.0) * H / U * n)
-        rec, st = run_setting(pfem, scene, work, h, n, t, 1 if is_ref else repeats, lambda last: [kR], until=until)
-        rec.update(problem="strip", reference=is_ref)
+        until = kR if role == "ref_R1" else math.ceil((cfg["until_l_over_L"] - 1.0) * H / U * n)
+        rec, st = run_setting(pfem, scene, work, h, n, t, 1 if role else repeats, lambda last: [kR], until=until)
+        rec.update(problem="strip", reference=bool(role), role=role)
         if rec["status"] in ("ok", "partial"):
             if kR in st:
                 rec["R_top"] = st[kR]["R_top"]
                 rec["energy"] = st[kR]["energy"]
                 rec["triangles"] = st[kR]["triangles"]
-            rec.update(sep_event(pfem, rec["rundir"], n, U, H))
+            if role != "ref_R1":
+                rec.update(sep_event(pfem, rec["rundir"], n, U, H))
         log(rec)
         rows.append(rec)
         shutil.rmtree(rec.get("rundir", work / "none"), ignore_errors=True)
-    r = rows[0]
-    for rec in rows[1:]:
-        if "R_top" in rec and "R_top" in r:
-            rec["err_R"] = abs(rec["R_top"] - r["R_top"]) / abs(r["R_top"])
-        if rec.get("sep_lL") is not None and r.get("sep_lL") is not None:
-            rec["err_sep"] = abs(rec["sep_lL"] - r["sep_lL"])
+    refs = {rec["role"]: rec for rec in rows if rec["role"]}
+    r, r1, rc = refs["ref"], refs.get("ref_R1"), refs.get("ref_carry")
+    for rec in rows:
+        if rec["role"] == "ref":
+            continue
+        if "R_top" in rec:
+            if "R_top" in r and rec["role"] is None:
+                rec["err_R"] = abs(rec["R_top"] - r["R_top"]) / abs(r["R_top"])
+            if r1 is not None and "R_top" in r1 and rec is not r1:
+                rec["err_R1"] = abs(rec["R_top"] - r1["R_top"]) / abs(r1["R_top"])
+        if rec.get("sep_lL") is not None:
+            if r.get("sep_lL") is not None:
+                rec["err_sep"] = abs(rec["sep_lL"] - r["sep_lL"])
+            if rc is not None and rc.get("sep_lL") is not None and rec is not rc:
+                rec["err_sep_c"] = abs(rec["sep_lL"] - rc["sep_lL"])
     return rows
 
 
@@ -428,7 +462,7 @@ def orders(rows):
         for n in sorted({r["steps"] for r in rs}):
             for t in sorted({r["family"] for r in rs}):
                 sel = sorted((r for r in rs if r["steps"] == n and r["family"] == t and qty in r), key=lambda r: r["spacing"])
-                for q in ([qty, "err_R", "err_W"] if prob in FIELD_PROBLEMS else [qty, "err_sep"]):
+                for q in ([qty, "err_R", "err_W"] if prob in FIELD_PROBLEMS else [qty, "err_R1", "err_sep", "err_sep_c"]):
                     hs = [r["spacing"] for r in sel if q in r]
                     es = [r[q] for r in sel if q in r]
                     p = fit_order(hs, es)
@@ -453,7 +487,7 @@ def orders(rows):
         else:  # strip: err_R against 1/N at the finest spacing
             for h in sorted({r["spacing"] for r in rs}):
                 for t in sorted({r["family"] for r in rs}):
-                    for q in ("err_R", "err_sep"):
+                    for q in ("err_R", "err_R1", "err_sep", "err_sep_c"):
                         sel = sorted((r for r in rs if r["spacing"] == h and r["family"] == t and q in r), key=lambda r: r["steps"])
                         p = fit_order([r["steps"] for r in sel], [r[q] for r in sel])
                         if p is not None:
@@ -466,8 +500,8 @@ def orders(rows):
 
 CSV_COLS = ["problem", "reference", "lattice", "spacing", "steps", "transfer", "status", "particles", "triangles", "steps_run",
             "carried_steps", "triangles_kept", "f_carried", "newton_iterations", "wall_s", "compute_s", "detect_s", "mesh_s", "solve_s", "project_s",
-            "write_s", "R_top", "energy", "err_u", "err_R", "err_W", "step_err_u", "step_err_R", "sep_step",
-            "sep_lL_step", "sep_lL", "sep_cause", "err_sep", "bit_identical_repeats", "error"]
+            "write_s", "R_top", "energy", "err_u", "err_R", "err_W", "step_err_u", "step_err_R", "err_R1", "sep_step",
+            "sep_lL_step", "sep_lL", "sep_cause", "err_sep", "err_sep_c", "role", "bit_identical_repeats", "error"]
 
 
 def cmd_sweep(a):
@@ -529,19 +563,20 @@ def table(res):
          ["err_u", "err_R", "err_W", "step_err_u"]),
         ("block", "Clamped block, hex lattice, top pulled up and sideways (reference: hex, spacing {h}, 1 step)",
          ["err_u", "err_R", "err_W", "step_err_u"]),
-        ("strip", "Punched strip (reference: spacing {h}, {n} steps for l/L 1 -> 2)",
-         ["R_top", "err_R", "sep_lL", "err_sep"])):
+        ("strip", "Punched strip (references: spacing {h}, {n} steps for l/L 1 -> 2, project: err_R, err_sep; "
+         "the same with carry: err_sep_c; one load step to l/L 1.2: err_R1)",
+         ["R_top", "err_R", "err_R1", "sep_lL", "err_sep", "err_sep_c"])):
         rs = [r for r in rows if r.get("problem") == prob]
         if not rs:
             continue
-        ref = next(r for r in rs if r.get("reference"))
+        ref = next(r for r in rs if r.get("reference") and r.get("role") in (None, "ref"))
         L.append(f"### {title.format(h=ref['spacing'], n=ref['steps'])}\n")
         head = ["spacing", "steps", "lattice, transfer", "particles", "carried", "tri kept", "F carried", "wall s", "detect", "mesh", "solve", "project",
                 "write"] + cols
         L.append("| " + " | ".join(head) + " |")
         L.append("|" + "---|" * len(head))
         for r in sorted(rs, key=lambda r: (not r.get("reference"), r["lattice"] != "square", -r["spacing"], r["steps"], r["transfer"])):
-            name = "**ref**" if r.get("reference") else r["family"]
+            name = (f"**{r.get('role') or 'ref'}** ({r['transfer']})" if r.get("reference") else r["family"])
             if r.get("status") not in ("ok", "partial"):
                 L.append(f"| {r['spacing']:g} | {r['steps']} | {name} | failed: {r.get('error')} |")
                 continue
@@ -559,7 +594,8 @@ def table(res):
     L.append("Pareto-optimal settings (no other setting is both faster and more accurate), by wall time.\n")
     L.append("| problem | error | settings on the frontier: spacing / steps / lattice, transfer -> wall s : error |")
     L.append("|---|---|---|")
-    for prob, q in (("plate", "err_u"), ("plate", "err_R"), ("block", "err_u"), ("strip", "err_R"), ("strip", "err_sep")):
+    for prob, q in (("plate", "err_u"), ("plate", "err_R"), ("block", "err_u"), ("strip", "err_R"), ("strip", "err_R1"),
+                    ("strip", "err_sep"), ("strip", "err_sep_c")):
         rs = [r for r in rows if r.get("problem") == prob and not r.get("reference") and r.get(q) is not None
               and r.get("status") in ("ok", "partial")]
         if rs:
@@ -637,7 +673,7 @@ def _panel_time(ax, rows, prob, q, title, families):
 
 def _panel_steps(ax, rows):
     """The step error |u(h, N) - u(h, 1)| against N: what the transfer adds."""
-    for prob, fams, ls in (("plate", ["square project"], "-"), ("block", ["hex project", "hex carry"], ":")):
+    for prob, fams, ls in (("plate", ["square project", "square carry"], "-"), ("block", ["hex project", "hex carry"], ":")):
         rs = [r for r in rows if r["problem"] == prob and r.get("step_err_u") is not None and r["steps"] > 1]
         for t in fams:
             for h in sorted({r["spacing"] for r in rs if r["family"] == t}, reverse=True):
@@ -652,7 +688,7 @@ def _panel_steps(ax, rows):
     ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("load steps N (same total load)", fontsize=8)
     ax.set_ylabel("step_err_u = |u(h,N) - u(h,1)| (rel. RMS)", fontsize=8)
-    ax.set_title("step error at a fixed spacing (block, carry: round-off)", fontsize=9)
+    ax.set_title("step error at a fixed spacing (plate: square lattice; block, carry: round-off)", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=6, ncol=2)
@@ -669,8 +705,9 @@ def figure(res, path):
     panels = [("plate", "err_u", "plate with a hole, l/L 1.1, square lattice: u error", sq),
               ("plate", "err_u", "plate with a hole, hex lattice (ref. interpolated): u error", hx),
               ("block", "err_u", "clamped hex block (mesh never changes): u error", hx),
-              ("strip", "err_R", "punched strip: reaction at l/L = 1.2, rel. error", sq),
-              ("strip", "err_sep", "punched strip: |l/L of first separation - ref|", sq)]
+              ("strip", "err_R1", "punched strip: reaction at l/L = 1.2 vs one-step ref., rel. error", sq),
+              ("strip", "err_sep", "punched strip: |l/L of first separation - ref (project)|", sq),
+              ("strip", "err_sep_c", "punched strip: |l/L of first separation - ref (carry)|", sq)]
     panels = [p for p in panels if any(r["problem"] == p[0] and r.get(p[1]) is not None and r["family"] in p[3]
                                        for r in rows)]
     n = len(panels) + 1

@@ -169,10 +169,14 @@ def test_homogeneous_carry_equals_project(tmp_path):
 
 def test_strip_separation_event_and_reaction(tmp_path):
     cfg = {"scene": str(ROOT / "pipelines" / "punched-strip" / "scene.toml"), "spacings": [1.0], "steps": [10],
-           "transfers": ["project"], "ref": {"spacing": 0.5, "steps": 20}, "l_over_L_R": 1.2, "until_l_over_L": 1.6}
+           "transfers": ["project"], "ref": {"spacing": 0.5, "steps": 20}, "l_over_L_R": 1.2, "until_l_over_L": 1.6,
+           "ref_R1": {"spacing": 0.5}}
     rows = wp.sweep_strip(PFEM, cfg, tmp_path, 1, quiet)
-    ref, r = rows
-    for x in rows:
+    ref, r1, r = rows
+    assert r1["role"] == "ref_R1" and r1["steps"] == 5 and r1["steps_run"] == 1  # one load step to l/L 1.2
+    assert "sep_lL" not in r1
+    assert r["err_R1"] == pytest.approx(abs(r["R_top"] - r1["R_top"]) / r1["R_top"])
+    for x in (ref, r):
         assert x["status"] == "ok"
         n, N = x["sep_step"], x["steps"]
         assert n is not None
