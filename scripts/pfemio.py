@@ -202,10 +202,19 @@ def separation(rundir, pfem=None):
         if p.returncode == 0 and p.stdout.strip().startswith("{"):
             rec = json.loads(p.stdout)
             rec.setdefault("source", "pfem separation")
-            return _complete(rec, rundir)
+            return _came_apart(_complete(rec, rundir), rundir)
     except (OSError, subprocess.TimeoutExpired, json.JSONDecodeError):
         pass
-    return separation_py(rundir)
+    return _came_apart(separation_py(rundir), rundir)
+
+
+def _came_apart(rec, rundir):
+    """The stage pipeline does not stop where `pfem run` does: its solve of a
+    step whose mesh no longer joins the loads applies no load and sets
+    /solution@came_apart = 1; report that step as `stopped_at`."""
+    if rec.get("stopped_at") is None:
+        rec["stopped_at"] = came_apart_step(rundir)
+    return rec
 
 
 def _complete(rec, rundir):
@@ -231,6 +240,15 @@ def _complete(rec, rundir):
     rec.setdefault("stopped_at", stopped["step"] if stopped is not None else None)
     rec.setdefault("last_step", max(steps))
     return rec
+
+
+def came_apart_step(rundir):
+    """The first step whose solve found the body come apart, or None."""
+    for k, p in sorted(step_files(rundir).items()):
+        with h5py.File(p, "r") as f:
+            if "solution" in f and int(f["solution"].attrs.get("came_apart", 0)) == 1:
+                return k
+    return None
 
 
 def _row_of(ids):
