@@ -11,25 +11,11 @@ use pfem::mesh::{check_mesh_invariants, edge_neighbors, mesh_report, piece_of_pa
 use pfem::predicates::circumradius_le;
 use pfem::Point;
 
-// ---------- deterministic generators ----------
+#[path = "geom_common.rs"]
+mod gc;
+use gc::{canon_tris, Rng};
 
-struct Rng(u64);
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        // splitmix64
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn f(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-}
+// ---------- deterministic generators ----------
 
 fn uniform(n: usize, seed: u64) -> Vec<Point> {
     let mut r = Rng(seed);
@@ -199,19 +185,6 @@ fn permute(points: &[Point], seed: u64) -> (Vec<Point>, Vec<u32>) {
         perm.swap(i, j);
     }
     (perm.iter().map(|&o| points[o as usize]).collect(), perm)
-}
-
-fn canon_tris(tris: &[[u32; 3]], map: &[u32]) -> Vec<[u32; 3]> {
-    let mut v: Vec<[u32; 3]> = tris
-        .iter()
-        .map(|t| {
-            let m = t.map(|i| map[i as usize]);
-            let k = (0..3).min_by_key(|&k| m[k]).unwrap();
-            [m[k], m[(k + 1) % 3], m[(k + 2) % 3]]
-        })
-        .collect();
-    v.sort();
-    v
 }
 
 // ---------- differential tests vs the brute force (no ties) ----------

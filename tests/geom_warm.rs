@@ -13,25 +13,11 @@ use pfem::predicates::{incircle, orient2d};
 use pfem::scene::Lattice;
 use pfem::Point;
 
-// ---------- generators ----------
+#[path = "geom_common.rs"]
+mod gc;
+use gc::{canon_tris, Rng};
 
-struct Rng(u64);
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn f(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// uniform in [-1, 1)
-    fn s(&mut self) -> f64 {
-        2.0 * self.f() - 1.0
-    }
-}
+// ---------- generators ----------
 
 fn grid(nx: usize, ny: usize) -> Vec<Point> {
     let mut v = Vec::with_capacity(nx * ny);
@@ -164,17 +150,7 @@ fn assert_delaunay(pts: &[Point], t: &Triangulation, what: &str) {
 }
 
 fn rename(t: &Triangulation, perm: &[u32]) -> Vec<[u32; 3]> {
-    let mut v: Vec<[u32; 3]> = t
-        .triangles
-        .iter()
-        .map(|x| {
-            let m = x.map(|i| perm[i as usize]);
-            let k = (0..3).min_by_key(|&k| m[k]).unwrap();
-            [m[k], m[(k + 1) % 3], m[(k + 2) % 3]]
-        })
-        .collect();
-    v.sort();
-    v
+    canon_tris(&t.triangles, perm)
 }
 
 // ---------- warm == fresh ----------
