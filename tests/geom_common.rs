@@ -1,8 +1,10 @@
-//! Helpers shared by the geometry tests (`geom_alpha`, `geom_warm`), included
-//! with `#[path = "geom_common.rs"] mod gc;`; compiled on its own it has no tests.
+//! Helpers shared by the geometry tests (`geom_alpha`, `geom_warm`) and the
+//! stress tests (`stress_common` re-exports [`Rng`]), included with
+//! `#[path = "geom_common.rs"] mod gc;`; compiled on its own it has no tests.
 #![allow(dead_code)]
 
 /// splitmix64: a deterministic, seeded generator.
+#[derive(Clone, Debug)]
 pub struct Rng(pub u64);
 
 impl Rng {
@@ -24,6 +26,10 @@ impl Rng {
     /// Uniform in 0..n.
     pub fn below(&mut self, n: usize) -> usize {
         (self.next_u64() % n as u64) as usize
+    }
+    /// A uniformly chosen element of `v` (not empty).
+    pub fn pick<'a, T>(&mut self, v: &'a [T]) -> &'a T {
+        &v[self.below(v.len())]
     }
 }
 
