@@ -107,7 +107,6 @@ impl StepWriter {
     }
 }
 
-#[allow(dead_code)]
 fn stamp_write(st: State, rep: &Report, input_hash: String, path: &Path, cl: &str) -> Result<State> {
     let st = stamp(st, rep, input_hash, cl);
     st.write(path)?;
@@ -122,40 +121,14 @@ fn stage_out(st: State, rep: &Report, input_hash: String, keep: Option<PathBuf>,
     }
 }
 
-/// Whether some mesh piece holds both a particle of a set with prescribed
-/// motion (`displace`, `affine`) and a particle of a set with `fix`. A scene
-/// without one of the two kinds always "connects" (nothing to check).
+/// [`stages::connects_loads`] of a meshed state.
 pub fn connects_loads(st: &State) -> Result<bool> {
     let scene = stages::scene_of(st)?;
     let n = st.i64s("/particles/id").map_err(Error::Input)?.len();
     let tris = st.index_rows::<3>("/mesh/triangles", n).map_err(Error::Input)?;
     let piece = st.i64s("/mesh/piece").map_err(Error::Input)?;
-    let mut node_piece: Vec<Vec<i64>> = vec![Vec::new(); n];
-    for (t, p) in tris.iter().zip(&piece) {
-        for &v in t {
-            node_piece[v as usize].push(*p);
-        }
-    }
-    let mut moving = std::collections::BTreeSet::new();
-    let mut fixed = std::collections::BTreeSet::new();
-    let (mut has_moving, mut has_fixed) = (false, false);
-    for (k, bc) in scene.bc.iter().enumerate() {
-        let set = st.i64s(&format!("/sets/bc{k}")).map_err(Error::Input)?;
-        let target = if bc.fix.is_some() {
-            has_fixed = true;
-            &mut fixed
-        } else {
-            has_moving = true;
-            &mut moving
-        };
-        for i in set {
-            target.extend(node_piece[i as usize].iter().copied());
-        }
-    }
-    if !(has_moving && has_fixed) || scene.tool.is_some() {
-        return Ok(true);
-    }
-    Ok(moving.intersection(&fixed).next().is_some())
+    let sets = stages::sets_of(st, &scene, n)?;
+    Ok(stages::connects_loads(&scene, &sets, n, &tris, &piece))
 }
 
 /// The `reused` / `skipped` lists of the stage reports, as `"stage: item"`.

@@ -442,7 +442,7 @@ pub struct SolveOptions {
     pub max_cuts: Option<u32>,
 }
 
-fn sets_of(st: &State, scene: &crate::scene::Scene, n: usize) -> Result<crate::sets::Sets> {
+pub(crate) fn sets_of(st: &State, scene: &crate::scene::Scene, n: usize) -> Result<crate::sets::Sets> {
     let mut per_bc = Vec::with_capacity(scene.bc.len());
     for k in 0..scene.bc.len() {
         let path = format!("/sets/bc{k}");
@@ -455,9 +455,33 @@ fn sets_of(st: &State, scene: &crate::scene::Scene, n: usize) -> Result<crate::s
     Ok(crate::sets::Sets { per_bc })
 }
 
-/// `F_old` at the Gauss points: carried over exactly from the previous step
-/// when `transfer = "carry"` and the mesh has the same triangles, otherwise
-/// interpolated from the nodal `F` (eq. 19). Returns the source's name too.
+/// Whether some mesh piece (`piece[t]` of triangle `t`, `n` particles) holds both a
+/// particle of a set with prescribed motion (`displace`, `affine`) and a
+/// particle of a set with `fix`. A scene without one of the two kinds, or
+/// with a tool, always "connects" (nothing to check).
+pub fn connects_loads(scene: &crate::scene::Scene, sets: &crate::sets::Sets, n: usize, tris: &[[u32; 3]], piece: &[i64]) -> bool {
+    let has_fixed = scene.bc.iter().any(|bc| bc.fix.is_some());
+    let has_moving = scene.bc.iter().any(|bc| bc.fix.is_none());
+    if !(has_moving && has_fixed) || scene.tool.is_some() {
+        return true;
+    }
+    let mut node_piece: Vec<Vec<i64>> = vec![Vec::new(); n];
+    for (t, p) in tris.iter().zip(piece) {
+        for &v in t {
+            node_piece[v as usize].push(*p);
+        }
+    }
+    let mut moving = BTreeSet::new();
+    let mut fixed = BTreeSet::new();
+    for (bc, set) in scene.bc.iter().zip(&sets.per_bc) {
+        let target = if bc.fix.is_some() { &mut fixed } else { &mut moving };
+        for &i in set {
+            target.extend(node_piece[i as usize].iter().copied());
+        }
+    }
+    moving.intersection(&fixed).next().is_some()
+}
+
 /// `F_old` at the Gauss points of `tris` (eq. 19), and how it was obtained.
 ///
 /// With `solver.transfer = "carry"` every triangle that was already in the
@@ -541,12 +565,13 @@ pub fn solve_with(input: &State, opts: &SolveOptions, reuse: &mut crate::newton:
     let sets = sets_of(input, &scene, n)?;
     let incr = crate::sets::prescribed_increments(&scene, &sets, &x0, &xi, step as u32).map_err(|e| Error::Input(e.to_string()))?;
     // The body has come apart (no mesh piece joins a set with prescribed
-    // motion to a fixed set, [`crate::run::connects_loads`]): the load has no
+    // motion to a fixed set, [`connects_loads`]): the load has no
     // path any more, so the step applies none. Every particle of the mesh is
     // held where it is (u = 0, F = F_old; the reactions are the pieces'
     // unbalanced internal forces). `pfem run` stops before such a step; the
     // stage commands go on, and each later step repeats the state.
-    let apart = !crate::run::connects_loads(input)?;
+    let piece = input.i64s("/mesh/piece").map_err(Error::Input)?;
+    let apart = !connects_loads(&scene, &sets, n, &tris, &piece);
     let prescribed: Vec<crate::newton::Prescribed> = if apart {
         let mut nodes: Vec<u32> = tris.iter().flatten().copied().collect();
         nodes.sort_unstable();
