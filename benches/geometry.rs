@@ -35,6 +35,9 @@
 //!   `U(-0.1, 0.1)` in x and y (seed 43); `r = 1.3 h_min`.
 //! * `grid`: exact `m x m` integer grid; `r = 1.3 h_min = 1.3`.
 
+#[path = "common/mod.rs"]
+mod common;
+use common::median;
 use std::io::Write;
 use std::time::Instant;
 
@@ -133,16 +136,6 @@ fn run_once(kind: &str, pts: &[Point]) -> Timing {
         n_tri: shape.triangles.len(),
         n_seg: shape.segments.len(),
         n_pieces: rep.n_pieces,
-    }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
     }
 }
 

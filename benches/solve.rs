@@ -32,6 +32,9 @@
 //!   factorisation and the pattern build (done once per mesh) are reported
 //!   apart as `sym` and `pattern`.
 
+#[path = "common/mod.rs"]
+mod common;
+use common::median;
 use std::io::Write;
 use std::time::Instant;
 
@@ -80,16 +83,6 @@ fn boundary(m: usize, pts: &[Point]) -> Vec<Prescribed> {
         bc.push(Prescribed { node: n as u32, comp: 1, increment: STRETCH * pts[n][1] });
     }
     bc
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 fn write_f64_pairs(path: &str, v: &[Point]) {

@@ -12,6 +12,9 @@
 //! paths, then medians over the warm steps and the ratios warm/fresh.
 //! `scripts/bench_step.sh` runs it; the table is in docs/benchmarks-step.md.
 
+#[path = "common/mod.rs"]
+mod common;
+use common::median;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -22,16 +25,6 @@ use pfem::state::State;
 fn arg(name: &str) -> Option<String> {
     let a: Vec<String> = std::env::args().collect();
     a.iter().position(|x| x == name).and_then(|i| a.get(i + 1).cloned())
-}
-
-fn median(v: &[f64]) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
 fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
@@ -106,9 +99,9 @@ fn main() {
         }
         st = p;
     }
-    let col = |k: usize| median(&rows.iter().map(|r| r[k]).collect::<Vec<_>>());
-    let warm_geo = median(&rows.iter().map(|r| r[0] + r[1]).collect::<Vec<_>>());
-    let fresh_geo = median(&rows.iter().map(|r| r[6] + r[7]).collect::<Vec<_>>());
+    let col = |k: usize| median(rows.iter().map(|r| r[k]).collect());
+    let warm_geo = median(rows.iter().map(|r| r[0] + r[1]).collect());
+    let fresh_geo = median(rows.iter().map(|r| r[6] + r[7]).collect());
     println!("\nmedians over the {} warm steps (s):", rows.len());
     println!("  warm : detect {:.4}  mesh {:.4}  solve {:.3}  project {:.4}  hash {:.4}  write {:.4}", col(0), col(1), col(2), col(3), col(4), col(5));
     println!("  fresh: detect {:.4}  mesh {:.4}  solve {:.3}", col(6), col(7), col(8));
