@@ -1,19 +1,18 @@
-"""Reading pfem state files, run folders and archives (h5py), and the
-separation record of a run (`pfem separation --json`).
+"""The scripts' and tests' reading helpers, on top of the package `pfem`
+(python/src/pfem, installed into .venv by `make venv`; imported from the
+source tree when it is not installed). New code should use the package:
 
-A run folder, as `pfem run SCENE -o DIR --keep-stages` and the Make pipelines
-(pipelines/common.mk) write it: DIR/step-NNNN.h5 (after project of step NNNN)
-and DIR/stages/step-NNNN-{detect,mesh,solve}.h5.
+    import pfem
+    run = pfem.open("out/run")      # run folder or archive
+    st = run.step(5)                # st.x, st.triangles, st.arrays["/gauss/F"], st.to_pyvista(), ...
 
-Timing convention of a step file (schemas/pfem-state-v2.json): /boundary in
-step-NNNN.h5 is the boundary detected at the START of step NNNN, i.e. on the
-positions at the END of step NNNN-1; /particles/x is the position at the END of
-step NNNN. A run that stopped because the body came apart has no step file for
-the step whose mesh did not connect the loads, but its kept detect file
-(stages/) holds the boundary that shows the loss; `load_run` reads it too.
+What is left here: `read_state` / `load_run` (a state as a dict of arrays,
+the form the tests and work_precision.py use; tensors always n x 2 x 2, as
+the package reads them), the paper quantities on such dicts, and the command
+line below (the pipelines' separation.json and `make summary`).
 
-The pfem binary is `pfem_bin()`: $PFEM_BIN, else the repository's release
-build, else its debug build.
+The pfem binary is `pfem_bin()`: $PFEM_BIN, else `pfem` on PATH, else the
+repository's release build, else its debug build (pfem.find_binary).
 
     pfemio.py RUN [--summary]     separation record (JSON) of a run folder or
                                   archive; --summary: one line (RUN may also be
@@ -23,34 +22,45 @@ build, else its debug build.
 from __future__ import annotations
 
 import json
-import os
-import re
-import subprocess
-import tomllib
+import sys
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-STEP_RE = re.compile(r"^step-(\d{4})\.h5$")
+try:
+    import pfem
+except ImportError:  # not installed: the source tree
+    sys.path.insert(0, str(ROOT / "python" / "src"))
+    import pfem
+from pfem.analysis import scene_kind, tan_gamma  # noqa: F401,E402 (re-exported)
 
 
 def pfem_bin():
-    """$PFEM_BIN, else <repo>/target/release/pfem, else <repo>/target/debug/pfem."""
-    if os.environ.get("PFEM_BIN"):
-        return os.environ["PFEM_BIN"]
-    for build in ("release", "debug"):
-        p = ROOT / "target" / build / "pfem"
-        if p.is_file():
-            return str(p)
-    raise SystemExit("no pfem binary: set PFEM_BIN or build one (cargo build --release)")
+    """pfem.find_binary(), or exit with its message."""
+    try:
+        return pfem.find_binary()
+    except pfem.BinaryError as e:
+        raise SystemExit(str(e)) from None
 
 
-# ---------------------------------------------------------------- reading
+def open_run(src):
+    """pfem.open(src), or exit with the message naming the path."""
+    try:
+        return pfem.open(src)
+    except pfem.PfemFileError as e:
+        raise SystemExit(str(e)) from None
 
-def read_state(path):
-    """Read a state file into a dict of numpy arrays and attributes.
+
+# ---------------------------------------------------------------- reading (dicts)
+
+_BOUNDARY = ("segments", "stretch", "continuum_stretch", "lost", "lost_stretch", "gained", "gained_stretch", "kind")
+_OTHER = (("triangles", "/mesh/triangles"), ("gauss_F", "/gauss/F"), ("eig_C", "/gauss/eig_C"),
+          ("eig_vec", "/gauss/eig_vec"), ("polygon", "/contact/polygon"))
+
+
+def as_dict(st: pfem.Step) -> dict:
+    """A Step as a dict of arrays and attributes.
 
     Keys: 'path', 'step', 'stage', 'id', 'X0', 'x', 'F', 'scene' (dict), 'sets'
     (dict name -> row indices), and when present 'segments', 'stretch',
@@ -60,82 +70,55 @@ def read_state(path):
     'contact' (its attributes), 'solution' (the attributes of /solution) and
     'bc_reaction'.
     """
-    out = {"path": str(path)}
-    with h5py.File(path, "r") as f:
-        out["step"] = int(f.attrs["step"])
-        out["stage"] = _s(f.attrs["stage"])
-        p = f["particles"]
-        for k in ("id", "X0", "x", "F"):
-            out[k] = p[k][()]
-        out["scene"] = tomllib.loads(_s(f["scene"].attrs["toml"]))
-        out["sets"] = {k: f["sets"][k][()] for k in f["sets"]} if "sets" in f else {}
-        if "boundary" in f:
-            b = f["boundary"]
-            for k in ("segments", "stretch", "continuum_stretch", "lost", "lost_stretch", "gained", "gained_stretch", "kind"):
-                if k in b:
-                    out[k] = b[k][()]
-            for k in ("alpha", "r", "h_min"):
-                out[k] = float(b.attrs[k])
-        for key, name in (("triangles", "mesh/triangles"), ("gauss_F", "gauss/F"), ("eig_C", "gauss/eig_C"),
-                          ("eig_vec", "gauss/eig_vec"), ("polygon", "contact/polygon")):
-            if name in f:
-                out[key] = f[name][()]
-        if "solution" in f:
-            out["solution"] = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f["solution"].attrs.items()}
-            if "bc_reaction" in f["solution"]:
-                out["bc_reaction"] = f["solution/bc_reaction"][()]
-        if "contact" in f:
-            out["contact"] = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f["contact"].attrs.items()}
-    for k in ("lost", "gained", "segments", "triangles"):
-        if k in out:
-            out[k] = np.asarray(out[k]).reshape(-1, 3 if k == "triangles" else 2)
+    a = st.arrays
+    out = {"path": str(st.file), "step": st.number, "stage": st.stage, "id": st.ids, "X0": st.X0, "x": st.x,
+           "F": st.F, "scene": st.scene, "sets": st.sets}
+    for k in _BOUNDARY:
+        if f"/boundary/{k}" in a:
+            out[k] = a[f"/boundary/{k}"]
+    if st.has("boundary"):
+        b = st.attrs("/boundary")
+        for k in ("alpha", "r", "h_min"):
+            out[k] = float(b[k])
+    for key, name in _OTHER:
+        if name in a:
+            out[key] = a[name]
+    if st.has("solution"):
+        out["solution"] = st.attrs("/solution")
+        if "/solution/bc_reaction" in a:
+            out["bc_reaction"] = a["/solution/bc_reaction"]
+    if st.has("contact"):
+        out["contact"] = st.attrs("/contact")
     return out
 
 
-def _s(v):
-    return v.decode() if isinstance(v, bytes) else str(v)
+def read_state(path) -> dict:
+    """One state file as a dict (as_dict)."""
+    return as_dict(pfem.read_step(path))
 
 
 def step_files(rundir):
     """{step: path} of the step-NNNN.h5 files of a run folder."""
-    out = {}
-    for p in Path(rundir).iterdir():
-        m = STEP_RE.match(p.name)
-        if m:
-            out[int(m.group(1))] = p
-    return dict(sorted(out.items()))
+    return dict(open_run(rundir).files)
 
 
-def load_run(rundir):
-    """All step states of a run folder, by step (step 0 = init), and the kept
-    detect state (stages/) of the step after the last step file where the run
-    stopped because the body came apart (or None). As `pfem separation`: the
-    detection counts only when the run's `stopped.json` names that step; in a
-    killed `--keep-stages` run it is an interrupted step."""
-    steps = {k: read_state(p) for k, p in step_files(rundir).items()}
-    if not steps:
-        raise SystemExit(f"{rundir}: no step-NNNN.h5 files")
-    nxt = max(steps) + 1
-    stop = Path(rundir) / "stages" / f"step-{nxt:04d}-detect.h5"
-    marker = Path(rundir) / "stopped.json"
-    try:
-        stopped = json.loads(marker.read_text())
-    except (OSError, ValueError):
-        stopped = None
-    came_apart = isinstance(stopped, dict) and stopped.get("reason") == "came_apart" and stopped.get("step") == nxt
-    return steps, (read_state(stop) if came_apart and stop.is_file() else None)
+def load_run(src):
+    """All step states of a run folder or an archive as dicts, by step (step
+    0 = init), and the kept detect state of the step where the run stopped
+    because the body came apart (or None): pfem.Run.stop_detection."""
+    run = open_run(src)
+    stop = run.stop_detection()
+    return {k: as_dict(run.step(k)) for k in run.steps}, (as_dict(stop) if stop is not None else None)
 
 
 def archive_steps(archive):
     """The step numbers an archive (`pfem archive`) holds."""
-    with h5py.File(archive, "r") as f:
-        return sorted(int(k) for k in f["steps"].keys())
+    return open_run(archive).steps
 
 
 def extract(archive, step, out):
     """`pfem extract ARCHIVE --step STEP -o OUT`: one step of an archive as a state file."""
-    subprocess.run([pfem_bin(), "extract", str(archive), "--step", str(step), "-o", str(out)], check=True, capture_output=True)
-    return Path(out)
+    return open_run(archive).extract(step, out)
 
 
 def row_of(ids):
@@ -152,53 +135,13 @@ def element_of(st, ra, rb):
     return int(k[0]) if len(k) else None
 
 
-def pick_step(rundir, which):
-    """(step file, segments lost at the next detection or None) of a run folder
-    to draw: which = 'last' (the last step file), a step number, or 'critical':
-    the last step before the detection that loses the first boundary segment
-    (with those segments), or without any loss the last step that has a mesh."""
-    files = step_files(rundir)
-    if which == "last":
-        return files[max(files)], None
-    if which != "critical":
-        return files[int(which)], None
-    sep = separation(rundir)
-    f = sep.get("first_separation")
-    if f:
-        n = f["step"]
-        lost = next(s["lost"] for s in sep["steps"] if s["step"] == n)
-        return files[max(k for k in files if k <= n - 1)], lost
-    meshed = [k for k, p in files.items() if k > 0 and _has_mesh(p)]
-    return files[max(meshed) if meshed else max(files)], None
-
-
-def _has_mesh(path):
-    with h5py.File(path, "r") as f:
-        return "mesh/triangles" in f and f["mesh/triangles"].shape[0] > 0
-
-
-# ---------------------------------------------------------------- paper quantities
-
-def scene_kind(scene):
-    """'shear' when a [[bc]] has an affine map, else 'tension'."""
-    return "shear" if any("affine" in bc for bc in scene.get("bc", [])) else "tension"
-
-
-def tan_gamma(scene):
-    for bc in scene.get("bc", []):
-        if "affine" in bc:
-            return float(bc["affine"][0][1])
-    return 0.0
-
+# ---------------------------------------------------------------- paper quantities (dicts)
 
 def l_over_L(state):
-    """The paper's l/L of a state (Fig. 7, 12-14): current height over initial
-    height for tension; 1 + tan(gamma) (gamma the shear angle reached at this
-    step, t = step/count) for shear."""
+    """The paper's l/L of a state dict (pfem.analysis.l_over_L)."""
     sc = state["scene"]
     if scene_kind(sc) == "shear":
-        t = state["step"] / float(sc["steps"]["count"])
-        return 1.0 + t * tan_gamma(sc)
+        return 1.0 + state["step"] / float(sc["steps"]["count"]) * tan_gamma(sc)
     x, X0 = state["x"], state["X0"]
     return float((x[:, 1].max() - x[:, 1].min()) / (X0[:, 1].max() - X0[:, 1].min()))
 
@@ -221,14 +164,12 @@ def segment_stretch_history(steps, ids):
 # ---------------------------------------------------------------- separation
 
 def separation(run):
-    """The record of `pfem separation RUN --json` (run folder or archive):
-    alpha, r, critical_stretch, critical_lambda_C, per step the lost and gained
-    segments (ids, stretch, cause, midpoint, midpoint_x0, ...),
-    first_separation, first_gained, stopped_at and last_step."""
-    p = subprocess.run([pfem_bin(), "separation", str(run), "--json"], capture_output=True, text=True)
-    if p.returncode != 0:
-        raise SystemExit(f"pfem separation {run}: {p.stderr.strip()}")
-    return json.loads(p.stdout)
+    """The record of `pfem separation RUN --json` (run folder or archive),
+    pfem.Run.separation; exits with pfem's message when it fails."""
+    try:
+        return open_run(run).separation()
+    except pfem.BinaryError as e:
+        raise SystemExit(str(e)) from None
 
 
 def summary(rec):

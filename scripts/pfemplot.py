@@ -1,10 +1,13 @@
-"""Shared figure code of the scripts: off-screen matplotlib (Agg), boundary
-segments, the segments lost at the next detection, the alpha-circles of a
-segment and the lambda_C,max contour with the rigid tool (paper Figs. 16-18).
+"""Shared figure code of the scripts: off-screen matplotlib (Agg), the input
+of a figure (state file, run folder or archive), boundary segments, the
+segments lost at the next detection, the alpha-circles of a segment, the
+lambda_C,max colour range and bar, and the lambda_C,max contour with the
+rigid tool (paper Figs. 16-18). States are pfem.Step objects.
 
     from pfemplot import plt      # pyplot on the Agg backend
 """
 import math
+from pathlib import Path
 
 import matplotlib
 
@@ -14,24 +17,77 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
-import pfemio  # noqa: E402
+import pfemio  # noqa: E402  (makes `import pfem` work from the source tree)
+import pfem  # noqa: E402
+from pfem.analysis import pick_step  # noqa: E402
 
-__all__ = ["plt", "segments", "lost_segments", "alpha_circle_centres", "inside_circle", "draw_tool", "tool_tip"]
+__all__ = ["plt", "open_input", "segments", "lost_segments", "alpha_circle_centres", "inside_circle", "draw_tool",
+           "tool_tip", "colour_range", "lambda_colorbar", "LAMBDA_LABEL"]
+
+LAMBDA_LABEL = r"$\lambda_{C,\max}$ [-]"
+# z-order: field < boundary < tool < lost segments (the subject of a figure is never hidden)
+Z_FIELD, Z_BOUNDARY, Z_TOOL, Z_LOST = 1, 2, 3, 5
+
+
+def open_input(path, which="critical"):
+    """(Step, lost segments or None, Run or None) of a figure's input: a
+    state file (that state), or a run folder or an archive (its step
+    `which`: critical | last | N, pfem.analysis.pick_step)."""
+    p = Path(path)
+    if p.is_file() and pfem.schema_of(p) == "pfem-state":
+        return pfem.read_step(p), None, None
+    run = pfemio.open_run(p)
+    st, lost = pick_step(run, which)
+    return st, lost, run
 
 
 def segments(ax, x, segs, lw, color="k"):
     """Boundary segments (rows into the positions x) as lines."""
     if len(segs):
-        ax.add_collection(LineCollection(x[segs], colors=color, linewidths=lw))
+        ax.add_collection(LineCollection(x[segs], colors=color, linewidths=lw, zorder=Z_BOUNDARY))
 
 
 def lost_segments(ax, st, x, lost, loc):
-    """The segments lost at the next detection (separation entries, by ids) in
-    red, with a legend at loc."""
-    rows = pfemio.row_of(st["id"])
-    ls = [[x[rows[e["ids"][0]]], x[rows[e["ids"][1]]]] for e in lost]
-    ax.add_collection(LineCollection(ls, colors="red", linewidths=2.5, label="lost at next detection"))
+    """The segments lost at the next detection (separation entries, by ids)
+    in red, above everything else (the tool included), with a legend at loc."""
+    rows = st.rows_of([e["ids"] for e in lost])
+    ax.add_collection(LineCollection(x[rows], colors="red", linewidths=2.5, zorder=Z_LOST, label="lost at next detection"))
     ax.legend(loc=loc, fontsize=7)
+
+
+def colour_range(values, crit):
+    """(vmin, vmax) of a lambda_C,max colour scale that fits the field: from
+    min(1, smallest value) (1 = undeformed) to the largest value; crit
+    (4 alpha^2) is drawn on the bar only when it lies inside. A field
+    without spread (every value the same) gets a range of 1 % around it;
+    no values: (1, crit)."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return 1.0, float(crit)
+    lo, hi = min(1.0, float(v.min())), float(v.max())
+    if hi - lo < 1e-9 * max(abs(hi), 1.0):
+        hi = lo + 0.01 * max(abs(lo), 1.0)
+    return lo, hi
+
+
+def lambda_colorbar(fig, mappable, crit, ax=None, cax=None, **kw):
+    """The lambda_C,max colour bar; 4 alpha^2 (crit) as a red line with a
+    tick when it lies in the range, else written (red) at the end of the bar
+    it lies beyond. Returns the colour bar."""
+    cb = fig.colorbar(mappable, ax=ax, cax=cax, **kw)
+    cb.set_label(LAMBDA_LABEL)
+    lo, hi = mappable.get_clim()
+    if lo <= crit <= hi:
+        cb.ax.axhline(crit, color="red", lw=2)
+        ticks = [t for t in cb.get_ticks() if lo <= t <= hi and abs(t - crit) > 0.06 * (hi - lo)]
+        cb.set_ticks(ticks + [crit])
+        cb.set_ticklabels([f"{t:g}" for t in ticks] + [r"$4\alpha^2$=%.3g" % crit])
+    else:
+        above = crit > hi
+        cb.ax.text(0.5, 1.02 if above else -0.02, (r"$4\alpha^2$ = %.3g" % crit) + ("\n(above)" if above else "\n(below)"),
+                   transform=cb.ax.transAxes, ha="center", va="bottom" if above else "top", color="red", fontsize=7)
+    return cb
 
 
 def alpha_circle_centres(xi, xj, r):
@@ -58,46 +114,49 @@ def inside_circle(x, m, r, skip, rel=1e-12):
 
 def tool_tip(st):
     """The tool vertex nearest to a particle."""
-    P, x = st["polygon"], st["x"]
+    P, x = st.polygon, st.x
     d = [np.min(np.hypot(*(x - p).T)) for p in P]
     return P[int(np.argmin(d))]
 
 
-def draw_tool(ax, st, lost=None, zoom=None, colorbar=True, fig=None):
-    """lambda_C,max (/gauss/eig_C[:,0]) on the deformed workpiece, colour bar
-    from 1 to 4 alpha^2 (above: red), boundary segments in black, the lost ones
-    in red, the tool (/contact/polygon) in grey; zoom: a square window of that
-    half-width around the tool tip. Returns the tripcolor (or None)."""
-    x = st["x"]
-    tri = st.get("triangles", np.zeros((0, 3), int))
-    eig = st.get("eig_C", np.zeros((0, 2)))
-    alpha = st.get("alpha", 1.0)
-    crit = 4 * alpha * alpha
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_over("red")
-    pc = None
-    if len(tri):
-        pc = ax.tripcolor(x[:, 0], x[:, 1], tri, facecolors=eig[:, 0], cmap=cmap, vmin=1.0, vmax=crit, edgecolors="none")
-        if colorbar:
-            cb = (fig or ax.figure).colorbar(pc, ax=ax, extend="max", shrink=0.85)
-            cb.set_label(r"$\lambda_{C,\max}$  (limit $4\alpha^2$ = %.3g)" % crit)
-    segments(ax, x, st.get("segments", np.zeros((0, 2), int)), 0.7)
-    if lost:
-        lost_segments(ax, st, x, lost, "lower left")
-    ax.plot(x[:, 0], x[:, 1], ",", color="0.3")
-    if st.get("polygon") is not None:
-        ax.add_patch(Polygon(st["polygon"], closed=True, facecolor="0.75", edgecolor="0.2", lw=1.0, alpha=0.9, zorder=3))
-    ax.set_aspect("equal")
+def tool_limits(st, zoom=None, pad=0.03):
+    """(xlim, ylim) of a tool figure: the workpiece and the tool with a 3 %
+    margin, or with zoom a square of that half-width around the tool tip."""
     if zoom:
         c = tool_tip(st)
-        ax.set_xlim(c[0] - zoom, c[0] + zoom)
-        ax.set_ylim(c[1] - zoom, c[1] + zoom)
-    else:
-        P = np.vstack([x] + ([st["polygon"]] if st.get("polygon") is not None else []))
-        lo, hi = P.min(0), P.max(0)
-        pad = 0.03 * (hi - lo).max()
-        ax.set_xlim(lo[0] - pad, hi[0] + pad)
-        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        return (c[0] - zoom, c[0] + zoom), (c[1] - zoom, c[1] + zoom)
+    P = np.vstack([st.x] + ([st.polygon] if st.polygon is not None else []))
+    lo, hi = P.min(0), P.max(0)
+    m = pad * (hi - lo).max()
+    return (lo[0] - m, hi[0] + m), (lo[1] - m, hi[1] + m)
+
+
+def draw_tool(ax, st, lost=None, zoom=None, colorbar=True, fig=None, clim=None, limits=None):
+    """lambda_C,max (/gauss/eig_C[:,0]) on the deformed workpiece, colour
+    range fitted to the field (colour_range; clim to give one), boundary
+    segments in black, the tool (/contact/polygon) in grey, the lost
+    segments in red above it; zoom: a square window of that half-width
+    around the tool tip (limits: given (xlim, ylim) instead). Returns the
+    tripcolor (or None)."""
+    x, tri = st.x, st.triangles
+    crit = 4 * st.alpha ** 2
+    pc = None
+    if len(tri):
+        lo, hi = clim or colour_range(st.lambda_c_max, crit)
+        pc = ax.tripcolor(x[:, 0], x[:, 1], tri, facecolors=st.lambda_c_max, cmap="viridis", vmin=lo, vmax=hi,
+                          edgecolors="none", zorder=Z_FIELD)
+        if colorbar:
+            lambda_colorbar(fig or ax.figure, pc, crit, ax=ax, shrink=0.85)
+    segments(ax, x, st.segments, 0.7)
+    if lost:
+        lost_segments(ax, st, x, lost, "lower left")
+    ax.plot(x[:, 0], x[:, 1], ",", color="0.3", zorder=Z_BOUNDARY)
+    if st.polygon is not None:
+        ax.add_patch(Polygon(st.polygon, closed=True, facecolor="0.75", edgecolor="0.2", lw=1.0, alpha=0.9, zorder=Z_TOOL))
+    ax.set_aspect("equal")
+    xl, yl = limits or tool_limits(st, zoom)
+    ax.set_xlim(*xl)
+    ax.set_ylim(*yl)
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
     return pc

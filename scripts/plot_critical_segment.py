@@ -19,7 +19,7 @@ per step file (positions at the end of the step):
 The loss is detected at the step after the last drawn step where the pair is
 still a segment (vertical dotted line). Also prints a JSON record.
 
-    plot_critical_segment.py RUNDIR -o fig.png
+    plot_critical_segment.py RUNDIR|ARCHIVE.h5 -o fig.png
 """
 import argparse
 import json
@@ -28,40 +28,42 @@ from pathlib import Path
 import numpy as np
 
 import pfemio
+from pfem.analysis import element_of
 from pfemplot import plt
 
 
 def history(rundir):
-    sep = pfemio.separation(rundir)
+    run = pfemio.open_run(rundir)
+    sep = run.separation()
     f = sep.get("first_separation")
     if not f:
         raise SystemExit(f"{rundir}: no lost segment")
     ids = f["ids"]
     out = {"ids": ids, "loss_step": f["step"], "cause": f["cause"], "stretch_at_loss": f["stretch"],
            "alpha": sep["alpha"], "steps": []}
-    for k, path in pfemio.step_files(rundir).items():
+    for k in run.steps:
         if k == 0 or k >= f["step"]:
             continue
-        st = pfemio.read_state(path)
-        rows = pfemio.row_of(st["id"])
-        ra, rb = rows[ids[0]], rows[ids[1]]
-        H = st["X0"][ra] - st["X0"][rb]
-        h = st["x"][ra] - st["x"][rb]
-        e = pfemio.element_of(st, ra, rb)
-        rec = {"step": k, "h_over_H": float(np.hypot(*h) / np.hypot(*H)), "H_over_hmin": float(np.hypot(*H) / st["h_min"])}
+        st = run.step(k)
+        X0, x = st.X0, st.x
+        ra, rb = st.rows_of(ids)
+        H = X0[ra] - X0[rb]
+        h = x[ra] - x[rb]
+        e = element_of(st, ra, rb)
+        rec = {"step": k, "h_over_H": float(np.hypot(*h) / np.hypot(*H)), "H_over_hmin": float(np.hypot(*H) / st.h_min)}
         if e is not None:
-            Fe = st["gauss_F"][e]
+            Fe = st.arrays["/gauss/F"][e]
             C = Fe.T @ Fe
             N = H / np.hypot(*H)
-            v = st["eig_vec"][e]
+            v = st.arrays["/gauss/eig_vec"][e]
             Fv = Fe @ v
             ang_ref = np.degrees(np.arccos(min(1.0, abs(float(N @ v)) / np.hypot(*v))))
             ang_cur = np.degrees(np.arccos(min(1.0, abs(float(h @ Fv)) / (np.hypot(*h) * np.hypot(*Fv)))))
-            t3 = st["triangles"][e]
-            Fx = np.column_stack([st["x"][t3[1]] - st["x"][t3[0]], st["x"][t3[2]] - st["x"][t3[0]]]) @ np.linalg.inv(
-                np.column_stack([st["X0"][t3[1]] - st["X0"][t3[0]], st["X0"][t3[2]] - st["X0"][t3[0]]]))
+            t3 = st.triangles[e]
+            Fx = np.column_stack([x[t3[1]] - x[t3[0]], x[t3[2]] - x[t3[0]]]) @ np.linalg.inv(
+                np.column_stack([X0[t3[1]] - X0[t3[0]], X0[t3[2]] - X0[t3[0]]]))
             rec["lambda_C_max_exact"] = float(np.linalg.eigvalsh(Fx.T @ Fx)[-1])
-            rec.update(element=e, lambda_C_max=float(st["eig_C"][e, 0]), continuum=float(np.sqrt(N @ C @ N)),
+            rec.update(element=e, lambda_C_max=float(st.lambda_c_max[e]), continuum=float(np.sqrt(N @ C @ N)),
                        angle_ref_deg=float(ang_ref), angle_cur_deg=float(ang_cur))
         out["steps"].append(rec)
     return out
@@ -69,7 +71,7 @@ def history(rundir):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("rundir")
+    ap.add_argument("rundir", help="run folder or archive")
     ap.add_argument("-o", "--output", required=True)
     ap.add_argument("--json", default=None, help="also write the record here")
     a = ap.parse_args(argv)
@@ -86,7 +88,7 @@ def main(argv=None):
     ax.plot([h["loss_step"]], [h["stretch_at_loss"]], "r*", ms=10, label="at its loss (detection of step %d): %.3f" % (h["loss_step"], h["stretch_at_loss"]))
     ax.axvline(h["loss_step"], color="0.5", ls=":", lw=1)
     ax.set_xlabel("load step")
-    ax.set_ylabel("stretch")
+    ax.set_ylabel("stretch [-]")
     ax.set_title(f"critical segment {h['ids']} (alpha = {h['alpha']:g}), lost: {h['cause']}", fontsize=10)
     ax.legend(fontsize=7, loc="upper left")
     ax.grid(alpha=0.3)

@@ -4,32 +4,32 @@ its vertical stretch (current height / initial height), with the closed form
 lambda_C,max = stretch^2 (F = diag(1, stretch)), the limit 4 alpha^2 and the
 stretch 2 alpha where they cross.
 
-    plot_triangle.py RUNDIR -o fig.png
+    plot_triangle.py RUNDIR|ARCHIVE.h5 -o fig.png
 """
 import argparse
 
 import numpy as np
 
 import pfemio
+from pfem.analysis import height_stretch
 from pfemplot import plt
 
 
 def curve(rundir):
     """(stretch, lambda_C,max, alpha) per step >= 1 that has a triangle."""
-    steps, _ = pfemio.load_run(rundir)
     s, lam, alpha = [], [], None
-    for k, st in steps.items():
-        if k == 0 or len(st.get("eig_C", [])) == 0:
+    for st in pfemio.open_run(rundir):
+        if st.number == 0 or len(st.lambda_c_max) == 0:
             continue
-        s.append(pfemio.vertical_stretch(st))
-        lam.append(float(st["eig_C"][:, 0].max()))
-        alpha = st["alpha"]
+        s.append(height_stretch(st))
+        lam.append(float(st.lambda_c_max.max()))
+        alpha = st.alpha
     return np.array(s), np.array(lam), alpha
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("rundir")
+    ap.add_argument("rundir", help="run folder or archive")
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args(argv)
     s, lam, alpha = curve(a.rundir)
@@ -41,8 +41,8 @@ def main(argv=None):
     ax.axhline(crit, color="r", ls="--", label=r"$4\alpha^2$ = %.3g" % crit)
     ax.axvline(2 * alpha, color="r", ls=":", label=r"$h/H = 2\alpha$ = %.3g" % (2 * alpha))
     ax.plot([2 * alpha], [crit], "rx", ms=10)
-    ax.set_xlabel("vertical stretch of the element  h/H")
-    ax.set_ylabel(r"$\lambda_{C,\max}$")
+    ax.set_xlabel("vertical stretch of the element h/H [-]")
+    ax.set_ylabel(r"$\lambda_{C,\max}$ [-]")
     ax.set_title(rf"single triangle, $\alpha$ = {alpha:g}", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

@@ -24,7 +24,6 @@ import tempfile
 import textwrap
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 import pfemio
@@ -59,9 +58,8 @@ def _toml_value(v):
 def _init_of_state(state, tmp):
     """`pfem init --json` of a state's stored scene in folder tmp: the same
     particles, sets and warnings (a file shape reads the state's X0)."""
-    with h5py.File(state, "r") as f:
-        text = pfemio._s(f["scene"].attrs["toml"])
-        x0 = f["particles"]["X0"][()]
+    st = pfemio.pfem.read_step(state)
+    text, x0 = st.attrs("/scene")["toml"], st.X0
     sets = []
     if 'shape = "file"' in text:
         # repr: the shortest text that reads back to the same double.

@@ -1,25 +1,28 @@
 #!/usr/bin/env python3
-"""Markdown table of an alpha sweep: per run folder the first lost boundary
-segment (step, l/L, h/H, cause; marked when it was lost in the detection
-where the body came apart) and the first new (gained) segment.
+"""Markdown table of an alpha sweep: per run (folder or archive) the first
+lost boundary segment (step, l/L, h/H, cause; marked when it was lost in the
+detection where the body came apart) and the first new (gained) segment.
 
-    sweep_table.py RUNDIR [RUNDIR ...] -o summary.md
+    sweep_table.py RUN [RUN ...] -o summary.md [--csv merged.csv]
+
+--csv also writes the sweep's separation events merged into one table, one
+row per lost or gained segment of every run, with the run's alpha and path
+in front (pfem.Run.separation_events).
 """
 import argparse
+import csv
 from pathlib import Path
 
 import pfemio
+from pfem.analysis import l_over_L
 
 
-def row(rd):
-    steps, _ = pfemio.load_run(rd)
-    sep = pfemio.separation(rd)
-
+def row(run, sep):
     def lL(n):
-        return f"{pfemio.l_over_L(steps[n - 1]):.3f}" if n - 1 in steps else "?"
+        return f"{l_over_L(run.step(n - 1)):.3f}" if n - 1 in run.steps else "?"
 
     fs, fg = sep.get("first_separation"), sep.get("first_gained")
-    meshed = [k for k, s in steps.items() if k > 0 and len(s.get("triangles", [])) > 0]
+    meshed = [k for k in run.steps if k > 0 and len(run.step(k).triangles) > 0]
     stop = sep.get("stopped_at")
     lost = (f"step {fs['step']}, l/L {lL(fs['step'])}, h/H {fs['stretch']:.3f}, {fs['cause']}" if fs else "none")
     if fs and fs["step"] == stop:
@@ -31,15 +34,37 @@ def row(rd):
             f"{max(meshed) if meshed else '-'} | {stop if stop else '-'} | {maxlam:.3f} |")
 
 
+def merged_events(runs_seps):
+    """Rows (dicts) of every run's separation events, alpha and run first."""
+    import pfem
+    out = []
+    for run, sep in runs_seps:
+        for e in pfem.separation_events(sep):
+            out.append({"alpha": sep["alpha"], "run": str(run.path), **{k: e[k].item() for k in e.dtype.names}})
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("rundirs", nargs="+")
+    ap.add_argument("rundirs", nargs="+", help="run folders or archives")
     ap.add_argument("-o", "--output", required=True)
+    ap.add_argument("--csv", default=None, help="also write the merged separation events here")
     a = ap.parse_args(argv)
+    runs = [pfemio.open_run(rd) for rd in a.rundirs]
+    seps = [r.separation() for r in runs]
     lines = ["| alpha | 2 alpha | 4 alpha^2 | first lost segment (detection step, l/L there, h/H, cause) | "
              "first new segment | last meshed step | run stopped at | max lambda_C |",
-             "|---|---|---|---|---|---|---|---|"] + [row(rd) for rd in a.rundirs]
+             "|---|---|---|---|---|---|---|---|"] + [row(r, s) for r, s in zip(runs, seps)]
     Path(a.output).write_text("\n".join(lines) + "\n")
+    if a.csv:
+        rows = merged_events(zip(runs, seps))
+        cols = ["alpha", "run", "step", "event", "id_a", "id_b", "stretch", "cause"]
+        tmp = Path(a.csv).with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=cols)
+            w.writeheader()
+            w.writerows(rows)
+        tmp.replace(a.csv)
 
 
 if __name__ == "__main__":
