@@ -34,10 +34,15 @@ def open_input(path, which="critical"):
     state file (that state), or a run folder or an archive (its step
     `which`: critical | last | N, pfem.analysis.pick_step)."""
     p = Path(path)
-    if p.is_file() and pfem.schema_of(p) == "pfem-state":
-        return pfem.read_step(p), None, None
-    run = pfemio.open_run(p)
-    st, lost = pick_step(run, which)
+    try:
+        if p.is_file() and pfem.schema_of(p) == "pfem-state":
+            return pfem.read_step(p), None, None
+        run = pfem.open(p)
+        st, lost = pick_step(run, which)
+    except (pfem.PfemFileError, pfem.BinaryError) as e:
+        raise SystemExit(str(e)) from None
+    except KeyError as e:  # a step the run does not hold
+        raise SystemExit(e.args[0]) from None
     return st, lost, run
 
 
