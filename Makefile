@@ -25,11 +25,14 @@ $(STAMP)/system: | $(STAMP)
 
 deps: $(STAMP)/system venv
 
-# Python virtual environment for scripts/ and their tests.
-$(VENV)/.stamp: scripts/requirements.txt
+# Python virtual environment for scripts/ and their tests: the package pfem
+# (python/, installed editable, so the scripts and tests use the tree's code)
+# and Snakemake for the sweeps (pipelines/Snakefile).
+$(VENV)/.stamp: scripts/requirements.txt scripts/requirements-snakemake.txt python/pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -r scripts/requirements.txt
+	$(PY) -m pip install -q -r scripts/requirements.txt -r scripts/requirements-snakemake.txt
+	$(PY) -m pip install -q -e ./python
 	@touch $@
 
 venv: $(VENV)/.stamp
@@ -47,7 +50,7 @@ test-rust: $(STAMP)/system
 # differently and recompile the dependencies).
 test-python: $(STAMP)/system venv
 	$(CARGO) test --locked --no-run
-	PFEM_BIN=$(CURDIR)/target/debug/pfem $(PY) -m pytest -q scripts/tests
+	PFEM_BIN=$(CURDIR)/target/debug/pfem $(PY) -m pytest -q python/tests scripts/tests
 
 # The punched strip end to end (full size, four stage commands per step), its
 # figures in pipelines/punched-strip/figures/ and the first separation printed.
