@@ -66,7 +66,7 @@ def main(argv=None):
         ax.legend(fontsize=7, loc="lower right")
     fig.suptitle(f"first segment lost by '{e['cause']}' (step {n}); r = {r:g}, 2 alpha = {2*sep['alpha']:g}", fontsize=9)
     fig.tight_layout()
-    fig.savefig(a.output)
+    fig.savefig(a.output, bbox_inches="tight")
     print(a.output)
 
 
