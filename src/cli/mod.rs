@@ -8,7 +8,8 @@
 //! One file per group of commands, each with clap and printing only (the work
 //! is in [`crate::pipeline`]): `stage.rs` the stage commands (init, detect,
 //! mesh, solve, project), `run.rs` the whole-run commands (run, resume,
-//! archive, extract, separation), `inspect.rs` info, validate and diff.
+//! archive, extract, separation), `inspect.rs` info, validate and diff,
+//! `results.rs` the results table.
 
 use std::path::PathBuf;
 
@@ -21,6 +22,7 @@ use crate::scene::{AlphaMethod, HMinMode};
 use crate::state::diff::Tol;
 
 mod inspect;
+mod results;
 mod run;
 mod stage;
 
@@ -139,6 +141,20 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The results table per step: load factor, prescribed displacement and
+    /// reaction of every [[bc]], energy, tool force, separation counts.
+    #[command(long_about = results::LONG_ABOUT)]
+    Results {
+        /// A run folder, an archive, or one or more state files (init, solve or project outputs).
+        #[arg(required = true, num_args = 1..)]
+        src: Vec<PathBuf>,
+        /// Print CSV: a header line, one line per step.
+        #[arg(long, conflicts_with = "json")]
+        csv: bool,
+        /// Print a JSON array of objects, one per step, keys in column order.
+        #[arg(long)]
+        json: bool,
+    },
     /// Show what a state file holds: step, stage, sizes, provenance.
     #[command(visible_alias = "inspect")]
     Info {
@@ -216,6 +232,14 @@ pub fn main(cli: Cli) -> Result<u8> {
         Command::Archive { dir, output } => run::archive(&dir, &output),
         Command::Extract { archive, step, output } => run::extract(&archive, step, &output),
         Command::Separation { run: path, json } => run::separation(&path, json),
+        Command::Results { src, csv, json } => results::results(
+            &src,
+            match (csv, json) {
+                (true, _) => results::Format::Csv,
+                (_, true) => results::Format::Json,
+                _ => results::Format::Human,
+            },
+        ),
         Command::Info { file, json } => inspect::info(&file, json),
         Command::Validate { file, json } => inspect::validate(&file, json),
         Command::Diff {

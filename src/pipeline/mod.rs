@@ -18,6 +18,7 @@
 //! | [`run`] | `pfem run` / `pfem resume`: the loop in one process |
 //! | [`archive`] | a run folder packed into one file, and back |
 //! | [`separation`] | the separation analysis over a run |
+//! | [`results`] | the results table: one row per step from its state (`pfem results`, `summary.jsonl`) |
 
 pub mod archive;
 pub mod detect;
@@ -26,6 +27,7 @@ pub mod loaded;
 pub mod mesh;
 pub mod project;
 pub mod report;
+pub mod results;
 pub mod run;
 pub mod run_dir;
 pub mod separation;

@@ -593,6 +593,12 @@ pub struct Displace {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Bc {
+    /// Optional name of the entry: the prefix of its columns in `pfem
+    /// results` (`top.ux`, `top.ry`, ...; `bc<k>` without a name) and how
+    /// the progress line names its reaction. Unique, a simple identifier
+    /// `[A-Za-z_][A-Za-z0-9_-]*` (validated).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
     pub on: Selector,
     /// Components held at zero displacement.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -618,6 +624,12 @@ pub enum BcAction<'a> {
 }
 
 impl Bc {
+    /// The prefix of entry `k`'s columns in the results table: its `name`,
+    /// or `bc<k>` (0-based) without one.
+    pub fn label(&self, k: usize) -> String {
+        self.name.clone().unwrap_or_else(|| format!("bc{k}"))
+    }
+
     /// The prescription of a validated entry.
     ///
     /// # Panics

@@ -36,7 +36,7 @@
 use std::collections::BTreeMap;
 
 use crate::scene::NamedSet;
-use crate::scene::{BcAction, Num, NumPoint, Scene, Selector, Shape};
+use crate::scene::{Bc, BcAction, Num, NumPoint, Scene, Selector, Shape};
 use crate::Point;
 
 /// Error of a set or boundary-condition resolution.
@@ -217,6 +217,34 @@ fn targets_of(action: &BcAction<'_>, x0: Point, t: f64) -> [Option<f64>; 2] {
             let ux = (a[0][0] - 1.0) * d[0] + a[0][1] * d[1];
             let uy = a[1][0] * d[0] + (a[1][1] - 1.0) * d[1];
             [Some(t * ux), Some(t * uy)]
+        }
+    }
+}
+
+/// The displacement `u = x - X0` entry `bc` prescribes at load factor `t`
+/// on its set `set`, per component (`None` for a component it leaves free):
+/// `fix` 0, `displace` `value * t` (the solver's target, bit for bit), and
+/// for `affine`, whose displacement varies over the set, the mean over the
+/// set's particles of `t (A - I) (X0 - about)`, i.e. the displacement of the
+/// set's centroid (the map is affine). The entry's own prescription: where a
+/// later entry overrides it on a particle, that particle still counts.
+pub fn entry_displacement(bc: &Bc, set: &[u32], x0: &[Point], t: f64) -> [Option<f64>; 2] {
+    let action = bc.action();
+    match action {
+        BcAction::Fix(_) | BcAction::Displace { .. } => targets_of(&action, [0.0, 0.0], t),
+        BcAction::Affine { .. } => {
+            if set.is_empty() {
+                return [None, None];
+            }
+            let mut sum = [0.0, 0.0];
+            for &p in set {
+                let u = targets_of(&action, x0[p as usize], t);
+                for c in 0..2 {
+                    sum[c] += u[c].unwrap_or(0.0);
+                }
+            }
+            let n = set.len() as f64;
+            [Some(sum[0] / n), Some(sum[1] / n)]
         }
     }
 }

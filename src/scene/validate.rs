@@ -238,6 +238,7 @@ impl Scene {
         for (i, bc) in self.bc.iter().enumerate() {
             self.validate_bc(&c, i, bc)?;
         }
+        self.validate_bc_names(&c)?;
         Ok(())
     }
 
@@ -353,6 +354,51 @@ impl Scene {
                         return Err(c.err(format!("bc[{i}].on.ids"), format!("lists particle {id} twice")));
                     }
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// `bc[i].name`: a simple identifier `[A-Za-z_][A-Za-z0-9_-]*` (no `.`:
+    /// it is the prefix of the entry's `name.ux`, ... columns in `pfem
+    /// results`), not `tool` (the tool's columns are `tool.fx`, `tool.fy`),
+    /// unique, and not the default prefix `bc<j>` of another entry.
+    fn validate_bc_names(&self, c: &Check) -> Result<(), SceneError> {
+        for (i, bc) in self.bc.iter().enumerate() {
+            let Some(name) = &bc.name else { continue };
+            let key = format!("bc[{i}].name");
+            let mut chars = name.chars();
+            let first_ok = chars.next().is_some_and(|ch| ch.is_ascii_alphabetic() || ch == '_');
+            let rest_ok = chars.all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-');
+            if name.is_empty() {
+                return Err(c.err(key, "must not be empty"));
+            }
+            if !(first_ok && rest_ok) {
+                return Err(c.err(
+                    key,
+                    format!(
+                        "{name:?} is not a simple name: a letter or '_', then letters, digits, '_' or '-' (no '.': it is the prefix of the columns {name}.ux, {name}.ry, ... of pfem results)"
+                    ),
+                ));
+            }
+            if name == "tool" {
+                return Err(c.err(
+                    key,
+                    "\"tool\" is reserved (the tool's columns of pfem results are tool.fx, tool.fy)",
+                ));
+            }
+            if let Some(j) = self.bc[..i].iter().position(|b| b.name.as_deref() == Some(name)) {
+                return Err(c.err(key, format!("{name:?} is already the name of bc[{j}]")));
+            }
+            if let Some(j) = name
+                .strip_prefix("bc")
+                .and_then(|d| d.parse::<usize>().ok())
+                .filter(|&j| j != i && j < self.bc.len() && self.bc[j].name.is_none() && format!("bc{j}") == *name)
+            {
+                return Err(c.err(
+                    key,
+                    format!("{name:?} is the column prefix of the unnamed bc[{j}]: choose another name, or name bc[{j}] too"),
+                ));
             }
         }
         Ok(())

@@ -247,3 +247,52 @@ fn outline_area_of_each_shape_matches_its_particles() {
     assert_eq!(outline_area(&tri.particles), Some((0.5, 0.5)));
     assert_eq!(tri.particles.shape, Shape::Triangle);
 }
+
+/// `bc[i].name` (issue 15): optional, a simple identifier (the prefix of the
+/// entry's columns in `pfem results`), unique; kept in the stored scene, and
+/// a scene without names stores exactly what it stored before.
+#[test]
+fn bc_names_are_simple_unique_identifiers() {
+    let bc = |name: &str| format!("[[bc]]\n{name}on = \"bottom\"\nfix = [\"uy\"]\n");
+    let two = |a: &str, b: &str| format!("{BASE}{}{}", bc(a), bc(b));
+    for good in ["top", "_x", "Top_2", "a-b", "bc0"] {
+        let s = parse(&format!("{BASE}{}", bc(&format!("name = \"{good}\"\n")))).unwrap();
+        assert_eq!(s.bc[0].name.as_deref(), Some(good));
+        assert_eq!(s.bc[0].label(0), good);
+        let back = Scene::from_stored(&s.to_toml(), "stored").unwrap();
+        assert_eq!(back, s);
+        assert!(s.to_toml().contains(&format!("name = \"{good}\"")));
+    }
+    let unnamed = parse(&format!("{BASE}{}", bc(""))).unwrap();
+    assert_eq!(unnamed.bc[0].label(0), "bc0");
+    assert!(!unnamed.to_toml().split("[[bc]]").nth(1).unwrap().contains("name"));
+    let cases: [(String, &str); 8] = [
+        (two("name = \"\"\n", ""), "scene.toml: bc[0].name: must not be empty"),
+        (
+            two("name = \"top.y\"\n", ""),
+            "scene.toml: bc[0].name: \"top.y\" is not a simple name: a letter or '_', then letters, digits, '_' or '-' (no '.'",
+        ),
+        (two("name = \"2nd\"\n", ""), "scene.toml: bc[0].name: \"2nd\" is not a simple name"),
+        (two("name = \"a b\"\n", ""), "scene.toml: bc[0].name: \"a b\" is not a simple name"),
+        (two("name = \"t\\u00e9\"\n", ""), "scene.toml: bc[0].name: \"té\" is not a simple name"),
+        (two("name = \"tool\"\n", ""), "scene.toml: bc[0].name: \"tool\" is reserved"),
+        (
+            two("name = \"top\"\n", "name = \"top\"\n"),
+            "scene.toml: bc[1].name: \"top\" is already the name of bc[0]",
+        ),
+        (
+            two("", "name = \"bc0\"\n"),
+            "scene.toml: bc[1].name: \"bc0\" is the column prefix of the unnamed bc[0]",
+        ),
+    ];
+    for (text, want) in cases {
+        let m = err_of(&text);
+        assert!(m.starts_with(want), "{m}\nwanted: {want}");
+    }
+    // A name that is its own default prefix, or another entry's default
+    // prefix when that entry is named too, is fine.
+    parse(&two("name = \"bc0\"\n", "name = \"bc1\"\n")).unwrap();
+    parse(&two("name = \"bc1\"\n", "name = \"bc0\"\n")).unwrap();
+    // A name that is not a string: the key is named.
+    assert!(err_of(&two("name = 3\n", "")).contains("bc"), "names the key");
+}
