@@ -17,8 +17,12 @@ pub struct RunFlags {
     #[arg(long)]
     pub until: Option<u32>,
     /// No per-step lines on stderr.
-    #[arg(long, short)]
+    #[arg(long, short, conflicts_with = "verbose")]
     pub quiet: bool,
+    /// Per-step lines with the internals: counts, Newton iterations, max
+    /// lambda_C, stage times, what was reused or skipped (always in summary.jsonl).
+    #[arg(long, short)]
+    pub verbose: bool,
     /// Print the outcome as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -30,6 +34,7 @@ impl RunFlags {
             keep_stages: self.keep_stages,
             until: self.until,
             quiet: self.quiet,
+            verbose: self.verbose,
         }
     }
     fn print(&self, o: &pipeline::run::RunOutcome) {

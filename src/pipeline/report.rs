@@ -10,6 +10,7 @@
 use serde::Serialize;
 use serde_json::Value;
 
+use crate::scene::Scene;
 use crate::state::layout::Stage;
 use crate::state::layout::{boundary, gauss, mesh, particles, solution};
 use crate::state::State;
@@ -189,6 +190,12 @@ pub struct StepLine {
     /// ([`SolveSummary::roundoff`]); absent when the tolerance was met.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub roundoff: Option<RoundoffSummary>,
+    /// The step's row of the results table ([`super::results`]) as an object
+    /// `{column: value}`, computed from the step file's state, so a line
+    /// recovered from the file holds the same values; absent only when the
+    /// row cannot be computed (the reason is printed as a warning).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub results: Option<Value>,
 }
 
 impl StepLine {
@@ -200,6 +207,7 @@ impl StepLine {
         s: &SolveSummary,
         seconds: Seconds,
         stages: [(Stage, &[String], &[String]); 3],
+        results: Option<Value>,
     ) -> StepLine {
         let tagged = |reused: bool| -> Vec<String> {
             let mut all = Vec::new();
@@ -227,11 +235,13 @@ impl StepLine {
             skipped: Some(tagged(false)),
             recovered: None,
             roundoff: s.roundoff.clone(),
+            results,
         }
     }
 
-    /// The line of step `step` recovered from its step file (no wall times).
-    pub fn recovered(step: u32, st: &State) -> StepLine {
+    /// The line of step `step` recovered from its step file (no wall times),
+    /// with the results row of the state and its scene `scene`.
+    pub fn recovered(step: u32, st: &State, scene: Option<&Scene>) -> StepLine {
         let count = |p: &str| st.rows(p).unwrap_or(0);
         let eig = st.field(gauss::EIG_C, 0).unwrap_or_default();
         let alpha = st.attr_f64(boundary::GROUP, "alpha").unwrap_or(f64::NAN);
@@ -257,6 +267,11 @@ impl StepLine {
             skipped: None,
             recovered: Some(true),
             roundoff: None,
+            results: scene.and_then(|sc| {
+                super::results::row(st, sc)
+                    .ok()
+                    .map(|r| r.to_json(&super::results::columns(sc)))
+            }),
         }
     }
 

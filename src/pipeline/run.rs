@@ -43,6 +43,7 @@ use serde_json::Value;
 use super::detect::{self, GeomCache};
 use super::loaded::{connects_of, set_scene, Loaded};
 use super::report::{Report, Seconds, StepLine, Summary};
+use super::results;
 use super::run_dir::{RunLock, Stopped};
 use super::{init::init, mesh, project, run_dir, solve};
 use crate::error::{Error, Result};
@@ -61,6 +62,10 @@ pub struct RunOptions {
     /// No one-line summary per step on stderr, and no progress bar (which is
     /// drawn only on a terminal).
     pub quiet: bool,
+    /// The per-step line with the internals too: counts, Newton iterations,
+    /// max lambda_C, stage times, and what was reused or skipped (always in
+    /// `summary.jsonl`).
+    pub verbose: bool,
 }
 
 /// How a run ended.
@@ -134,8 +139,103 @@ fn stage_out(out: &mut Loaded, rep: &Report, input_hash: String, keep: Option<Pa
     }
 }
 
-/// The one-line summary of a finished step on stderr, and its `summary.jsonl` line.
-fn fmt_summary(step: u32, total: u32, reps: &[Report; 4], seconds: Seconds) -> (String, StepLine) {
+/// What the progress line of a step says besides its reports.
+struct Progress {
+    /// The step's results row ([`results::row`]) and the table's columns.
+    row: Option<results::Row>,
+    columns: std::sync::Arc<Vec<String>>,
+    /// The first separation of the run, when it happened at this step.
+    first_separation: Option<String>,
+    /// Estimated seconds left: the mean wall time of the steps of this
+    /// process so far times the steps still to run.
+    left: f64,
+    /// Steps still to run in this process (0: the run is done).
+    steps_left: u32,
+    verbose: bool,
+}
+
+/// `83 s`, `4 min 05 s`, `2 h 07 min`.
+fn duration(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match s {
+        0..=99 => format!("{s} s"),
+        100..=5999 => format!("{} min {:02} s", s / 60, s % 60),
+        _ => format!("{} h {:02} min", s / 3600, (s % 3600) / 60),
+    }
+}
+
+/// `(x, y)` to 6 significant digits.
+fn pair(v: [f64; 2]) -> String {
+    let c = |x: f64| results::Cell::Float(x).to_human();
+    format!("({}, {})", c(v[0]), c(v[1]))
+}
+
+/// The progress line of a finished step: step, load factor, the main
+/// reaction ([`results::Row::main_reaction`]: the first named `[[bc]]`
+/// entry, else the first that prescribes motion), the tool force (scenes
+/// with a `[tool]`), the first separation when it happens, and the time
+/// left (`done` at the last step this process runs). E.g. `step    3/40  t 0.075  top R (0, 1615.09) N/mm  about 1 min 23 s left`.
+fn progress_line(step: u32, total: u32, p: &Progress) -> String {
+    let mut parts = vec![format!("step {step:>4}/{total}")];
+    if let Some(r) = &p.row {
+        parts.push(format!("t {}", results::Cell::Float(r.load_factor).to_human()));
+        if let Some((label, rf)) = r.main_reaction() {
+            parts.push(format!("{label} R {} N/mm", pair(rf)));
+        }
+        if let Some(f) = r.tool_force {
+            parts.push(format!("tool F {} N/mm", pair(f)));
+        }
+    }
+    if let Some(f) = &p.first_separation {
+        parts.push(format!("first separation: {f}"));
+    }
+    parts.push(if p.steps_left == 0 {
+        "done".to_string()
+    } else {
+        format!("about {} left", duration(p.left))
+    });
+    parts.join("  ")
+}
+
+/// The first separation in words, from the step's detection: how many
+/// segments were lost, the one with the largest `h/H` (ids) and `2 alpha`.
+/// `None` when the step lost none.
+fn separation_note(st: &State) -> Option<String> {
+    use crate::state::layout::boundary;
+    let ids = st.field(boundary::LOST, 0).ok()?;
+    let stretch = st.field(boundary::LOST_STRETCH, 0).unwrap_or_default();
+    let n = ids.len() / 2;
+    if n == 0 {
+        return None;
+    }
+    let (k, h) = stretch
+        .iter()
+        .copied()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap_or((0, f64::NAN));
+    let alpha = st.attr_f64(boundary::GROUP, "alpha").unwrap_or(f64::NAN);
+    Some(format!(
+        "{n} segment(s) lost, largest h/H {} (ids {}-{}; critical 2 alpha = {}); `pfem separation` tells why",
+        results::Cell::Float(h).to_human(),
+        ids.get(2 * k).copied().unwrap_or(-1),
+        ids.get(2 * k + 1).copied().unwrap_or(-1),
+        results::Cell::Float(2.0 * alpha).to_human()
+    ))
+}
+
+/// Whether a step up to `from` already lost a segment, by the lines of
+/// `summary.jsonl` (a resume must not report a later loss as the first).
+fn separated_before(dir: &Path, from: u32) -> bool {
+    let text = std::fs::read_to_string(run_dir::summary_path(dir)).unwrap_or_default();
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .any(|v| v["step"].as_u64().is_some_and(|k| k <= from as u64) && v["lost"].as_u64().is_some_and(|n| n > 0))
+}
+
+/// The line of a finished step on stderr ([`progress_line`], and with
+/// `verbose` the internals), and its `summary.jsonl` line.
+fn fmt_summary(step: u32, total: u32, reps: &[Report; 4], seconds: Seconds, p: &Progress) -> (String, StepLine) {
     let (Summary::Detect(d), Summary::Mesh(m), Summary::Solve(s)) =
         (&reps[0].summary, &reps[1].summary, &reps[2].summary)
     else {
@@ -152,6 +252,7 @@ fn fmt_summary(step: u32, total: u32, reps: &[Report; 4], seconds: Seconds) -> (
             (Stage::Mesh, &m.reused, &m.skipped),
             (Stage::Solve, &s.reused, &s.skipped),
         ],
+        p.row.as_ref().map(|r| r.to_json(&p.columns)),
     );
     let list = |items: &[String]| {
         if items.is_empty() {
@@ -160,11 +261,14 @@ fn fmt_summary(step: u32, total: u32, reps: &[Report; 4], seconds: Seconds) -> (
             items.join(", ")
         }
     };
-    let line = format!(
-        "step {step:>4}/{total}: {} particles, {} triangles, {} segments ({} lost), {} Newton it., max lambda_C {:.4} (crit. {:.4}); s: detect {:.3} mesh {:.3} solve {:.3} project {:.3} write {:.3}",
-        v.particles, v.triangles, v.segments, v.lost, s.iterations, v.max_lambda_c, v.critical_lambda_c,
-        seconds.detect, seconds.mesh, seconds.solve, seconds.project, seconds.write
-    );
+    let mut line = progress_line(step, total, p);
+    if p.verbose {
+        line = format!(
+            "{line}\n           {} particles, {} triangles, {} segments ({} lost), {} Newton it., max lambda_C {:.4} (crit. {:.4}); s: detect {:.3} mesh {:.3} solve {:.3} project {:.3} write {:.3}",
+            v.particles, v.triangles, v.segments, v.lost, s.iterations, v.max_lambda_c, v.critical_lambda_c,
+            seconds.detect, seconds.mesh, seconds.solve, seconds.project, seconds.write
+        );
+    }
     let line = match &v.roundoff {
         Some(r) => format!(
             "{line}\n           converged at round-off in {} sub-increment(s): residual {:.2e} ({:.2} of its round-off floor {:.2e}), above the tolerance {:.2e}",
@@ -176,11 +280,15 @@ fn fmt_summary(step: u32, total: u32, reps: &[Report; 4], seconds: Seconds) -> (
         ),
         None => line,
     };
-    let line = format!(
-        "{line}\n           reused: {}; skipped: {}",
-        list(v.reused.as_deref().unwrap_or_default()),
-        list(v.skipped.as_deref().unwrap_or_default())
-    );
+    let line = if p.verbose {
+        format!(
+            "{line}\n           reused: {}; skipped: {}",
+            list(v.reused.as_deref().unwrap_or_default()),
+            list(v.skipped.as_deref().unwrap_or_default())
+        )
+    } else {
+        line
+    };
     (line, v)
 }
 
@@ -212,7 +320,10 @@ fn repair_summary(dir: &Path, last: u32) -> Option<String> {
         }
         match run_dir::load(&p) {
             Ok(l) => {
-                by_step.insert(k, StepLine::recovered(k, &l.state).to_json().to_string());
+                by_step.insert(
+                    k,
+                    StepLine::recovered(k, &l.state, l.scene().ok()).to_json().to_string(),
+                );
             }
             Err(e) => eprintln!("pfem: warning: {e}; summary.jsonl gets no line for step {k}"),
         }
@@ -518,6 +629,8 @@ fn failure_hint(msg: &str, solver: &SolverSpec, dir: &Path) -> Option<String> {
 fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: Option<Resumed>) -> Result<RunOutcome> {
     let scene = st.scene()?;
     let total = scene.steps.count;
+    let columns = std::sync::Arc::new(results::columns(scene));
+    let mut separated = from > 0 && separated_before(dir, from);
     let solver = scene.solver.clone();
     let idle = nothing_loads(scene);
     let until = if idle.is_some() {
@@ -560,6 +673,7 @@ fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: O
     // Shared with the writer thread while the next step computes: detect
     // reads it and copies what it keeps; every later stage moves its input.
     let mut st = std::sync::Arc::new(st);
+    let started = Instant::now();
     let outcome = (|| -> Result<()> {
         for step in from + 1..=until {
             let mut times = Seconds::default();
@@ -623,6 +737,29 @@ fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: O
             // Provenance: the step file's history holds detect, mesh and solve of
             // this step (stamped in memory when not kept) and everything before.
             stamp(&mut p.state, &rp, h, &cl);
+            // The step's results row, from the state its file will hold.
+            let row = match results::row(&p.state, p.scene()?) {
+                Ok(r) => Some(r),
+                Err(m) => {
+                    eprintln!("pfem: warning: step {step}: no results row: {m}");
+                    None
+                }
+            };
+            let first_separation = match (&row, separated) {
+                (Some(r), false) if r.lost.unwrap_or(0) > 0 => {
+                    separated = true;
+                    separation_note(&p.state)
+                }
+                _ => None,
+            };
+            let progress = Progress {
+                row,
+                columns: std::sync::Arc::clone(&columns),
+                first_separation,
+                left: 0.0,
+                steps_left: until - step,
+                verbose: opts.verbose,
+            };
             let p = std::sync::Arc::new(p);
             // One write in flight: the previous step's file is complete before this one starts.
             writer.wait()?;
@@ -649,7 +786,10 @@ fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: O
                     if let Some(text) = fix {
                         run_dir::write_atomic(&run_dir::summary_path(&dir), &text)?;
                     }
-                    let (line, v) = fmt_summary(step, total, &reps, times);
+                    let mut progress = progress;
+                    let done = (step - from) as f64;
+                    progress.left = started.elapsed().as_secs_f64() / done * (until - step) as f64;
+                    let (line, v) = fmt_summary(step, total, &reps, times, &progress);
                     append_summary(&dir, &v.to_json());
                     match &bar {
                         Some(b) => {

@@ -456,6 +456,7 @@ mod tests {
             keep_stages: false,
             until: None,
             quiet: true,
+            verbose: false,
         };
         with_h5(|| {
             run(&scene, &sets, &dir.path().join("run"), &opts).unwrap();

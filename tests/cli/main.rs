@@ -6,8 +6,9 @@
 //! what run, resume, archive and separation trust in a run folder
 //! (`run_trust`), what init checks and warns about (`init_trust`),
 //! `pfem separation` of inconsistent run folders and its table
-//! (`separation`), and what state files and archives can be trusted for
-//! (`state_trust`). Helpers in `support`.
+//! (`separation`), what state files and archives can be trusted for
+//! (`state_trust`), the results table of `pfem results` and summary.jsonl
+//! (`results`) and the per-step progress line (`progress`). Helpers in `support`.
 
 mod support;
 
@@ -16,6 +17,8 @@ mod errors;
 mod files;
 mod init_trust;
 mod kill;
+mod progress;
+mod results;
 mod run_transfer;
 mod run_trust;
 mod separation;

@@ -100,7 +100,7 @@ fn run_summary_lists_stage_times_and_what_was_reused_or_skipped() {
     );
     let d = scene_dir(&scene);
     let p = d.path();
-    let r = pfem(p, &["run", "scene.toml", "-o", "run"]).ok();
+    let r = pfem(p, &["run", "scene.toml", "-o", "run", "--verbose"]).ok();
     let lines = summary_lines(p);
     assert_eq!(lines.len(), 4);
     for (k, v) in lines.iter().enumerate() {
@@ -142,7 +142,7 @@ fn run_summary_lists_stage_times_and_what_was_reused_or_skipped() {
         lines.iter().skip(1).any(|v| listed(v, "reused", "symbolic")),
         "the hex block keeps its mesh: some step must reuse"
     );
-    // The human line says the same on stderr.
+    // The human line says the same on stderr (with --verbose).
     assert!(
         r.stderr.contains("reused: mesh: alpha-complex of detect")
             && r.stderr.contains("skipped: solve: contact search (no tool)"),
