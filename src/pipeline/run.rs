@@ -9,8 +9,11 @@
 //!   computes, see `StepWriter`; a failed write stops the run, exit 4);
 //! - `stages/step-NNNN-{detect,mesh,solve}.h5`: intermediate states, only with
 //!   `--keep-stages`;
-//! - `summary.jsonl`: one JSON line per finished step (what the one-line
-//!   summary on stderr shows, with wall times per stage; not part of any state).
+//! - `summary.jsonl`: one JSON line per finished step (counts, wall times
+//!   per stage, what was reused or skipped, and the step's results row
+//!   under `results`, [`results`]; not part of any state). The line on
+//!   stderr ([`progress_line`]) says the step, load factor, main reaction,
+//!   first separation and time left; the internals only with `--verbose`.
 //!
 //! - `stopped.json`, `.lock`: see [`run_dir`].
 //!
