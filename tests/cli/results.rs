@@ -180,19 +180,17 @@ fn the_tool_columns_are_the_solves_contact_figures() {
         rows[0]["tool.fx"].is_null() && rows[0]["max_penetration"].is_null(),
         "step 0: no contact yet"
     );
-    for k in 1..=2usize {
+    assert_eq!(rows.len(), 3);
+    for (k, row) in rows.iter().enumerate().skip(1) {
         let st = read(&p.join(format!("run/step-{k:04}.h5")));
         for (col, attr) in [
             ("tool.fx", "force_x"),
             ("tool.fy", "force_y"),
             ("max_penetration", "max_penetration"),
         ] {
-            assert_eq!(rows[k][col].as_f64(), st.attr_f64("/contact", attr), "step {k} {col}");
+            assert_eq!(row[col].as_f64(), st.attr_f64("/contact", attr), "step {k} {col}");
         }
-        assert!(
-            rows[k]["tool.fy"].as_f64().unwrap() > 0.0,
-            "the block pushes the tool up"
-        );
+        assert!(row["tool.fy"].as_f64().unwrap() > 0.0, "the block pushes the tool up");
     }
 }
 
