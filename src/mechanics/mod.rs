@@ -11,5 +11,6 @@ pub mod linear_solver;
 pub mod material;
 pub mod newton;
 pub mod pieces;
+pub mod plasticity;
 pub mod projection;
 pub mod tensor;
