@@ -91,6 +91,7 @@ fn stress_and_tangent_match_finite_differences_on_random_paths() {
         for seed in 0..4u64 {
             let mut hist = History::virgin();
             let (mut n_plastic, mut n_elastic, mut n_skipped) = (0, 0, 0);
+            let (mut worst_p, mut worst_c) = (0.0f64, 0.0f64);
             let mut unloaded_after_yield = false;
             let mut rng = Rng(100 + seed);
             for f in random_path(10 * mi as u64 + seed) {
@@ -115,6 +116,7 @@ fn stress_and_tangent_match_finite_differences_on_random_paths() {
                 }
                 let tau_fd = p_fd * f.transpose();
                 let scale = s.tau.norm().max(m.yield_stress);
+                worst_p = worst_p.max((tau_fd - s.tau).norm() / scale);
                 assert!(
                     (tau_fd - s.tau).norm() < 1e-6 * scale,
                     "model {mi} seed {seed}: tau {} vs fd {tau_fd}",
@@ -128,6 +130,7 @@ fn stress_and_tangent_match_finite_differences_on_random_paths() {
                         continue;
                     };
                     let (an, an33) = tangent_tau(&s, &f, &df);
+                    worst_c = worst_c.max((fd - an).norm() / an.norm());
                     assert!(
                         (fd - an).norm() < 1e-6 * an.norm(),
                         "model {mi} seed {seed} plastic {}: fd {fd} an {an}",
@@ -137,6 +140,9 @@ fn stress_and_tangent_match_finite_differences_on_random_paths() {
                 }
                 hist = s.history;
             }
+            eprintln!(
+                "model {mi} seed {seed}: {n_plastic} plastic, {n_elastic} elastic, {n_skipped} skipped; max rel err stress {worst_p:.1e}, tangent {worst_c:.1e}"
+            );
             assert!(n_plastic >= 10 && n_elastic >= 5, "{n_plastic} plastic, {n_elastic} elastic");
             assert!(unloaded_after_yield);
             assert!(n_skipped <= 2, "{n_skipped} straddling pairs");
