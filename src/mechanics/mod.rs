@@ -7,6 +7,7 @@
 pub mod assembly;
 pub mod contact;
 pub mod element;
+pub mod fbar;
 pub mod linear_solver;
 pub mod material;
 pub mod newton;

@@ -295,7 +295,12 @@ impl J2 {
         let checks: [(&'static str, f64, bool, &'static str); 6] = [
             ("mu", self.mu, self.mu > 0.0, "> 0, finite"),
             ("lambda", self.lambda, self.lambda >= 0.0, ">= 0, finite"),
-            ("yield_stress", self.yield_stress, self.yield_stress > 0.0, "> 0, finite"),
+            (
+                "yield_stress",
+                self.yield_stress,
+                self.yield_stress > 0.0,
+                "> 0, finite",
+            ),
             ("hardening", self.hardening, self.hardening >= 0.0, ">= 0, finite"),
             (
                 "saturation_stress",
@@ -321,8 +326,7 @@ impl J2 {
     /// `sigma_y(e) = yield_stress + (saturation_stress - yield_stress)(1 - exp(-saturation_exponent e)) + hardening e`.
     #[inline]
     pub fn flow_stress(&self, e: f64) -> f64 {
-        self.yield_stress
-            - (self.saturation_stress - self.yield_stress) * (-self.saturation_exponent * e).exp_m1()
+        self.yield_stress - (self.saturation_stress - self.yield_stress) * (-self.saturation_exponent * e).exp_m1()
             + self.hardening * e
     }
 
@@ -342,7 +346,9 @@ impl J2 {
         } else {
             0.0
         };
-        self.yield_stress * de + (self.saturation_stress - self.yield_stress) * sat + 0.5 * self.hardening * (e * e - e_n * e_n)
+        self.yield_stress * de
+            + (self.saturation_stress - self.yield_stress) * sat
+            + 0.5 * self.hardening * (e * e - e_n * e_n)
     }
 
     /// The elastic part of the energy, `W_e(eps)` (module doc).
@@ -539,15 +545,48 @@ mod tests {
         assert!(J2::new(925.0, 2160.0, 20.0).validate().is_ok());
         let cases: [(&str, J2); 6] = [
             ("mu", J2 { mu: 0.0, ..model() }),
-            ("lambda", J2 { lambda: -1.0, ..model() }),
-            ("yield_stress", J2 { yield_stress: f64::NAN, ..model() }),
-            ("hardening", J2 { hardening: -1.0, ..model() }),
-            ("saturation_stress", J2 { saturation_stress: 10.0, ..model() }),
-            ("saturation_exponent", J2 { saturation_exponent: f64::INFINITY, ..model() }),
+            (
+                "lambda",
+                J2 {
+                    lambda: -1.0,
+                    ..model()
+                },
+            ),
+            (
+                "yield_stress",
+                J2 {
+                    yield_stress: f64::NAN,
+                    ..model()
+                },
+            ),
+            (
+                "hardening",
+                J2 {
+                    hardening: -1.0,
+                    ..model()
+                },
+            ),
+            (
+                "saturation_stress",
+                J2 {
+                    saturation_stress: 10.0,
+                    ..model()
+                },
+            ),
+            (
+                "saturation_exponent",
+                J2 {
+                    saturation_exponent: f64::INFINITY,
+                    ..model()
+                },
+            ),
         ];
         for (name, m) in cases {
             let e = m.validate().unwrap_err();
-            assert!(matches!(e, PlasticityError::InvalidParameter { name: n, .. } if n == name), "{e}");
+            assert!(
+                matches!(e, PlasticityError::InvalidParameter { name: n, .. } if n == name),
+                "{e}"
+            );
             assert!(e.to_string().contains(name), "{e}");
         }
     }
@@ -583,12 +622,18 @@ mod tests {
             Err(PlasticityError::NonFinite)
         ));
         let bad = History { eqps: -1.0, ..h };
-        assert!(matches!(m.evaluate(&Mat2::identity(), &bad), Err(PlasticityError::InvalidHistory { .. })));
+        assert!(matches!(
+            m.evaluate(&Mat2::identity(), &bad),
+            Err(PlasticityError::InvalidHistory { .. })
+        ));
         let bad = History {
             cp_inv: Mat2::new(1.0, 2.0, 2.0, 1.0),
             ..h
         };
-        assert!(matches!(m.evaluate(&Mat2::identity(), &bad), Err(PlasticityError::InvalidHistory { .. })));
+        assert!(matches!(
+            m.evaluate(&Mat2::identity(), &bad),
+            Err(PlasticityError::InvalidHistory { .. })
+        ));
         let bad = History {
             cp_inv: Mat2::new(1.0, 0.1, 0.0, 1.0),
             ..h

@@ -143,7 +143,10 @@ fn stress_and_tangent_match_finite_differences_on_random_paths() {
             eprintln!(
                 "model {mi} seed {seed}: {n_plastic} plastic, {n_elastic} elastic, {n_skipped} skipped; max rel err stress {worst_p:.1e}, tangent {worst_c:.1e}"
             );
-            assert!(n_plastic >= 10 && n_elastic >= 5, "{n_plastic} plastic, {n_elastic} elastic");
+            assert!(
+                n_plastic >= 10 && n_elastic >= 5,
+                "{n_plastic} plastic, {n_elastic} elastic"
+            );
             assert!(unloaded_after_yield);
             assert!(n_skipped <= 2, "{n_skipped} straddling pairs");
         }
@@ -206,7 +209,11 @@ fn plastic_flow_keeps_det_fp_one() {
         let mut hist = History::virgin();
         for f in random_path(50 + seed) {
             let s = m.evaluate(&f, &hist).unwrap();
-            assert!((s.history.det_cp_inv() - 1.0).abs() < 1e-12, "{}", s.history.det_cp_inv());
+            assert!(
+                (s.history.det_cp_inv() - 1.0).abs() < 1e-12,
+                "{}",
+                s.history.det_cp_inv()
+            );
             // b_e = F C_p^{-1} F^T is the history that comes out.
             let be = f * s.history.cp_inv * f.transpose();
             assert!((be - s.be).norm() < 1e-12 * s.be.norm());
@@ -242,7 +249,12 @@ fn proportional_loading_one_step_equals_hundred_steps() {
                 hist = s.history;
             }
             assert!(one.plastic());
-            assert!((one.tau - s.tau).norm() < 1e-10 * one.tau.norm(), "{} vs {}", one.tau, s.tau);
+            assert!(
+                (one.tau - s.tau).norm() < 1e-10 * one.tau.norm(),
+                "{} vs {}",
+                one.tau,
+                s.tau
+            );
             assert!((one.tau33 - s.tau33).abs() < 1e-10 * one.tau.norm());
             assert!((one.history.eqps - s.history.eqps).abs() < 1e-10 * one.history.eqps);
             assert!((one.history.cp_inv - s.history.cp_inv).norm() < 1e-10);
@@ -298,7 +310,8 @@ fn plane_strain_isochoric_closed_forms() {
                 assert!((diff - 2.0 * k).abs() < 1e-12 * k, "{diff} vs 2k = {}", 2.0 * k);
             }
             if m.saturation_exponent == 0.0 {
-                let e_lin = (2.0f64 / 3.0).sqrt() * (strial - (2.0f64 / 3.0).sqrt() * sy) / (2.0 * MU + 2.0 * m.hardening / 3.0);
+                let e_lin = (2.0f64 / 3.0).sqrt() * (strial - (2.0f64 / 3.0).sqrt() * sy)
+                    / (2.0 * MU + 2.0 * m.hardening / 3.0);
                 assert!((s.history.eqps - e_lin).abs() < 1e-12 * e_lin);
             }
             assert!(s.tau33.abs() < 1e-12 * expect, "{}", s.tau33);
@@ -366,7 +379,10 @@ fn tangent_at_equal_eigenvalues() {
                     let df = rand_mat(&mut rng);
                     let (fd, fd33) = fd_tau(&m, &f, &df, &History::virgin(), 1e-6).unwrap();
                     let (an, an33) = tangent_tau(&st, &f, &df);
-                    assert!((fd - an).norm() < 1e-6 * an.norm(), "s {s_iso} gap {gap}: fd {fd} an {an}");
+                    assert!(
+                        (fd - an).norm() < 1e-6 * an.norm(),
+                        "s {s_iso} gap {gap}: fd {fd} an {an}"
+                    );
                     assert!((fd33 - an33).abs() < 1e-6 * an.norm());
                 }
                 if gap == 0.0 {
@@ -378,7 +394,11 @@ fn tangent_at_equal_eigenvalues() {
                 }
             }
             // Continuity across the degenerate point.
-            let c0 = m.evaluate(&(Mat2::identity() * s_iso), &History::virgin()).unwrap().tangent.0;
+            let c0 = m
+                .evaluate(&(Mat2::identity() * s_iso), &History::virgin())
+                .unwrap()
+                .tangent
+                .0;
             let c1 = m
                 .evaluate(&Mat2::new(s_iso * (1.0 + 1e-9), 0.0, 0.0, s_iso), &History::virgin())
                 .unwrap()
