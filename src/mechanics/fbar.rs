@@ -41,8 +41,8 @@
 //!   (from `tau`, `c_tau`: `A : dF = (c_tau : sym(l) + l tau) Fbar^{-T}`,
 //!   `l = dF Fbar^{-1}`), `s = Fbar : A + Pbar` (`= d t / d Fbar`),
 //!   `u = theta B^T Pbar + theta^2 B^T (A : F)`, `r = theta B^T s`:
-//!   `K_e = A_X [theta^2 B^T A B + 1/2 u ⊗ k + 1/2 k ⊗ r + 1/4 theta (s : F) k ⊗ k
-//!   - 1/2 t h ⊗ h / Jbar^2 + 1/2 t g ⊗ g / J^2 - 1/2 t H_e / J] + A_X,e Q_e H_e`,
+//!   `K_e = A_X [theta^2 B^T A B + 1/2 u ⊗ k + 1/2 k ⊗ r + 1/4 theta (s : F) k ⊗ k`
+//!   `- 1/2 t h ⊗ h / Jbar^2 + 1/2 t g ⊗ g / J^2 - 1/2 t H_e / J] + A_X,e Q_e H_e`,
 //!   `H_e = d^2 J_e / dx^2` (constant: `H[(a,x),(b,y)] = -H[(a,y),(b,x)] = G_a × G_b`).
 //!   `h` and `k` reach the nodes of every triangle around the element's
 //!   nodes, so `K` couples a node with its second ring: the stiffness is

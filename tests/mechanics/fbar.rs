@@ -7,6 +7,8 @@
 //! (isochoric plastic flow), plain triangle against F-bar, with a minimal
 //! Newton driver (faer sparse LU).
 
+#![allow(clippy::needless_range_loop)] // dof loops follow the equations' indices
+
 use std::collections::HashMap;
 
 use crate::support::{grid, polar, MAT};
@@ -232,6 +234,10 @@ fn newton<M: PointMaterial>(
     panic!("Newton did not converge: {norms:?}");
 }
 
+/// Called before the first load step (`None`) and after each converged one
+/// (the patches and the positions) for the material of the next step.
+type MaterialAfterStep<'m, M> = dyn FnMut(Option<(&Patches, &[Point])>) -> M + 'm;
+
 /// Thick cylinder `1 <= r <= 2`, plane strain, inner wall moved radially by
 /// `u_a`, outer wall free. Returns the radial force on the inner wall
 /// (sum of the inner nodes' internal forces along `e_r`), the mean outer
@@ -240,7 +246,7 @@ fn cylinder<M: PointMaterial>(
     nr: usize,
     vol: Volume,
     u_a: &[f64],
-    mat: &mut dyn FnMut(Option<(&Patches, &[Point])>) -> M,
+    mat: &mut MaterialAfterStep<M>,
 ) -> (f64, f64, Vec<Vec<f64>>) {
     let nt = (2.0 * std::f64::consts::PI * nr as f64 / 2f64.ln()).round() as usize;
     let mesh = polar(1.0, 2.0, nr, nt);
