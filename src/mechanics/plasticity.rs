@@ -44,7 +44,7 @@
 //!    the 2x2 blocks; `b_e33^tr = C_p^{-1,n}_33`); this is `f b_e^n f^T`
 //!    with the relative `f = F F_n^{-1}` (= `F_act` of `element.rs`), since
 //!    `b_e^n = F_n C_p^{-1,n} F_n^T`;
-//! 2. its eigenvalues in closed form (in plane: [`tensor::sym_eig`]; out of
+//! 2. its eigenvalues in closed form (in plane: [`sym_eig`]; out of
 //!    plane: `b_e33`), `eps_A^tr = 1/2 ln lambda_A^2,tr`;
 //! 3. trial deviator `s_A^tr = 2 mu (eps_A^tr - (eps_1^tr + eps_2^tr + eps_3^tr)/3)`;
 //!    `phi^tr = |s^tr| - sqrt(2/3) sigma_y(e^n)`; if `phi^tr <= 0` the step is
