@@ -7,9 +7,11 @@
 pub mod assembly;
 pub mod contact;
 pub mod element;
+pub mod fbar;
 pub mod linear_solver;
 pub mod material;
 pub mod newton;
 pub mod pieces;
+pub mod plasticity;
 pub mod projection;
 pub mod tensor;
