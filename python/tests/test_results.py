@@ -123,3 +123,38 @@ def test_separation_events_one_row_per_segment():
     assert ev["cause"].tolist() == ["stretched", "particle_in_circle", ""]
     np.testing.assert_array_equal(ev["id_b"], [4, 6, 5])
     assert len(pfem.separation_events({"steps": []})) == 0
+
+
+def test_results_of_the_real_binary_match_the_step_files(small_run, pfem_bin):
+    """The real `pfem results`: the run folder and its archive give the same
+    table, and each row agrees with the step file it comes from (load factor
+    step/count, the stored /solution/bc_reaction, the mesh's pieces) — read
+    with h5py through the package, not through the binary."""
+    folder, archive = small_run
+    run = pfem.open(folder)
+    t = run.results(pfem_bin=pfem_bin)
+    ta = pfem.open(archive).results(pfem_bin=pfem_bin)
+    assert t.dtype == ta.dtype
+    for n in t.dtype.names:
+        np.testing.assert_array_equal(t[n], ta[n], err_msg=n)
+    np.testing.assert_array_equal(t["step"], run.steps)
+    count = int(run.step(0).scene["steps"]["count"])
+    bcs = run.step(0).scene["bc"]
+    prefixes = [b.get("name", f"bc{k}") for k, b in enumerate(bcs)]
+    for i, k in enumerate(run.steps):
+        assert t["load_factor"][i] == k / count
+        if k == 0:
+            continue
+        st = run.step(k)
+        r = st.arrays["/solution/bc_reaction"].reshape(-1, 2)
+        for j, p in enumerate(prefixes):
+            assert t[f"{p}.rx"][i] == r[j, 0] and t[f"{p}.ry"][i] == r[j, 1], (k, p)
+        assert t["pieces"][i] == len(np.unique(st.arrays["/mesh/piece"]))
+        assert t["newton_iterations"][i] >= 1
+    # a body in equilibrium without a tool or body force: the reactions balance
+    if "tool" not in run.step(0).scene:
+        for i in range(1, len(t)):
+            for c in ("rx", "ry"):
+                total = sum(t[f"{p}.{c}"][i] for p in prefixes)
+                scale = max(abs(t[f"{p}.{c}"][i]) for p in prefixes) + 1.0
+                assert abs(total) < 1e-6 * scale, (i, c, total)
