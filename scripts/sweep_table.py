@@ -3,11 +3,14 @@
 lost boundary segment (step, l/L, h/H, cause; marked when it was lost in the
 detection where the body came apart) and the first new (gained) segment.
 
-    sweep_table.py RUN [RUN ...] -o summary.md [--csv merged.csv]
+    sweep_table.py RUN [RUN ...] -o summary.md [--csv events.csv] [--results results.csv]
 
 --csv also writes the sweep's separation events merged into one table, one
 row per lost or gained segment of every run, with the run's alpha and path
-in front (pfem.Run.separation_events).
+in front (pfem.Run.separation_events). --results writes the runs' results
+tables (`pfem results`, pfem.Run.results) merged into one: alpha and run in
+front of the results columns, one row per step of every run (the runs of a
+sweep share their scene's columns).
 """
 import argparse
 import csv
@@ -44,11 +47,44 @@ def merged_events(runs_seps):
     return out
 
 
+def write_csv(path, cols, rows):
+    """Write rows (dicts) atomically: a temporary beside the file, then renamed."""
+    tmp = Path(path).with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(path)
+
+
+def merged_results(runs_seps):
+    """(columns, rows) of every run's results table, alpha and run first;
+    a missing value (NaN, or -1 in an integer column) is an empty field."""
+    import math
+    cols, out = None, []
+    for run, sep in runs_seps:
+        t = run.results()
+        names = list(t.dtype.names)
+        if cols is None:
+            cols = ["alpha", "run"] + names
+        elif cols[2:] != names:
+            raise SystemExit(f"sweep_table.py: {run.path}: its results columns differ from the first run's")
+        for r in t:
+            row = {"alpha": sep["alpha"], "run": str(run.path)}
+            for n in names:
+                v = r[n].item()
+                missing = (isinstance(v, float) and math.isnan(v)) or (t.dtype[n].kind == "i" and v == -1)
+                row[n] = "" if missing else repr(v) if isinstance(v, float) else v
+            out.append(row)
+    return cols or ["alpha", "run"], out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rundirs", nargs="+", help="run folders or archives")
     ap.add_argument("-o", "--output", required=True)
     ap.add_argument("--csv", default=None, help="also write the merged separation events here")
+    ap.add_argument("--results", default=None, help="also write the merged results tables here")
     a = ap.parse_args(argv)
     runs = [pfemio.open_run(rd) for rd in a.rundirs]
     seps = [r.separation() for r in runs]
@@ -57,14 +93,10 @@ def main(argv=None):
              "|---|---|---|---|---|---|---|---|"] + [row(r, s) for r, s in zip(runs, seps)]
     Path(a.output).write_text("\n".join(lines) + "\n")
     if a.csv:
-        rows = merged_events(zip(runs, seps))
-        cols = ["alpha", "run", "step", "event", "id_a", "id_b", "stretch", "cause"]
-        tmp = Path(a.csv).with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=cols)
-            w.writeheader()
-            w.writerows(rows)
-        tmp.replace(a.csv)
+        write_csv(a.csv, ["alpha", "run", "step", "event", "id_a", "id_b", "stretch", "cause"],
+                  merged_events(zip(runs, seps)))
+    if a.results:
+        write_csv(a.results, *merged_results(zip(runs, seps)))
 
 
 if __name__ == "__main__":

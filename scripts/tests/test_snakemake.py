@@ -17,7 +17,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 PIPE = ROOT / "pipelines"
 
-snakemake = pytest.importorskip("snakemake", reason="make venv installs scripts/requirements-snakemake.txt")
+import snakemake  # noqa: F401  (make venv installs scripts/requirements-snakemake.txt: missing is a failure, not a skip)
+import snakemake_executor_plugin_slurm  # noqa: F401
 SNAKE = [sys.executable, "-m", "snakemake", "-s", str(PIPE / "Snakefile")]
 
 
@@ -60,6 +61,17 @@ def test_the_sweep_runs_resumes_a_preempted_run_and_merges_its_events(tmp_path, 
         assert {float(r["alpha"]) for r in mine} == {rec["alpha"]}
         lost = [r for r in mine if r["event"] == "lost"]
         assert len(lost) == sum(len(s["lost"]) for s in rec["steps"])
+    # the merged results: every step of every run, the same values as each run's own table
+    res = list(csv.DictReader((out / "results.csv").open()))
+    for a in ("0.9", "1.0"):
+        mine = [r for r in res if r["run"].endswith(f"alpha-{a}")]
+        own = list(csv.DictReader(subprocess.run([str(pfem_bin), "results", str(out / f"alpha-{a}"), "--csv"],
+                                                 capture_output=True, text=True, check=True).stdout.splitlines()))
+        assert len(mine) == len(own) > 1
+        for m, o in zip(mine, own):
+            assert float(m["alpha"]) == float(a)
+            for k, v in o.items():
+                assert (float(m[k]) == float(v)) if v else m[k] == "", (a, k, m[k], v)
     summary = (out / "summary.md").read_text().splitlines()
     assert len(summary) == 4 and summary[2].startswith("| 0.9 |") and summary[3].startswith("| 1 |")
     assert (out / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -70,7 +82,6 @@ def test_the_sweep_runs_resumes_a_preempted_run_and_merges_its_events(tmp_path, 
 
 
 def test_the_slurm_profile_groups_the_runs_into_one_job(tmp_path, pfem_bin):
-    pytest.importorskip("snakemake_executor_plugin_slurm")
     p = subprocess.run([*SNAKE, "-n", "-d", str(tmp_path), "--profile", str(PIPE / "profiles" / "slurm"),
                         "--config", "small=1", f"pfem={pfem_bin}", "out=out"], capture_output=True, text=True, timeout=120)
     text = p.stdout + p.stderr

@@ -15,7 +15,8 @@ The results table of a run: one row per step, computed from each step's own stat
 
 SRC is a run folder (`pfem run -o RUN`), an archive (`pfem archive`), or one or more
 state files (outputs of init, solve or project, e.g. a stage pipeline's; rows in the
-order given).
+order given). A run that stopped because the body came apart has rows up to its last
+solved step (the detection it stopped at, kept for `pfem separation`, has none).
 
 Columns, in this order (null where a value does not exist):
   step, load_factor (t = step/steps.count), time (null: the solve is quasi-static),
@@ -55,17 +56,26 @@ fn states_of(src: &Path, single: bool) -> Result<Vec<State>> {
             )))
         }
     };
+    // A run that stopped because the body came apart ends with the detection
+    // of the step it did not solve (run_dir::read_steps, kept for the
+    // separation analysis): no load step was solved there, so it has no row.
+    let solved = |st: &State| !matches!(st.attr_str("/", "stage"), Some("detect" | "mesh"));
     if src.is_dir() {
         only("a run folder")?;
-        return Ok(run_dir::read_steps(src)?.into_iter().map(|(_, st)| st).collect());
+        return Ok(run_dir::read_steps(src)?
+            .into_iter()
+            .map(|(_, st)| st)
+            .filter(solved)
+            .collect());
     }
     let tree = State::read_tree(src)?;
     if archive::is_archive(&tree) {
         only("an archive")?;
-        return archive::steps_of(&tree)
+        let states: Result<Vec<State>> = archive::steps_of(&tree)
             .into_iter()
             .map(|k| archive::extract(&tree, src, k))
             .collect();
+        return Ok(states?.into_iter().filter(solved).collect());
     }
     tree.check_identity(src)?;
     let l = crate::pipeline::Loaded::new(tree).map_err(|e| match e {

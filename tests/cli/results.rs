@@ -288,3 +288,24 @@ fn bad_sources_are_named() {
     let r = pfem(p, &["results", "run", "--csv", "--json"]);
     assert_eq!(r.code, 2, "{}", r.stderr);
 }
+
+/// A run that stopped because the body came apart (`--keep-stages` keeps the
+/// detection it stopped at, for `pfem separation`) has rows up to its last
+/// solved step, in the folder and in its archive alike.
+#[test]
+fn a_run_that_came_apart_has_rows_up_to_its_last_solved_step() {
+    // The small scene pulled apart: it comes apart before load step 4.
+    let d = scene_dir(&named_small().replace("uy = 0.8", "uy = 4.8"));
+    let p = d.path();
+    let r = pfem(p, &["run", "scene.toml", "-o", "run", "-q", "--keep-stages"]).ok();
+    assert!(r.stderr.contains("come apart before load step 4"), "{}", r.stderr);
+    assert!(p.join("run/stages/step-0004-detect.h5").exists());
+    pfem(p, &["archive", "run", "-o", "a.h5"]).ok();
+    let rows = json_rows(p, &["run"]);
+    let steps: Vec<i64> = rows.iter().map(|r| r["step"].as_i64().unwrap()).collect();
+    assert_eq!(steps, [0, 1, 2, 3]);
+    assert_eq!(results(p, &["run", "--csv"]), results(p, &["a.h5", "--csv"]));
+    // the separation analysis still sees the stop detection
+    let sep: Value = serde_json::from_str(&pfem(p, &["separation", "run", "--json"]).ok().stdout).unwrap();
+    assert_eq!(sep["stopped_at"], 4, "{sep}");
+}
