@@ -187,6 +187,8 @@ fn case(m: usize, runs: usize, write: Option<&str>) {
     let bc = boundary(m, &pts);
     let f_old = vec![Mat2::identity(); tris.len()];
     let problem = StepProblem {
+        previous: None,
+        previous2: None,
         xi: &pts,
         triangles: &tris,
         f_old: &f_old,

@@ -141,6 +141,13 @@ pub struct StepProblem<'a> {
     /// that the held-piece rule would hold get stabilisation springs
     /// instead. `None`: no contact term at all.
     pub contact: Option<&'a StepContact>,
+    /// The previous load step's displacement increment per particle (the
+    /// rows of `xi`), for the predicted start ([`predicted_start`]); `None`:
+    /// every step starts with the tangent predictor.
+    pub previous: Option<&'a [Point]>,
+    /// The increment of the step before the previous one: with it the
+    /// predicted start is quadratic ([`predicted_scale`]).
+    pub previous2: Option<&'a [Point]>,
 }
 
 impl<'a> StepProblem<'a> {
@@ -161,6 +168,8 @@ impl<'a> StepProblem<'a> {
             body_force: [0.0, 0.0],
             options: NewtonOptions::default(),
             contact: None,
+            previous: None,
+            previous2: None,
         }
     }
 
@@ -177,6 +186,16 @@ impl<'a> StepProblem<'a> {
     /// The same step with the tool `contact`.
     pub fn with_contact(self, contact: Option<&'a StepContact>) -> StepProblem<'a> {
         StepProblem { contact, ..self }
+    }
+
+    /// The same step with the previous steps' increments `previous` (the
+    /// last step's) and `previous2` (the one before) for the predicted start.
+    pub fn with_previous(self, previous: Option<&'a [Point]>, previous2: Option<&'a [Point]>) -> StepProblem<'a> {
+        StepProblem {
+            previous,
+            previous2,
+            ..self
+        }
     }
 }
 
@@ -237,6 +256,114 @@ pub struct StepSolution {
     pub timings: StepTimings,
     /// Tool contact at the end of the step (with [`StepProblem::contact`] only).
     pub contact: Option<ContactReport>,
+    /// The predicted start, when the step had one ([`predicted_scale`]).
+    pub prediction: Option<Prediction>,
+}
+
+/// The predicted start of a step ([`predicted_scale`]) and what became of it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prediction {
+    /// How the start was extrapolated.
+    pub extrapolation: Extrapolation,
+    /// `||R_f||` at the predicted start (NaN when an element inverted there).
+    pub residual_norm: f64,
+    /// The attempt from the predicted start failed, and the step was solved
+    /// from the tangent predictor instead (its iterations are in the log as
+    /// attempt 0; it is not a cut).
+    pub fell_back: bool,
+}
+
+/// Relative mismatch up to which this step's prescribed increments count as
+/// proportional to the previous step's ([`predicted_scale`]).
+pub const PREDICTOR_PROPORTIONALITY: f64 = 1e-6;
+
+/// The predicted start of a step (docs/method.md §4.5).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Extrapolation {
+    /// `s`: this step's prescribed increment over the previous step's.
+    pub scale: f64,
+    /// `r`: the previous step's prescribed increment over the one before
+    /// (`None`: linear start from the previous increment only).
+    pub previous_ratio: Option<f64>,
+}
+
+impl Extrapolation {
+    /// The predicted increment of one dof from the previous increments
+    /// `u1` (last step) and `u2` (the one before): the polynomial through
+    /// the last two (linear) or three (quadratic) converged states, at this
+    /// step's load. In units of the previous step's load increment (steps
+    /// `1/r`, `1`, `s`): `du = s u1` (linear), and
+    /// `du = s u1 + s (s + 1) (u1 - r u2) / (1 + 1/r)` (quadratic; `2 u1 - u2`
+    /// for equal steps).
+    pub fn increment(&self, u1: f64, u2: f64) -> f64 {
+        let s = self.scale;
+        match self.previous_ratio {
+            None => s * u1,
+            Some(r) => s * u1 + s * (s + 1.0) * (u1 - r * u2) / (1.0 + 1.0 / r),
+        }
+    }
+}
+
+/// `a ≈ k b` over the prescribed dofs `p` of this step (in the mesh, `presc`
+/// not NaN, held pieces included at their zero increment): the least-squares
+/// `k = sum_p a_p b_p / sum_p b_p^2` when `k > 0` and
+/// `max_p |a_p - k b_p| <=` [`PREDICTOR_PROPORTIONALITY`] `max_p |a_p|`; else `None`.
+fn proportion(a: impl Fn(usize) -> f64, b: impl Fn(usize) -> f64, presc: &[f64], in_mesh: &[bool]) -> Option<f64> {
+    let dofs = || (0..presc.len()).filter(|&d| in_mesh[d / 2] && !presc[d].is_nan());
+    let (mut num, mut den, mut amax) = (0.0f64, 0.0f64, 0.0f64);
+    for d in dofs() {
+        num += a(d) * b(d);
+        den += b(d) * b(d);
+        amax = amax.max(a(d).abs());
+    }
+    if !(den > 0.0) || !(amax > 0.0) {
+        return None;
+    }
+    let k = num / den;
+    if !(k > 0.0) || !k.is_finite() {
+        return None;
+    }
+    dofs()
+        .all(|d| (a(d) - k * b(d)).abs() <= PREDICTOR_PROPORTIONALITY * amax)
+        .then_some(k)
+}
+
+/// The predicted start of a step (docs/method.md §4.5), or `None` when the
+/// step starts with the tangent predictor as without it.
+///
+/// The free dofs start at `x = xi + du` with `du` from the previous steps'
+/// increments of the particle ([`Extrapolation::increment`]; particles keep
+/// their rows, so the increments are carried to the new mesh with them);
+/// the prescribed dofs start at their prescribed value `xi + du_p`; dofs of
+/// particles in no triangle keep `xi`. The scale `s` is this step's
+/// prescribed increments over the previous step's increments at the same
+/// dofs ([`proportion`]), and the start is used only when they are
+/// proportional with `s > 0`. That excludes step 1 (no previous increment),
+/// a changed set of constrained dofs (a newly fixed or held dof moved in
+/// the previous step, a newly displaced one did not move as prescribed), a
+/// load that changes direction, a step without prescribed motion. The
+/// quadratic form needs the increment before too, proportional in the same
+/// way (ratio `r`); otherwise the start is linear. A particle that was free
+/// (`u = 0`) in a previous step starts with that zero.
+pub fn predicted_scale(
+    previous: &[Point],
+    previous2: Option<&[Point]>,
+    presc: &[f64],
+    in_mesh: &[bool],
+) -> Option<Extrapolation> {
+    let u1 = |d: usize| previous[d / 2][d % 2];
+    let scale = proportion(|d| presc[d], u1, presc, in_mesh)?;
+    let previous_ratio = previous2.and_then(|p2| proportion(u1, |d| p2[d / 2][d % 2], presc, in_mesh));
+    Some(Extrapolation { scale, previous_ratio })
+}
+
+/// How a Newton attempt starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Start {
+    /// The tangent predictor at the last converged state.
+    Tangent,
+    /// The predicted start ([`predicted_scale`]).
+    Predicted(Extrapolation),
 }
 
 /// Wall-clock time spent in the parts of a step (seconds). Informative
@@ -283,6 +410,9 @@ pub enum SolveError {
         cuts: u32,
         /// What failed, for the advice.
         cause: FailureCause,
+        /// The step's first attempt, from the predicted start, failed too
+        /// (one failed attempt more than `cuts + 1`; [`Prediction::fell_back`]).
+        predicted_fallback: bool,
     },
 }
 
@@ -566,6 +696,19 @@ fn validate(p: &StepProblem) -> Result<(), SolveError> {
             )));
         }
     }
+    for prev in [p.previous, p.previous2].into_iter().flatten() {
+        if prev.len() != n {
+            return Err(SolveError::InvalidInput(format!(
+                "the previous increment has {} rows for {n} particles",
+                prev.len()
+            )));
+        }
+        if let Some(i) = prev.iter().position(|q| !q[0].is_finite() || !q[1].is_finite()) {
+            return Err(SolveError::InvalidInput(format!(
+                "the previous increment of particle {i} is not finite"
+            )));
+        }
+    }
     p.material
         .validate()
         .map_err(|e| SolveError::InvalidInput(e.to_string()))?;
@@ -684,6 +827,8 @@ struct Setup<'a> {
     /// Absolute residual tolerance.
     tol_abs: f64,
     n_eq: usize,
+    /// The predicted start, when the step has one.
+    predicted: Option<Extrapolation>,
 }
 
 impl<'a> Setup<'a> {
@@ -739,6 +884,12 @@ impl<'a> Setup<'a> {
             Some(cc) => cc.step().sub_increments(),
             None => 1,
         };
+        // The predicted start: not with the tool in reach (its sub-increments
+        // and active set change over the step).
+        let predicted = match (&term, p.previous) {
+            (None, Some(prev)) => predicted_scale(prev, p.previous2, &presc, &in_mesh),
+            _ => None,
+        };
         let mut tol_abs = p
             .options
             .tol_abs
@@ -764,6 +915,7 @@ impl<'a> Setup<'a> {
             tool_subs,
             tol_abs,
             n_eq,
+            predicted,
         })
     }
 
@@ -795,6 +947,7 @@ impl<'a> Setup<'a> {
             roundoff: Vec::new(),
             worst_fact: Factorization::Cholesky,
             timings: StepTimings::default(),
+            predicted_residual: f64::NAN,
         };
         newton.solver.set_threads(p.options.threads);
         let mut t_done = 0.0f64;
@@ -802,6 +955,8 @@ impl<'a> Setup<'a> {
         let mut cuts = 0u32;
         let mut attempt = 0u32;
         let mut sub_increments = 0u32;
+        let mut predicted = self.predicted;
+        let mut prediction = None;
         loop {
             if t_done >= 1.0 {
                 break;
@@ -826,13 +981,31 @@ impl<'a> Setup<'a> {
                     ),
                     cuts,
                     cause: FailureCause::Other,
+                    predicted_fallback: prediction.is_some_and(|p: Prediction| p.fell_back),
                 });
             }
             let x_start = newton.w.x.clone();
-            match newton.attempt(t_done, dt_now, attempt) {
+            let start = match predicted.take() {
+                Some(s) => Start::Predicted(s),
+                None => Start::Tangent,
+            };
+            let result = newton.attempt(t_done, dt_now, attempt, start);
+            if let Start::Predicted(extrapolation) = start {
+                prediction = Some(Prediction {
+                    extrapolation,
+                    residual_norm: newton.predicted_residual,
+                    fell_back: result.is_err(),
+                });
+            }
+            match result {
                 Ok(()) => {
                     t_done = if target >= 1.0 { 1.0 } else { target };
                     sub_increments += 1;
+                }
+                Err(_) if start != Start::Tangent => {
+                    // The predicted start failed: the same increment again from
+                    // the tangent predictor, not a cut.
+                    newton.w.x.copy_from_slice(&x_start);
                 }
                 Err(e) => {
                     if cuts >= p.options.max_cuts {
@@ -862,6 +1035,7 @@ impl<'a> Setup<'a> {
                             reason: e.reason,
                             cuts,
                             cause,
+                            predicted_fallback: prediction.is_some_and(|p: Prediction| p.fell_back),
                         });
                     }
                     cuts += 1;
@@ -879,6 +1053,7 @@ impl<'a> Setup<'a> {
             cuts,
             factorization: newton.worst_fact,
             timings: newton.timings,
+            prediction,
         })
     }
 
@@ -893,6 +1068,7 @@ impl<'a> Setup<'a> {
             cuts,
             factorization,
             timings,
+            prediction,
         } = converged;
         let ctx = &self.ctx;
         let p = ctx.p;
@@ -948,6 +1124,7 @@ impl<'a> Setup<'a> {
             n_equations: self.n_eq,
             timings,
             contact,
+            prediction,
         })
     }
 
@@ -991,6 +1168,7 @@ struct Converged {
     /// The most robust factorisation used.
     factorization: Factorization,
     timings: StepTimings,
+    prediction: Option<Prediction>,
 }
 
 /// Why a Newton attempt failed.
@@ -1052,19 +1230,24 @@ struct Newton<'s, 'a> {
     /// The most robust factorisation used so far.
     worst_fact: Factorization,
     timings: StepTimings,
+    /// `||R_f||` at the last predicted start (NaN: none, or it inverted an element).
+    predicted_residual: f64,
 }
 
 impl Newton<'_, '_> {
     /// Newton iterations from the converged state `w.x` at load factor `t0`
-    /// to `t0 + dt` (attempt number `attempt`). On success `w.x` is the new
-    /// converged state.
-    fn attempt(&mut self, t0: f64, dt: f64, attempt: u32) -> Result<(), AttemptError> {
+    /// to `t0 + dt` (attempt number `attempt`), starting with `start`. On
+    /// success `w.x` is the new converged state.
+    fn attempt(&mut self, t0: f64, dt: f64, attempt: u32, start: Start) -> Result<(), AttemptError> {
         let opts = self.ctx.p.options;
         let target = t0 + dt;
         if let Some(cc) = &self.ctx.contact {
             cc.place_at(target);
         }
-        let (mut ev, mut rnorm) = self.predictor(dt, target, attempt)?;
+        let (mut ev, mut rnorm) = match start {
+            Start::Tangent => self.predictor(dt, target, attempt)?,
+            Start::Predicted(s) => self.predicted(s, target)?,
+        };
         let mut it = 0u32;
         let mut before = f64::INFINITY; // ||R_f|| before the last iteration
         loop {
@@ -1103,6 +1286,34 @@ impl Newton<'_, '_> {
             }
             (ev, rnorm) = self.iteration(it, &ev, rnorm, attempt, target)?;
         }
+    }
+
+    /// The predicted start `ex` ([`predicted_scale`]) becomes
+    /// `w.x`: the free dofs at `xi + du`, the prescribed ones at load
+    /// factor `target`. No linear solve, nothing logged. Returns the
+    /// evaluation there and `||R_f||`.
+    fn predicted(&mut self, ex: Extrapolation, target: f64) -> Result<(Eval, f64), AttemptError> {
+        let ctx = self.ctx;
+        let prev = ctx.p.previous.expect("a predicted start has the previous increment");
+        let prev2 = ctx.p.previous2.unwrap_or(prev);
+        let w = &mut self.w;
+        self.predicted_residual = f64::NAN;
+        for (d, &e) in ctx.eq.iter().enumerate() {
+            let (i, c) = (d / 2, d % 2);
+            w.x[i][c] = if e != NONE {
+                ctx.p.xi[i][c] + ex.increment(prev[i][c], prev2[i][c])
+            } else if !ctx.presc[d].is_nan() {
+                ctx.p.xi[i][c] + target * ctx.presc[d]
+            } else {
+                ctx.p.xi[i][c]
+            };
+        }
+        let ev = ctx
+            .evaluate(&w.x, &mut w.r_full, None, None)
+            .map_err(|e| AttemptError::element(0, e))?;
+        let rnorm = ctx.residual_norm(&w.r_full);
+        self.predicted_residual = rnorm;
+        Ok((ev, rnorm))
     }
 
     /// The predictor `K(x_conv) du_f = -(R_f(x_conv) + K_fp du_p)` with the

@@ -136,6 +136,7 @@ pub fn run(input: &Loaded, opts: &DetectOptions, cache: &mut GeomCache) -> Resul
         layout::contact::GROUP,
     ]);
     set_scene(&mut out, &scene);
+    carry_increment(input, &mut out, &scene, n)?;
     Boundary {
         segments: segs.clone(),
         kind: shape
@@ -185,6 +186,37 @@ pub fn run(input: &Loaded, opts: &DetectOptions, cache: &mut GeomCache) -> Resul
         }),
     };
     Ok((Loaded::output(out, scene, Stage::Detect, step), report))
+}
+
+/// The previous steps' increments for the predicted start of `solve`
+/// (docs/method.md §4.5): the input's `/solution/u` as `/particles/u_prev`
+/// and its `/particles/u_prev` as `/particles/u_prev2` (particles keep their
+/// rows); none after init, and none with
+/// `solver.predictor = false` (so such a run's files are as without the
+/// predictor).
+fn carry_increment(input: &State, out: &mut State, scene: &Scene, n: usize) -> Result<()> {
+    out.remove_group(particles::U_PREV.path);
+    out.remove_group(particles::U_PREV2.path);
+    if !scene.solver.predictor {
+        return Ok(());
+    }
+    for (from, to) in [
+        (layout::solution::U, particles::U_PREV),
+        (particles::U_PREV, particles::U_PREV2),
+    ] {
+        if input.has_key(from) {
+            let u = input.field(from, n).map_err(Error::Input)?;
+            if u.len() != n {
+                return Err(Error::Input(format!(
+                    "{} has {} rows for {n} particles",
+                    from.path,
+                    u.len()
+                )));
+            }
+            out.set_points(to.path, &u);
+        }
+    }
+    Ok(())
 }
 
 /// The command-line options over the scene's `[alpha_shape]`, checked.

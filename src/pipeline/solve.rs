@@ -138,6 +138,8 @@ pub fn run(
         body_force: scene.loads.body_force,
         options,
         contact: None,
+        previous: None,
+        previous2: None,
     };
     // Rigid tool (docs/method.md §7, [`crate::mechanics::contact`]): from load factor (step-1)/N to step/N.
     let tool_step = scene.tool.as_ref().map(|tool| {
@@ -147,7 +149,30 @@ pub fn run(
             .unwrap_or_else(|| crate::mechanics::contact::median_edge_length(&xi, &tris));
         super::tool::step_contact(tool, step as u32, scene.steps.count, material.mu, material.lambda, h)
     });
-    let problem = problem.with_contact(tool_step.as_ref());
+    // The predicted start (docs/method.md §4.5): the previous increment detect carried.
+    let increment = |key: crate::state::layout::Key<Point>| -> Result<Option<Vec<Point>>> {
+        if !scene.solver.predictor || !input.has_key(key) {
+            return Ok(None);
+        }
+        let u = input.field(key, n).map_err(Error::Input)?;
+        if u.len() != n {
+            return Err(Error::Input(format!(
+                "{} has {} rows for {n} particles",
+                key.path,
+                u.len()
+            )));
+        }
+        Ok(Some(u))
+    };
+    let previous = increment(particles::U_PREV)?;
+    let previous2 = previous
+        .as_ref()
+        .map(|_| increment(particles::U_PREV2))
+        .transpose()?
+        .flatten();
+    let problem = problem
+        .with_contact(tool_step.as_ref())
+        .with_previous(previous.as_deref(), previous2.as_deref());
     let before = reuse.stats;
     let sol = crate::mechanics::newton::solve_step(&problem, reuse).map_err(|e| {
         let ids = input
@@ -218,7 +243,11 @@ pub fn run(
             free: sol.free_particles,
             max_lambda_c: max_lc,
             critical_lambda_c: 4.0 * alpha * alpha,
-            final_residual: sol.log.last().map(|l| l.residual_norm),
+            final_residual: sol
+                .log
+                .last()
+                .map(|l| l.residual_norm)
+                .or(sol.prediction.map(|p| p.residual_norm)),
             symbolic_reused,
             f_old_source: f_old_source.to_string(),
             f_old_carried,
@@ -381,6 +410,7 @@ impl Where<'_> {
             reason,
             cuts,
             cause,
+            predicted_fallback,
         } = err
         else {
             return format!("load step {}: {err}", self.step);
@@ -391,8 +421,8 @@ impl Where<'_> {
         let tries = sub_increment + 1;
         let load = format!(
             "sub-increment {sub_increment} (try {tries} of this step: {} converged, {} failed) was to take the load factor from {} to {}, i.e. from {}% to {}% of the total prescribed motion (the load factor is the fraction of this step's prescribed increment applied, 1 = the step's end)",
-            tries - (cuts + 1),
-            cuts + 1,
+            tries - (cuts + 1 + *predicted_fallback as u32),
+            cuts + 1 + *predicted_fallback as u32,
             short(*load_factor_start, 6),
             short(*load_factor, 6),
             total(*load_factor_start),
@@ -581,6 +611,33 @@ fn write_solution(out: &mut State, sol: &StepSolution, w: &Written) {
         stress: scene.output.has(OutputField::Stress).then_some(&sol.cauchy[..]),
     }
     .write(out);
+    if let Some(pr) = &sol.prediction {
+        use crate::state::layout::solution;
+        let how = if pr.fell_back { "fell back" } else { "predicted" };
+        out.set_attr(
+            solution::GROUP,
+            solution::PREDICTOR,
+            crate::state::Attr::Str(how.into()),
+        );
+        let ex = pr.extrapolation;
+        out.set_attr(
+            solution::GROUP,
+            solution::PREDICTOR_SCALE,
+            crate::state::Attr::F64(ex.scale),
+        );
+        if let Some(r) = ex.previous_ratio {
+            out.set_attr(
+                solution::GROUP,
+                solution::PREDICTOR_PREVIOUS_RATIO,
+                crate::state::Attr::F64(r),
+            );
+        }
+        out.set_attr(
+            solution::GROUP,
+            solution::PREDICTED_RESIDUAL,
+            crate::state::Attr::F64(pr.residual_norm),
+        );
+    }
     if let Some(c) = &sol.contact {
         ContactView {
             gap: &c.gap,

@@ -391,6 +391,15 @@ pub struct SolverSpec {
     pub max_cuts: u32,
     /// Default `carry`.
     pub transfer: Transfer,
+    /// Start each load step from the previous step's increment (the
+    /// predicted start, docs/method.md §4.5). Default `true`. Stored in the
+    /// scene only when `false`.
+    #[serde(skip_serializing_if = "is_true")]
+    pub predictor: bool,
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 impl Default for SolverSpec {
@@ -400,6 +409,7 @@ impl Default for SolverSpec {
             max_iter: 25,
             max_cuts: 8,
             transfer: Transfer::Carry,
+            predictor: true,
         }
     }
 }

@@ -143,6 +143,13 @@ pub mod particles {
     pub const X0: Key<Point> = Key::new("/particles/X0");
     pub const X: Key<Point> = Key::new("/particles/x");
     pub const F: Key<Mat2> = Key::new("/particles/F");
+    /// The previous load step's displacement increment (`/solution/u` of the
+    /// step file `detect` read), for the predicted start of `solve`; only
+    /// with `solver.predictor = true`.
+    pub const U_PREV: Key<Point> = Key::new("/particles/u_prev");
+    /// The increment of the step before (the input's `/particles/u_prev`),
+    /// for the quadratic predicted start.
+    pub const U_PREV2: Key<Point> = Key::new("/particles/u_prev2");
     /// Attribute of [`GROUP`]: `h_min` of the reference set, fixed at init.
     pub const H_MIN_REFERENCE: &str = "h_min_reference";
 }
@@ -182,6 +189,15 @@ pub mod solution {
     pub const REACTION: Key<Point> = Key::new("/solution/reaction");
     pub const BC_REACTION: Key<f64> = Key::new("/solution/bc_reaction");
     pub const NEWTON: Key<f64> = Key::new("/solution/newton");
+    /// Attributes of [`GROUP`] of a step with a predicted start (docs/method.md §4.5):
+    /// `predicted` or `fell back` (the predicted start failed; solved from the tangent predictor).
+    pub const PREDICTOR: &str = "predictor";
+    /// The scale `s` of the predicted start.
+    pub const PREDICTOR_SCALE: &str = "predictor_scale";
+    /// The ratio `r` of the quadratic predicted start (absent: linear).
+    pub const PREDICTOR_PREVIOUS_RATIO: &str = "predictor_previous_ratio";
+    /// `||R_f||` at the predicted start.
+    pub const PREDICTED_RESIDUAL: &str = "predicted_residual";
 }
 
 /// `/gauss`: one row per triangle (its Gauss point).

@@ -12,4 +12,5 @@ mod contact_block;
 mod contact_run;
 mod convergence;
 mod perf;
+mod predictor;
 mod robust;
