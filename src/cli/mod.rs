@@ -38,6 +38,10 @@ pub use stage::{finish, Out};
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// Threads for the numerics (element loops, the sparse factorisation);
+    /// default: all cores. Every thread count gives the same results.
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    pub threads: Option<u16>,
 }
 #[derive(Subcommand, Debug)]
 pub enum Command {
@@ -176,6 +180,13 @@ pub enum Command {
 
 /// Run a parsed command line; the return value is the process exit code.
 pub fn main(cli: Cli) -> Result<u8> {
+    if let Some(n) = cli.threads {
+        // The pool the stages hand their thread count from (pipeline::solve).
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n as usize)
+            .build_global()
+            .map_err(|e| crate::error::Error::Input(format!("--threads {n}: {e}")))?;
+    }
     match cli.command {
         Command::Init { scene, out, set } => stage::init(&scene, &out, &set),
         Command::Detect {

@@ -25,8 +25,10 @@
 //! * **Linear solver**: sparse Cholesky, then LDL^T, then LU
 //!   ([`crate::mechanics::linear_solver`]); the symbolic factorisation is
 //!   reused across iterations, sub-increments and — through [`Reuse`] —
-//!   steps. The one used is reported. Everything runs sequentially
-//!   (`Par::Seq`), so results are bit-for-bit reproducible.
+//!   steps. The one used is reported. The factorisation runs sequentially
+//!   (`Par::Seq`) unless [`NewtonOptions::factor_threads`] asks otherwise;
+//!   the element loops run on [`NewtonOptions::threads`] threads and add in
+//!   element order, so results are bit for bit the same for every count.
 //! * **Line search**: trial states with `J <= 0`, `J_act <= 0` or NaN are
 //!   rejected by halving the step (always); with `line_search` on, a step
 //!   that increases `||R||` is halved too (up to 10 times, then the best
@@ -58,11 +60,12 @@
 
 use crate::mechanics::assembly::{Pattern, NONE};
 use crate::mechanics::contact::{ContactReport, ContactTerm, StepContact};
-use crate::mechanics::element::{self, ElementError, RefGeometry};
+use crate::mechanics::element::{self, ElementError, ElementState, RefGeometry};
 use crate::mechanics::linear_solver::LinearSolver;
 use crate::mechanics::material::NeoHooke;
 use crate::mechanics::tensor::det;
 use crate::{Mat2, Point};
+use rayon::prelude::*;
 use std::time::Instant;
 use thiserror::Error;
 
@@ -96,10 +99,17 @@ pub struct NewtonOptions {
     pub line_search: bool,
     /// Also reject trial steps that increase the total potential energy.
     pub energy_check: bool,
-    /// Threads for the numeric factorisation (1 = sequential, the default).
-    /// faer splits the dense kernels over output blocks; check with your
-    /// build that results stay bit-identical before relying on it.
+    /// Threads for the element loops (1 = sequential, the default): the
+    /// element vectors and matrices of a chunk are computed in parallel and
+    /// added in element order, so the results are the same bit for bit for
+    /// every count.
     pub threads: usize,
+    /// Threads for faer's numeric factorisation (1 = sequential, the
+    /// default). Not bit-identical between counts: at 100,316 particles of
+    /// the punched strip, 2 threads moved the Gauss-point `F` by up to 1e-9
+    /// from 1 thread (faer's parallel supernodal kernels sum in another
+    /// order), so `pfem` keeps it at 1.
+    pub factor_threads: usize,
 }
 
 impl Default for NewtonOptions {
@@ -112,6 +122,7 @@ impl Default for NewtonOptions {
             line_search: true,
             energy_check: false,
             threads: 1,
+            factor_threads: 1,
         }
     }
 }
@@ -472,6 +483,11 @@ pub enum FailureCause {
     Other,
 }
 
+/// Triangles per chunk of the element loop ([`Ctx::evaluate`]): with more
+/// than one thread a chunk's elements are evaluated in parallel, then added
+/// in order.
+const ASSEMBLY_CHUNK: usize = 8192;
+
 /// Per-call work arrays (allocated once per step).
 struct Work {
     x: Vec<Point>,
@@ -527,43 +543,66 @@ impl Ctx<'_> {
         } else {
             Vec::new()
         };
-        for (t, tri) in self.p.triangles.iter().enumerate() {
+        let tangent = k.is_some() || rhs_fp.is_some();
+        let (tris, geoms, f_old, material) = (self.p.triangles, &self.geoms[..], self.p.f_old, &self.p.material);
+        // The element vectors and matrices of a chunk of triangles, computed
+        // in parallel with more than one thread; then added in element order,
+        // so the sums are the same bit for bit for every thread count.
+        let element_of = |t: usize| -> Result<(ElementState, Option<[[f64; 6]; 6]>), ElementError> {
+            let tri = tris[t];
             let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
-            let st = element::evaluate(t, &self.geoms[t], xe, &self.p.f_old[t], &self.p.material)?;
-            energy += st.energy;
-            for a in 0..6 {
-                r_full[2 * tri[a / 2] as usize + a % 2] += st.f_int[a];
+            let st = element::evaluate(t, &geoms[t], xe, &f_old[t], material)?;
+            let ke = tangent.then(|| element::stiffness(&st));
+            Ok((st, ke))
+        };
+        let threads = self.p.options.threads;
+        let mut chunk = Vec::new();
+        for lo in (0..tris.len()).step_by(ASSEMBLY_CHUNK) {
+            let hi = (lo + ASSEMBLY_CHUNK).min(tris.len());
+            if threads > 1 {
+                (lo..hi).into_par_iter().map(element_of).collect_into_vec(&mut chunk);
+            } else {
+                chunk.clear();
+                chunk.extend((lo..hi).map(element_of));
             }
-            if k.is_some() || rhs_fp.is_some() {
-                let ke = element::stiffness(&st);
-                if !floor_sq.is_empty() {
-                    for a in 0..6 {
-                        let mut e2 = st.f_int[a] * st.f_int[a];
-                        for b in 0..6 {
-                            let v = ke[a][b] * xe[b / 2][b % 2];
-                            e2 += v * v;
-                        }
-                        floor_sq[2 * tri[a / 2] as usize + a % 2] += e2;
-                    }
+            for (t, res) in (lo..hi).zip(chunk.drain(..)) {
+                let tri = &tris[t];
+                let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
+                let (st, ke) = res?;
+                energy += st.energy;
+                for a in 0..6 {
+                    r_full[2 * tri[a / 2] as usize + a % 2] += st.f_int[a];
                 }
-                if let Some((pat, vals)) = k.as_mut() {
-                    pat.add_element(vals, t, &ke);
-                }
-                if let Some((rhs, scale)) = rhs_fp.as_mut() {
-                    let mut dup = [0.0; 6];
-                    let mut any = false;
-                    for b in 0..6 {
-                        let v = self.presc[2 * tri[b / 2] as usize + b % 2];
-                        if !v.is_nan() && v != 0.0 {
-                            dup[b] = v * *scale;
-                            any = true;
-                        }
-                    }
-                    if any {
+                if let Some(ke) = ke {
+                    if !floor_sq.is_empty() {
                         for a in 0..6 {
-                            let e = self.eq[2 * tri[a / 2] as usize + a % 2];
-                            if e != NONE {
-                                rhs[e as usize] += (0..6).map(|b| ke[a][b] * dup[b]).sum::<f64>();
+                            let mut e2 = st.f_int[a] * st.f_int[a];
+                            for b in 0..6 {
+                                let v = ke[a][b] * xe[b / 2][b % 2];
+                                e2 += v * v;
+                            }
+                            floor_sq[2 * tri[a / 2] as usize + a % 2] += e2;
+                        }
+                    }
+                    if let Some((pat, vals)) = k.as_mut() {
+                        pat.add_element(vals, t, &ke);
+                    }
+                    if let Some((rhs, scale)) = rhs_fp.as_mut() {
+                        let mut dup = [0.0; 6];
+                        let mut any = false;
+                        for b in 0..6 {
+                            let v = self.presc[2 * tri[b / 2] as usize + b % 2];
+                            if !v.is_nan() && v != 0.0 {
+                                dup[b] = v * *scale;
+                                any = true;
+                            }
+                        }
+                        if any {
+                            for a in 0..6 {
+                                let e = self.eq[2 * tri[a / 2] as usize + a % 2];
+                                if e != NONE {
+                                    rhs[e as usize] += (0..6).map(|b| ke[a][b] * dup[b]).sum::<f64>();
+                                }
                             }
                         }
                     }
@@ -949,7 +988,7 @@ impl<'a> Setup<'a> {
             timings: StepTimings::default(),
             predicted_residual: f64::NAN,
         };
-        newton.solver.set_threads(p.options.threads);
+        newton.solver.set_threads(p.options.factor_threads);
         let mut t_done = 0.0f64;
         let mut dt = 1.0f64 / self.tool_subs as f64;
         let mut cuts = 0u32;

@@ -127,6 +127,8 @@ pub fn run(
         tol_rel: scene.solver.tol,
         max_iter: scene.solver.max_iter,
         max_cuts: scene.solver.max_cuts,
+        // `pfem --threads N` sets the pool (default: all cores); the same results for every count.
+        threads: rayon::current_num_threads(),
         ..Default::default()
     };
     let problem = crate::mechanics::newton::StepProblem {

@@ -21,3 +21,4 @@ mod run_trust;
 mod separation;
 mod skip;
 mod state_trust;
+mod threads;

@@ -38,6 +38,7 @@ fn large_patch_test_timing() {
         .unwrap_or(1);
     let opts = NewtonOptions {
         threads,
+        factor_threads: threads,
         ..NewtonOptions::default()
     };
     let t0 = std::time::Instant::now();

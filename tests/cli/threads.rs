@@ -1,0 +1,102 @@
+//! `pfem --threads N`: the same step files (data hashes) for every thread
+//! count, and the predicted start (docs/method.md §4.5) through the real binary.
+
+use crate::support::*;
+
+/// A block of 71 x 71 particles: 9,800 triangles, more than one chunk of the
+/// parallel element loop (8,192), so the ordered additions are exercised.
+const BLOCK: &str = r#"name = "block"
+[particles]
+shape = "rectangle"
+width = 70.0
+height = 70.0
+spacing = 1.0
+[material]
+model = "neo-hooke"
+mu = 925.0
+lambda = 2160.0
+[alpha_shape]
+alpha = 1.0
+[steps]
+count = 20
+[[bc]]
+on = "bottom"
+fix = ["ux", "uy"]
+[[bc]]
+on = "top"
+displace = { uy = 14.0 }
+"#;
+
+#[test]
+fn every_thread_count_gives_the_same_step_files() {
+    let d = scene_dir(BLOCK);
+    for t in ["1", "2", "3"] {
+        pfem(
+            d.path(),
+            &[
+                "--threads",
+                t,
+                "run",
+                "scene.toml",
+                "-o",
+                &format!("t{t}"),
+                "--until",
+                "3",
+                "-q",
+            ],
+        )
+        .ok();
+    }
+    for s in 1..=3 {
+        let name = format!("step-{s:04}.h5");
+        let h1 = data_hash(&d.path().join("t1").join(&name));
+        for t in ["2", "3"] {
+            assert_eq!(
+                h1,
+                data_hash(&d.path().join(format!("t{t}")).join(&name)),
+                "{name}, {t} threads"
+            );
+        }
+    }
+    // Steps 2 and 3 had a predicted start, so it is covered too.
+    let st = read(&d.path().join("t2/step-0003.h5"));
+    assert_eq!(st.attr_str("/solution", "predictor"), Some("predicted"));
+}
+
+#[test]
+fn threads_must_be_a_positive_count() {
+    let d = scene_dir(BLOCK);
+    let r = pfem(d.path(), &["--threads", "0", "run", "scene.toml", "-o", "x"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("--threads"), "{}", r.stderr);
+}
+
+/// With the predictor the positions agree with the run without it to about
+/// the Newton tolerance; without it no step file holds the carried
+/// increments (so those files are as before the predictor).
+#[test]
+fn predictor_on_and_off() {
+    let d = scene_dir(SMALL);
+    let off = format!("{SMALL}\n[solver]\npredictor = false\n");
+    std::fs::write(d.path().join("off.toml"), off).unwrap();
+    pfem(d.path(), &["run", "scene.toml", "-o", "on", "-q"]).ok();
+    pfem(d.path(), &["run", "off.toml", "-o", "off", "-q"]).ok();
+    for s in 1..=4u32 {
+        let name = format!("step-{s:04}.h5");
+        let (a, b) = (
+            read(&d.path().join("on").join(&name)),
+            read(&d.path().join("off").join(&name)),
+        );
+        assert!(!b.has("/particles/u_prev") && b.attr_str("/solution", "predictor").is_none());
+        assert_eq!(a.has("/particles/u_prev"), s >= 2, "{name}");
+        assert_eq!(a.has("/particles/u_prev2"), s >= 3, "{name}");
+        let (xa, xb) = (a.points("/particles/x").unwrap(), b.points("/particles/x").unwrap());
+        let d = xa
+            .iter()
+            .zip(&xb)
+            .map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
+            .fold(0.0, f64::max);
+        // tol = 1e-10 relative residual; 0.8 mm of motion (measured below 1e-10).
+        assert!(d < 1e-8, "{name}: {d:e}");
+    }
+}
