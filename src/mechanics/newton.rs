@@ -288,7 +288,7 @@ pub struct Prediction {
 /// proportional to the previous step's ([`predicted_scale`]).
 pub const PREDICTOR_PROPORTIONALITY: f64 = 1e-6;
 
-/// The predicted start of a step (docs/method.md §4.5).
+/// The predicted start of a step (docs/method.md §4.6).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Extrapolation {
     /// `s`: this step's prescribed increment over the previous step's.
@@ -339,7 +339,7 @@ fn proportion(a: impl Fn(usize) -> f64, b: impl Fn(usize) -> f64, presc: &[f64],
         .then_some(k)
 }
 
-/// The predicted start of a step (docs/method.md §4.5), or `None` when the
+/// The predicted start of a step (docs/method.md §4.6), or `None` when the
 /// step starts with the tangent predictor as without it.
 ///
 /// The free dofs start at `x = xi + du` with `du` from the previous steps'

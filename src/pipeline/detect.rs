@@ -189,7 +189,7 @@ pub fn run(input: &Loaded, opts: &DetectOptions, cache: &mut GeomCache) -> Resul
 }
 
 /// The previous steps' increments for the predicted start of `solve`
-/// (docs/method.md §4.5): the input's `/solution/u` as `/particles/u_prev`
+/// (docs/method.md §4.6): the input's `/solution/u` as `/particles/u_prev`
 /// and its `/particles/u_prev` as `/particles/u_prev2` (particles keep their
 /// rows); none after init, and none with
 /// `solver.predictor = false` (so such a run's files are as without the

@@ -151,7 +151,7 @@ pub fn run(
             .unwrap_or_else(|| crate::mechanics::contact::median_edge_length(&xi, &tris));
         super::tool::step_contact(tool, step as u32, scene.steps.count, material.mu, material.lambda, h)
     });
-    // The predicted start (docs/method.md §4.5): the previous increment detect carried.
+    // The predicted start (docs/method.md §4.6): the previous increment detect carried.
     let increment = |key: crate::state::layout::Key<Point>| -> Result<Option<Vec<Point>>> {
         if !scene.solver.predictor || !input.has_key(key) {
             return Ok(None);

@@ -392,7 +392,7 @@ pub struct SolverSpec {
     /// Default `carry`.
     pub transfer: Transfer,
     /// Start each load step from the previous step's increment (the
-    /// predicted start, docs/method.md §4.5). Default `true`. Stored in the
+    /// predicted start, docs/method.md §4.6). Default `true`. Stored in the
     /// scene only when `false`.
     #[serde(skip_serializing_if = "is_true")]
     pub predictor: bool,

@@ -189,7 +189,7 @@ pub mod solution {
     pub const REACTION: Key<Point> = Key::new("/solution/reaction");
     pub const BC_REACTION: Key<f64> = Key::new("/solution/bc_reaction");
     pub const NEWTON: Key<f64> = Key::new("/solution/newton");
-    /// Attributes of [`GROUP`] of a step with a predicted start (docs/method.md §4.5):
+    /// Attributes of [`GROUP`] of a step with a predicted start (docs/method.md §4.6):
     /// `predicted` or `fell back` (the predicted start failed; solved from the tangent predictor).
     pub const PREDICTOR: &str = "predictor";
     /// The scale `s` of the predicted start.

@@ -1,5 +1,5 @@
 //! `pfem --threads N`: the same step files (data hashes) for every thread
-//! count, and the predicted start (docs/method.md §4.5) through the real binary.
+//! count, and the predicted start (docs/method.md §4.6) through the real binary.
 
 use crate::support::*;
 

@@ -1,4 +1,4 @@
-//! The predicted start of a load step (docs/method.md §4.5): the same answer
+//! The predicted start of a load step (docs/method.md §4.6): the same answer
 //! as the tangent predictor to the Newton tolerance (oracle: the solve
 //! without it), fewer iterations on a smooth load path, the fallback when
 //! the predicted start fails, and when it is not used.
