@@ -488,6 +488,9 @@ pub enum FailureCause {
 /// in order.
 const ASSEMBLY_CHUNK: usize = 8192;
 
+/// One element's state and, where a tangent is assembled, its stiffness.
+type ElementResult = (ElementState, Option<[[f64; 6]; 6]>);
+
 /// Per-call work arrays (allocated once per step).
 struct Work {
     x: Vec<Point>,
@@ -548,7 +551,7 @@ impl Ctx<'_> {
         // The element vectors and matrices of a chunk of triangles, computed
         // in parallel with more than one thread; then added in element order,
         // so the sums are the same bit for bit for every thread count.
-        let element_of = |t: usize| -> Result<(ElementState, Option<[[f64; 6]; 6]>), ElementError> {
+        let element_of = |t: usize| -> Result<ElementResult, ElementError> {
             let tri = tris[t];
             let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
             let st = element::evaluate(t, &geoms[t], xe, &f_old[t], material)?;
