@@ -24,3 +24,4 @@ mod run_trust;
 mod separation;
 mod skip;
 mod state_trust;
+mod threads;

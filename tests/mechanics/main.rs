@@ -14,4 +14,5 @@ mod convergence;
 mod fbar;
 mod perf;
 mod plasticity;
+mod predictor;
 mod robust;
