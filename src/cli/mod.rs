@@ -116,7 +116,7 @@ pub enum Command {
         dir: PathBuf,
         /// Change a solver or output key from the next step on, e.g.
         /// `--set solver.max_cuts=16` (repeatable; keys: solver.tol,
-        /// solver.max_iter, solver.max_cuts, output.fields).
+        /// solver.max_iter, solver.max_cuts, output.fields, solver.predictor).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
         #[command(flatten)]

@@ -31,7 +31,13 @@ use crate::state::{provenance, State, StateError};
 /// The scene keys `pfem resume --set` may change: they steer how a load step
 /// is solved and what is written, not which load it applies, so the steps
 /// before and after the change are one run.
-pub const RESUME_KEYS: [&str; 4] = ["solver.tol", "solver.max_iter", "solver.max_cuts", "output.fields"];
+pub const RESUME_KEYS: [&str; 5] = [
+    "solver.tol",
+    "solver.max_iter",
+    "solver.max_cuts",
+    "output.fields",
+    "solver.predictor",
+];
 
 /// The file name of the state after load step `step`: `step-NNNN.h5`.
 pub fn step_name(step: u32) -> String {
@@ -255,6 +261,7 @@ pub fn run_part(s: &Scene) -> Scene {
     c.solver.tol = d.tol;
     c.solver.max_iter = d.max_iter;
     c.solver.max_cuts = d.max_cuts;
+    c.solver.predictor = d.predictor;
     c.output = Output::default();
     c
 }

@@ -100,3 +100,35 @@ fn predictor_on_and_off() {
         assert!(d < 1e-8, "{name}: {d:e}");
     }
 }
+
+/// `pfem resume --set solver.predictor=false` turns the predictor off from
+/// the next step on: the run's first steps equal those of a run with the
+/// predictor, the later ones carry no increments, and a later resume accepts
+/// both kinds of step file as one run.
+#[test]
+fn resume_set_turns_the_predictor_off() {
+    let d = scene_dir(SMALL);
+    let p = d.path();
+    pfem(p, &["run", "scene.toml", "-o", "run", "-q", "--until", "2"]).ok();
+    pfem(p, &["run", "scene.toml", "-o", "on", "-q"]).ok();
+    pfem(
+        p,
+        &["resume", "run", "-q", "--set", "solver.predictor=false", "--until", "3"],
+    )
+    .ok();
+    for s in 1..=2u32 {
+        let name = format!("step-{s:04}.h5");
+        assert_eq!(
+            data_hash(&p.join("run").join(&name)),
+            data_hash(&p.join("on").join(&name))
+        );
+    }
+    let st = read(&p.join("run/step-0003.h5"));
+    assert!(
+        st.attr_str("/solution", "predictor").is_none(),
+        "step 3 used the predictor"
+    );
+    assert!(!pfem::pipeline::scene_of(&st).unwrap().solver.predictor);
+    pfem(p, &["resume", "run", "-q"]).ok();
+    assert!(p.join("run/step-0004.h5").exists());
+}
