@@ -11,15 +11,21 @@
 //!   `extract` names what it holds); `/index@data_hash`: their data hashes (a
 //!   JSON list in the same order), which `extract` checks the step against,
 //!   besides the step's own `/provenance@data_hash` and its schema;
-//! - `/VTKHDF`: a VTKHDF 2.0 time series of the load steps 1..N (time value
-//!   `t = n / steps.count`), one partition per step, the mesh changing from
-//!   step to step; step 0 has no mesh and is not part of it. Open it with
-//!   `pyvista.HDFReader(path)` (`reader.time_values`,
-//!   `reader.set_active_time_value(t)`) or ParaView's VTKHDF reader.
+//! - `/VTKHDF`: a VTKHDF 2.1 time series (`MultiBlockDataSet` of the blocks
+//!   `body` and `boundary`, [`crate::state::vtkhdf`]) of every step held,
+//!   step 0 included (its body is the particles as vertices, its boundary
+//!   empty). The time values are load factors, `t = n / steps.count`
+//!   (attribute `time_values` of each `Steps` group says so), and the field
+//!   data `step` and `load_factor` hold each step's number and load factor.
+//!   The boundary block's cell array `lost_next` marks the segments of step
+//!   `n` that the detection of step `n + 1` loses (-1 in the last step).
+//!   Open it with `pyvista.HDFReader(path).reader` (VTK's `vtkHDFReader`:
+//!   `UpdateTimeStep(t)`, then `pyvista.wrap(reader.GetOutputDataObject(0))`)
+//!   or ParaView's VTKHDF reader.
 //!
 //! Datasets of 4,096 values or more are chunked and compressed (deflate; a
 //! chunked dataset costs kilobytes of index, more than a small one holds). The steps
-//! may be of state schema v1 or v2 (a run resumed by a newer pfem holds both).
+//! may be of state schema v1, v2 or v3 (a run resumed by a newer pfem holds several).
 
 use std::path::Path;
 
@@ -27,6 +33,7 @@ use super::loaded::check_data_hash;
 use super::run_dir;
 use crate::error::{Error, Result};
 use crate::state::provenance::StepProvenance;
+use crate::state::vtkhdf;
 use crate::state::{schema, Attr, State};
 
 pub const ARCHIVE_SCHEMA: &str = crate::state::ARCHIVE_SCHEMA_NAME;
@@ -49,17 +56,19 @@ pub fn archive(dir: &Path, out: &Path) -> Result<usize> {
     let mut all = State::default();
     all.set_attr("/", "schema", Attr::Str(ARCHIVE_SCHEMA.into()));
     all.set_attr("/", "schema_version", Attr::I64(1));
-    let mut views = Vec::new();
+    let mut views: Vec<(f64, vtkhdf::View<'static>)> = Vec::new();
     let mut steps = Vec::new();
     let mut hashes = Vec::new();
     // Every step checked as one run, without a gap (run_dir::read_step_files:
     // schema, data hash, stage, step, scene, particles, the hash chain).
     run_dir::for_each_step(dir, |k, st| {
         let count = super::loaded::scene_of(&st)?.steps.count.max(1);
-        if k > 0 {
-            if let Some(v) = crate::state::vtkhdf::view_of(&st) {
-                views.push((k as f64 / count as f64, v));
+        if let Some(v) = vtkhdf::view_of(&st) {
+            // The step before is k - 1 (no gap): mark its segments this detection lost.
+            if let Some((_, prev)) = views.last_mut() {
+                prev.mark_lost_next(Some(&vtkhdf::lost_pairs(&st)));
             }
+            views.push((k as f64 / count as f64, v.into_owned()));
         }
         steps.push(k as i64);
         hashes.push(st.attr_str("/provenance", "data_hash").unwrap_or("").to_string());
@@ -68,6 +77,9 @@ pub fn archive(dir: &Path, out: &Path) -> Result<usize> {
         all.attrs.extend(sub.attrs);
         Ok(())
     })?;
+    if let Some((_, last)) = views.last_mut() {
+        last.mark_lost_next(None); // no next detection known
+    }
     let n = steps.len();
     all.set_attr("/", "n_steps", Attr::I64(n as i64));
     all.set_i64("/index/steps", &steps);
@@ -76,7 +88,7 @@ pub fn archive(dir: &Path, out: &Path) -> Result<usize> {
         "data_hash",
         Attr::Str(serde_json::to_string(&hashes).unwrap()),
     );
-    all.write_compressed_with(out, |h| crate::state::vtkhdf::write_series(h, &views, true, 1 << 16))?;
+    all.write_compressed_with(out, |h| vtkhdf::write_series(h, &views, true, 1 << 16))?;
     Ok(n)
 }
 

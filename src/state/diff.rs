@@ -13,6 +13,11 @@
 //!   `--tol` path that names nothing compared in either file is an error
 //!   ([`unknown_tolerances`]). Attributes of `/provenance` and the `/VTKHDF`
 //!   view are not compared.
+//! - Files of different schema versions are compared in the current layout:
+//!   tensors stored `n x 2 x 2` (v1, v2) are read as the `n x 4` rows of v3
+//!   ([`State::upgrade_tensors`], the same values), and `/@schema_version`
+//!   is reported (`same`, with both versions) but is no difference: a v2 and
+//!   a v3 file of the same state compare equal.
 //! - Both inputs must be valid states (the schema check of `pfem validate`,
 //!   without the data hash): the caller checks, so that e.g. a duplicate
 //!   particle id is refused instead of being reported as differences.
@@ -53,6 +58,22 @@ pub struct Entry {
 pub struct Report {
     pub same: bool,
     pub entries: Vec<Entry>,
+}
+
+/// `st` in the current layout: itself, or a copy with its `n x 2 x 2`
+/// tensors as `n x 4` rows.
+fn current_layout(st: &State) -> std::borrow::Cow<'_, State> {
+    let old = st
+        .data
+        .values()
+        .any(|d| matches!(d, Data::F64(a) if a.ndim() == 3 && a.shape()[1..] == [2, 2]));
+    if old {
+        let mut c = st.clone();
+        c.upgrade_tensors();
+        std::borrow::Cow::Owned(c)
+    } else {
+        std::borrow::Cow::Borrowed(st)
+    }
 }
 
 fn skip(path: &str) -> bool {
@@ -242,9 +263,26 @@ fn edit_distance(a: &str, b: &str) -> usize {
 /// Compare `a` and `b`. `tols` maps dataset paths (and `GROUP@NAME` of
 /// floating-point attributes) to tolerances.
 pub fn diff(a: &State, b: &State, default: Tol, tols: &BTreeMap<String, Tol>) -> Report {
+    let (a, b) = (&*current_layout(a), &*current_layout(b));
     let sa = Side::new(a);
     let sb = Side::new(b);
     let mut entries = Vec::new();
+    let version = |s: &State| s.attr("/", "schema_version").cloned();
+    if version(a) != version(b) {
+        let v = |s: &State| match version(s) {
+            Some(Attr::I64(k)) => k.to_string(),
+            other => format!("{other:?}"),
+        };
+        entries.push(entry(
+            "/@schema_version",
+            true,
+            format!(
+                "versions {} and {}: not a difference of the data (compared in the current layout)",
+                v(a),
+                v(b)
+            ),
+        ));
+    }
 
     // Particle matching by id.
     let pos_b: HashMap<i64, usize> = sb.ids.iter().enumerate().map(|(k, &id)| (id, k)).collect();
@@ -373,7 +411,7 @@ pub fn diff(a: &State, b: &State, default: Tol, tols: &BTreeMap<String, Tol>) ->
 
     let keys: BTreeSet<&(String, String)> = a.attrs.keys().chain(b.attrs.keys()).collect();
     for key in keys {
-        if skip(&key.0) || key.0 == "/VTKHDF" {
+        if skip(&key.0) || key.0 == "/VTKHDF" || (key.0 == "/" && key.1 == "schema_version") {
             continue;
         }
         let path = format!("{}@{}", key.0, key.1);
@@ -466,6 +504,43 @@ mod tests {
                 ("/typo".to_string(), None)
             ]
         );
+    }
+
+    #[test]
+    fn a_v2_and_a_v3_file_of_the_same_state_compare_equal() {
+        let v3 = st(&[0, 1, 2, 3]);
+        let f = [
+            Mat2::new(1.0, 0.5, -0.25, 2.0),
+            Mat2::identity(),
+            Mat2::new(3.0, 0.0, 1.0, 1.0),
+            Mat2::identity(),
+        ];
+        let mut v3 = v3;
+        v3.set_tensors("/particles/F", &f);
+        // The same state as version 2 wrote it: F as n x 2 x 2, permuted rows.
+        let mut v2 = st(&[3, 1, 0, 2]);
+        let rows: Vec<f64> = [3usize, 1, 0, 2]
+            .iter()
+            .flat_map(|&k| [f[k][(0, 0)], f[k][(0, 1)], f[k][(1, 0)], f[k][(1, 1)]])
+            .collect();
+        v2.set(
+            "/particles/F",
+            Data::F64(ndarray::ArrayD::from_shape_vec(ndarray::IxDyn(&[4, 2, 2]), rows).unwrap()),
+        );
+        v2.set_attr("/", "schema_version", Attr::I64(2));
+        let exact = Tol { atol: 0.0, rtol: 0.0 };
+        let r = diff(&v2, &v3, exact, &BTreeMap::new());
+        assert!(r.same, "{:#?}", r.entries);
+        let e = r.entries.iter().find(|e| e.path == "/@schema_version").unwrap();
+        assert!(e.summary.contains("versions 2 and 3"), "{e:?}");
+        // ... and a changed component of one tensor is found, by particle id.
+        let mut w = v3.clone();
+        let mut g = f;
+        g[0][(1, 0)] = -0.5;
+        w.set_tensors("/particles/F", &g);
+        let r = diff(&v2, &w, exact, &BTreeMap::new());
+        let e = r.entries.iter().find(|e| e.path == "/particles/F").unwrap();
+        assert!(!e.same && e.worst_at == "particle id 10 component 2", "{e:?}");
     }
 
     #[test]

@@ -531,6 +531,17 @@ pub(crate) fn new_group(parent: &hdf5::Group, name: &str) -> hdf5::Result<hdf5::
     parent.create_group_builder().obj_track_times(false).create(name)
 }
 
+/// A new group whose links are kept in creation order (tracked and
+/// indexed), without modification times: VTK's reader walks `/VTKHDF` and
+/// its `Assembly` in creation order and refuses a group without that index.
+pub(crate) fn new_ordered_group(parent: &hdf5::Group, name: &str) -> hdf5::Result<hdf5::Group> {
+    parent
+        .create_group_builder()
+        .obj_track_times(false)
+        .with_gcpl(|p| p.link_creation_order(hdf5::plist::group_create::LinkCreationOrder::Indexed))
+        .create(name)
+}
+
 /// With compression on, datasets of at least this many elements are chunked
 /// and compressed.
 pub(crate) const COMPRESS_ABOVE: usize = 1 << 16;

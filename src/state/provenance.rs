@@ -273,7 +273,9 @@ pub fn up_to_date(out: &State, stage: &str, input_hash: &str, options: &Value) -
 }
 
 /// Set the root `stage`/`step` (and `schema_version`: the history is of
-/// version 2), keep in the history the records of this load step before this
+/// version 2 and later, the tensors of version 3: a state read from an older
+/// file has its `n x 2 x 2` tensors rewritten as `n x 4` rows,
+/// [`State::upgrade_tensors`]), keep in the history the records of this load step before this
 /// one (none for init and detect, which start a step), write the new record
 /// and finally the data hash (so call it last).
 pub fn stamp(st: &mut State, rec: Record) {
@@ -284,6 +286,7 @@ pub fn stamp(st: &mut State, rec: Record) {
         let from = h.iter().rposition(ends_step).map_or(0, |k| k + 1);
         h.split_off(from)
     };
+    st.upgrade_tensors();
     st.set_attr("/", "schema_version", Attr::I64(super::tree::SCHEMA_VERSION));
     st.set_attr("/", "stage", Attr::Str(rec.stage.into()));
     st.set_attr("/", "step", Attr::I64(rec.step));
@@ -306,6 +309,7 @@ pub fn stamp(st: &mut State, rec: Record) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::state::SCHEMA_VERSION;
 
     fn stamped(st: &mut State, stage: &str, step: i64, input: &str) -> String {
         stamp(
@@ -366,7 +370,7 @@ mod tests {
     fn a_state_holds_the_records_of_its_step_only() {
         let steps = run(5);
         for (k, st) in steps.iter().enumerate() {
-            assert_eq!(st.attr_i64("/", "schema_version"), Some(2));
+            assert_eq!(st.attr_i64("/", "schema_version"), Some(SCHEMA_VERSION));
             let h = history(st);
             let want: &[&str] = if k == 0 {
                 &["init"]
@@ -425,7 +429,7 @@ mod tests {
         let from = d.attr_str("/provenance", "data_hash").unwrap().to_string();
         stamped(&mut d, "detect", 4, &from);
         assert_eq!(stages(&history(&d)), ["detect"]);
-        assert_eq!(d.attr_i64("/", "schema_version"), Some(2));
+        assert_eq!(d.attr_i64("/", "schema_version"), Some(SCHEMA_VERSION));
         // A detect output of version 1: the history of its input and the input's record.
         let p2 = as_v1(&steps[..3]);
         let mut full = history(&p2);

@@ -14,9 +14,9 @@ use crate::{Mat2, Point};
 /// Layout identifier stored in the root attribute `schema`.
 pub const SCHEMA_NAME: &str = "pfem-state";
 /// Major schema version this program writes.
-pub const SCHEMA_VERSION: i64 = 2;
+pub const SCHEMA_VERSION: i64 = 3;
 /// Major schema versions this program reads (`schemas/pfem-state-v<k>.json`).
-pub const SCHEMA_VERSIONS_READ: [i64; 2] = [1, 2];
+pub const SCHEMA_VERSIONS_READ: [i64; 3] = [1, 2, 3];
 /// Layout identifier of an archive of a run (`pfem archive`).
 pub const ARCHIVE_SCHEMA_NAME: &str = "pfem-archive";
 /// Groups that are not part of the content hash: provenance describes the
@@ -138,7 +138,7 @@ pub enum StateError {
     NotPfem { file: PathBuf, found: Option<String> },
     #[error("{file}: not a regular file")]
     NotRegular { file: PathBuf },
-    #[error("{file}: schema version {found} is not supported by this pfem (reads versions 1 and 2); upgrade pfem or re-run `pfem init` on the scene")]
+    #[error("{file}: schema version {found} is not supported by this pfem (reads versions 1, 2 and 3); upgrade pfem or re-run `pfem init` on the scene")]
     UnknownVersion { file: PathBuf, found: i64 },
     #[error("{file}: {path}: {what}")]
     Invalid { file: PathBuf, path: String, what: String },
@@ -282,7 +282,9 @@ impl State {
             Data::I64(ArrayD::from_shape_vec(IxDyn(&[rows.len(), K]), flat).unwrap()),
         );
     }
-    /// 2x2 tensors as an `n x 2 x 2` array, `[k, i, j] = m[(i, j)]`.
+    /// 2x2 tensors as an `n x 4` array of rows `xx, xy, yx, yy`:
+    /// `[k, 2 i + j] = m[(i, j)]` (schema v3; v1 and v2 stored `n x 2 x 2`,
+    /// `[k, i, j]`, the same values in the same order).
     pub fn set_tensors(&mut self, path: &str, t: &[Mat2]) {
         let flat: Vec<f64> = t
             .iter()
@@ -290,8 +292,31 @@ impl State {
             .collect();
         self.set(
             path,
-            Data::F64(ArrayD::from_shape_vec(IxDyn(&[t.len(), 2, 2]), flat).unwrap()),
+            Data::F64(ArrayD::from_shape_vec(IxDyn(&[t.len(), 4]), flat).unwrap()),
         );
+    }
+    /// Rewrite every tensor dataset of the v1/v2 layout (`f64`, `n x 2 x 2`)
+    /// in the v3 layout (`n x 4`, rows `xx, xy, yx, yy`): the same values in
+    /// the same order, only the shape changes. Generic over the tree, so a
+    /// tensor dataset pfem does not name is converted too. Returns how many
+    /// datasets were converted. [`crate::state::provenance::stamp`] calls it
+    /// when it marks a state as the current version.
+    pub fn upgrade_tensors(&mut self) -> usize {
+        let mut n = 0;
+        for (path, d) in self.data.iter_mut() {
+            if !is_hashed(path) {
+                continue;
+            }
+            if let Data::F64(a) = d {
+                if a.ndim() == 3 && a.shape()[1] == 2 && a.shape()[2] == 2 {
+                    let rows = a.shape()[0];
+                    let owned = std::mem::replace(a, ArrayD::zeros(IxDyn(&[0])));
+                    *a = owned.into_shape_with_order(IxDyn(&[rows, 4])).unwrap();
+                    n += 1;
+                }
+            }
+        }
+        n
     }
 
     fn need(&self, path: &str) -> Result<&Data, String> {
@@ -348,16 +373,22 @@ impl State {
         }
         Ok(out)
     }
+    /// 2x2 tensors of either layout: `n x 4` rows `xx, xy, yx, yy` (v3) or
+    /// `n x 2 x 2` (v1, v2); both hold the values in the same row-major order.
     pub fn tensors(&self, path: &str) -> Result<Vec<Mat2>, String> {
         match self.need(path)? {
-            Data::F64(a) if a.ndim() == 3 && a.shape()[1] == 2 && a.shape()[2] == 2 => Ok(a
-                .as_slice()
-                .unwrap()
-                .chunks_exact(4)
-                .map(|c| Mat2::new(c[0], c[1], c[2], c[3]))
-                .collect()),
+            Data::F64(a)
+                if (a.ndim() == 2 && a.shape()[1] == 4)
+                    || (a.ndim() == 3 && a.shape()[1] == 2 && a.shape()[2] == 2) =>
+            {
+                Ok(a.as_slice()
+                    .unwrap()
+                    .chunks_exact(4)
+                    .map(|c| Mat2::new(c[0], c[1], c[2], c[3]))
+                    .collect())
+            }
             d => Err(format!(
-                "{path}: expected N x 2 x 2 f64, found {:?} {}",
+                "{path}: expected N x 4 f64 (rows xx, xy, yx, yy), found {:?} {}",
                 d.shape(),
                 d.dtype()
             )),

@@ -702,7 +702,7 @@ fn compression_is_off_by_default_and_on_by_output_compression() {
             (ds.is_chunked(), !ds.filters().is_empty())
         })
     };
-    for ds in ["particles/x", "particles/F", "VTKHDF/Points"] {
+    for ds in ["particles/x", "particles/F", "VTKHDF/body/Points"] {
         assert_eq!(filtered("plain.h5", ds), (false, false), "{ds} in plain.h5");
         assert_eq!(filtered("deflated.h5", ds), (true, true), "{ds} in deflated.h5");
     }
