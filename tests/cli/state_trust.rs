@@ -1,8 +1,9 @@
 //! What a state file, a run folder and an archive can be trusted for:
 //! provenance that does not grow with the run (schema v2) and the history
 //! rebuilt from the input hashes (`pfem info RUN`, `pfem info ARCHIVE`);
-//! files of schema v1 still read, validate, resume and archive
-//! (`tests/fixtures/v1-run`); `extract` checks the step it writes; temporary
+//! files of schemas v1 and v2 still read, validate, resume and archive
+//! (`tests/fixtures/v1-run`, `tests/fixtures/v2-run`), a v2 and a v3 file of
+//! the same state diff equal; `extract` checks the step it writes; temporary
 //! files of live writers are never removed; FIFOs and archives given as
 //! states are refused at once; a non-UTF-8 argument does not panic.
 
@@ -83,12 +84,12 @@ fn v1_run_folder_reads_validates_resumes_and_archives() {
     assert_eq!(j["chain_complete"], true, "{j}");
     assert_eq!(j["history"].as_array().unwrap().len(), 1 + 2 * 4);
 
-    // Resume writes steps 3 and 4 in v2, chained to the v1 step 2.
+    // Resume writes steps 3 and 4 in the current version, chained to the v1 step 2.
     let r = pfem(p, &["resume", "run", "-q"]).ok();
     no_debug_text(&r);
     for k in 3..=4 {
         let st = read(&step(k));
-        assert_eq!(st.attr_i64("/", "schema_version"), Some(2));
+        assert_eq!(st.attr_i64("/", "schema_version"), Some(3));
         assert_eq!(provenance::history(&st).len(), 4, "step {k}: its own records only");
         assert_eq!(provenance::step_input_hash(&st).unwrap(), data_hash(&step(k - 1)));
         pfem(p, &["validate", step(k).to_str().unwrap()]).ok();
@@ -105,7 +106,7 @@ fn v1_run_folder_reads_validates_resumes_and_archives() {
     // The archive holds both versions; both extract, valid and intact.
     pfem(p, &["archive", "run", "-o", "a.h5"]).ok();
     pfem(p, &["validate", "a.h5"]).ok();
-    for (k, v) in [(1, 1), (4, 2)] {
+    for (k, v) in [(1, 1), (4, 3)] {
         let out = format!("x{k}.h5");
         pfem(p, &["extract", "a.h5", "--step", &k.to_string(), "-o", &out]).ok();
         assert_eq!(read(&p.join(&out)).attr_i64("/", "schema_version"), Some(v));
@@ -129,6 +130,116 @@ fn v1_run_folder_reads_validates_resumes_and_archives() {
         .map(|r| r["stage"].as_str().unwrap())
         .collect();
     assert_eq!(stages, ["detect", "mesh"]);
+}
+
+// ------------------------------------------------------------ schema v2
+
+/// The shape of a dataset of a file.
+fn shape(f: &Path, path: &str) -> Vec<usize> {
+    read(f).get(path).unwrap_or_else(|| panic!("{path}")).shape().to_vec()
+}
+
+/// The v2 fixture (tensors `n x 2 x 2`) reads, validates against v2, compares
+/// equal to the same steps written as v3 (`pfem diff` at zero tolerance),
+/// resumes into v3 files with the same data hash as an uninterrupted v3 run,
+/// and archives and extracts with its layout kept.
+#[test]
+fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    copy_dir(&repo("tests/fixtures/v2-run"), &p.join("run"));
+    fs::copy(repo("tests/fixtures/small.toml"), p.join("small.toml")).unwrap();
+    pfem(p, &["run", "small.toml", "-o", "fresh", "-q"]).ok();
+    let step = |k: u32| p.join(format!("run/step-{k:04}.h5"));
+    let fresh = |k: u32| p.join(format!("fresh/step-{k:04}.h5"));
+    let tensors = [
+        "/particles/F",
+        "/gauss/F",
+        "/gauss/F_old",
+        "/gauss/stress",
+        "/transfer/gauss_F",
+    ];
+    for k in 0..=2 {
+        let (f, g) = (step(k), fresh(k));
+        let st = read(&f);
+        assert_eq!(st.attr_i64("/", "schema_version"), Some(2), "the fixture is of v2");
+        assert_eq!(read(&g).attr_i64("/", "schema_version"), Some(3));
+        let r = pfem(p, &["validate", f.to_str().unwrap()]).ok();
+        assert!(r.stderr.contains("valid pfem-state v2"), "{}", r.stderr);
+        let r = pfem(p, &["validate", g.to_str().unwrap()]).ok();
+        assert!(r.stderr.contains("valid pfem-state v3"), "{}", r.stderr);
+        for t in tensors.iter().filter(|t| st.has(t)) {
+            let n = shape(&f, t)[0];
+            assert_eq!(shape(&f, t), [n, 2, 2], "{t} in v2");
+            assert_eq!(shape(&g, t), [n, 4], "{t} in v3");
+            // The same values in memory, whichever the layout.
+            assert_eq!(st.tensors(t).unwrap(), read(&g).tensors(t).unwrap(), "step {k} {t}");
+        }
+        // No difference in values, at zero tolerance, either way round.
+        for (a, b) in [(&f, &g), (&g, &f)] {
+            let r = pfem(
+                p,
+                &[
+                    "diff",
+                    "--atol",
+                    "0",
+                    "--rtol",
+                    "0",
+                    a.to_str().unwrap(),
+                    b.to_str().unwrap(),
+                ],
+            );
+            assert_eq!(r.code, 0, "step {k}:\n{}{}", r.stdout, r.stderr);
+        }
+        // The data hash covers the shapes and /@schema_version: it differs.
+        assert_ne!(data_hash(&f), data_hash(&g));
+    }
+    assert!(read(&step(2)).has("/transfer/gauss_F"), "the fixture has every tensor");
+    // A v2 file given to a v3 schema check fails on the shape (and vice versa).
+    edit(&fresh(2), &p.join("mixed.h5"), |st| {
+        st.set_attr("/", "schema_version", pfem::state::Attr::I64(2));
+    });
+    let r = pfem(p, &["validate", "mixed.h5"]);
+    assert_eq!(r.code, 1, "{}{}", r.stdout, r.stderr);
+    assert!(
+        r.stdout.contains("/particles/F: shape [25, 4], expected [N, 2, 2]"),
+        "{}",
+        r.stdout
+    );
+
+    // Resume: steps 3 and 4 in v3, chained to the v2 step 2, the same data as
+    // the uninterrupted v3 run (the tensors were read the same).
+    pfem(p, &["resume", "run", "-q"]).ok();
+    for k in 3..=4 {
+        let st = read(&step(k));
+        assert_eq!(st.attr_i64("/", "schema_version"), Some(3));
+        assert_eq!(shape(&step(k), "/gauss/F"), [32, 4]);
+        assert_eq!(provenance::step_input_hash(&st).unwrap(), data_hash(&step(k - 1)));
+        assert_eq!(data_hash(&step(k)), data_hash(&fresh(k)), "step {k}");
+    }
+    let j = json(&pfem(p, &["info", "--json", "run"]).ok());
+    assert_eq!(j["chain_complete"], true, "{j}");
+
+    // The archive holds both versions; each extracts as it was, and the view
+    // of an extracted v2 step shows F as N x 4 (a flattened copy).
+    pfem(p, &["archive", "run", "-o", "a.h5"]).ok();
+    pfem(p, &["validate", "a.h5"]).ok();
+    for (k, v) in [(2, 2), (4, 3)] {
+        let out = p.join(format!("x{k}.h5"));
+        pfem(
+            p,
+            &["extract", "a.h5", "--step", &k.to_string(), "-o", out.to_str().unwrap()],
+        )
+        .ok();
+        assert_eq!(read(&out).attr_i64("/", "schema_version"), Some(v));
+        assert_eq!(data_hash(&out), data_hash(&step(k)));
+        let view = with_h5(|| {
+            let h = hdf5::File::open(&out).unwrap();
+            let s = h.dataset("VTKHDF/body/PointData/F").unwrap().shape();
+            s
+        });
+        assert_eq!(view, [25, 4], "step {k}");
+    }
 }
 
 // ------------------------------------------------------- F7: linear growth
