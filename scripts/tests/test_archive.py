@@ -14,10 +14,10 @@ def test_archive_is_a_time_series_with_every_load_step(tmp_path, run_pfem, small
     run_pfem(tmp_path, "archive", "run", "-o", "history.h5")
     reader = pv.HDFReader(str(tmp_path / "history.h5")).reader  # VTK's vtkHDFReader
     reader.UpdateInformation()
-    assert reader.GetNumberOfSteps() == 4  # load steps 1..4 (step 0 has no mesh)
+    assert reader.GetNumberOfSteps() == 5  # steps 0..4 (step 0: the particles, no mesh)
     for k in range(1, 5):
         reader.UpdateTimeStep(k / 4)
-        mesh = pv.wrap(reader.GetOutput())
+        mesh = pv.wrap(reader.GetOutputDataObject(0))["body"]
         with h5py.File(tmp_path / "run" / f"step-{k:04d}.h5") as f:
             assert mesh.n_points == f["particles/id"].shape[0]
             assert mesh.n_cells == f["mesh/triangles"].shape[0]

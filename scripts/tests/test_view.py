@@ -12,8 +12,9 @@ VTK_TRIANGLE = 5
 
 
 def view(path):
-    # pyvista picks its reader by extension; a state file ends in .h5.
-    return pv.read(str(path), force_ext=".vtkhdf")
+    # pyvista picks its reader by extension; a state file ends in .h5. The view
+    # is a MultiBlock (schema v3): the body block is the particles and mesh.
+    return pv.read(str(path), force_ext=".vtkhdf")["body"]
 
 
 def triangles_of(grid):
@@ -26,7 +27,7 @@ def test_init_state_is_a_point_cloud(states):
     g = view(states["init"])
     with h5py.File(states["init"], "r") as h:
         assert h.attrs["schema"] == "pfem-state"
-        assert int(h.attrs["schema_version"]) == 2
+        assert int(h.attrs["schema_version"]) == 3
         assert h.attrs["stage"] == "init"
         ids = h["particles/id"][...]
         x = h["particles/x"][...]
@@ -43,10 +44,10 @@ def test_init_state_is_a_point_cloud(states):
     np.testing.assert_array_equal(g.points[:, 2], 0.0)
     np.testing.assert_array_equal(g.point_data["id"], ids)
     np.testing.assert_array_equal(g.point_data["X0"], X0)
-    # F is N x 2 x 2 in the state, flattened row-major to 4 components in the view.
-    assert F.shape == (n, 2, 2)
+    # F is N x 4 in the state (rows xx, xy, yx, yy), the same 4 components in the view.
+    assert F.shape == (n, 4)
     np.testing.assert_array_equal(g.point_data["F"], F.reshape(n, 4))
-    np.testing.assert_array_equal(F, np.broadcast_to(np.eye(2), F.shape))
+    np.testing.assert_array_equal(F.reshape(n, 2, 2), np.broadcast_to(np.eye(2), (n, 2, 2)))
     assert len(g.cell_data.keys()) == 0
 
 
@@ -88,7 +89,7 @@ def test_solved_state_has_gauss_and_solution_data(states):
         F = h["particles/F"][...]
         u = h["solution/u"][...]
         xi = h["solution/xi"][...]
-        gF = h["gauss/F"][...]
+        gF = h["gauss/F"][...].reshape(-1, 2, 2)
         eig = h["gauss/eig_C"][...]
         tris = h["mesh/triangles"][...]
     n, t = len(x), len(tris)
