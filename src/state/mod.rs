@@ -1,5 +1,5 @@
-//! The state file: an HDF5 file with a versioned layout (`schemas/pfem-state-v2.json`;
-//! files of v1 are read too).
+//! The state file: an HDF5 file with a versioned layout (`schemas/pfem-state-v3.json`;
+//! files of v1 and v2 are read too).
 //!
 //! In memory a [`State`] is a tree of named arrays and attributes, kept in
 //! sorted maps so that writing, hashing and diffing are deterministic. Stages

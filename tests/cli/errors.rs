@@ -208,25 +208,25 @@ fn unknown_schema_version_and_name() {
     let d = staged();
     let p = d.path();
     // Rewrite the root attribute with the HDF5 library directly.
-    fs::copy(p.join("a.h5"), p.join("v3.h5")).unwrap();
+    fs::copy(p.join("a.h5"), p.join("v4.h5")).unwrap();
     with_h5(|| {
-        let h = hdf5::File::open_rw(p.join("v3.h5")).unwrap();
+        let h = hdf5::File::open_rw(p.join("v4.h5")).unwrap();
         h.delete_attr("schema_version").unwrap();
         h.new_attr::<i64>()
             .shape(())
             .create("schema_version")
             .unwrap()
-            .write_scalar(&3i64)
+            .write_scalar(&4i64)
             .unwrap();
     });
     fails_cleanly(
         p,
-        &["detect", "v3.h5", "-o", "o.h5"],
+        &["detect", "v4.h5", "-o", "o.h5"],
         "o.h5",
-        &["v3.h5", "schema version 3"],
+        &["v4.h5", "schema version 4"],
     );
-    let r = pfem(p, &["validate", "v3.h5"]);
-    assert_error(&r, BAD_INPUT, &["v3.h5", "schema version 3"]);
+    let r = pfem(p, &["validate", "v4.h5"]);
+    assert_error(&r, BAD_INPUT, &["v4.h5", "schema version 4"]);
 
     fs::copy(p.join("a.h5"), p.join("other.h5")).unwrap();
     with_h5(|| {
@@ -292,10 +292,10 @@ fn missing_dataset_wrong_shape_dtype_nan() {
         &["dtype.h5", "/particles/x", "dtype i64", "f64"],
     );
 
-    // F of the wrong shape (N x 4 instead of N x 2 x 2).
+    // F of the wrong shape (N x 3 instead of N x 4).
     edit(&p.join("a.h5"), &p.join("fshape.h5"), |st| {
         let n = st.get("/particles/F").unwrap().shape()[0];
-        st.set_f64_2d("/particles/F", &vec![1.0; n * 4], 4);
+        st.set_f64_2d("/particles/F", &vec![1.0; n * 3], 3);
     });
     fails_cleanly(
         p,
