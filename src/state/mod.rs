@@ -173,6 +173,64 @@ mod tests {
     }
 
     #[test]
+    fn tensors_read_alike_in_both_layouts() {
+        let f = [Mat2::new(1.0, 0.5, -0.25, 2.0), Mat2::identity()];
+        let mut v3 = State::new();
+        v3.set_tensors("/gauss/F", &f);
+        assert_eq!(v3.get("/gauss/F").unwrap().shape(), [2, 4]);
+        // Rows xx, xy, yx, yy.
+        assert_eq!(v3.f64s("/gauss/F").unwrap()[..4], [1.0, 0.5, -0.25, 2.0]);
+        // The same values as version 2 stored them: n x 2 x 2, [k, i, j].
+        let mut v2 = State::new();
+        let flat = vec![1.0, 0.5, -0.25, 2.0, 1.0, 0.0, 0.0, 1.0];
+        v2.set(
+            "/gauss/F",
+            Data::F64(ndarray::ArrayD::from_shape_vec(ndarray::IxDyn(&[2, 2, 2]), flat).unwrap()),
+        );
+        assert_eq!(v2.tensors("/gauss/F").unwrap(), f);
+        assert_eq!(v3.tensors("/gauss/F").unwrap(), f);
+        assert_ne!(v2.data_hash(), v3.data_hash(), "the shape is hashed");
+        // Upgrading rewrites the shape only (and leaves a v3 state alone).
+        assert_eq!(v2.upgrade_tensors(), 1);
+        assert_eq!(v2, v3);
+        assert_eq!(v3.upgrade_tensors(), 0);
+        // Any other shape is refused, naming the path and the layout.
+        v3.set_f64_2d("/gauss/F", &[1.0; 6], 3);
+        let e = v3.tensors("/gauss/F").unwrap_err();
+        assert!(e.contains("/gauss/F") && e.contains("N x 4"), "{e}");
+    }
+
+    #[test]
+    fn a_stamped_state_of_an_older_version_is_upgraded() {
+        let mut st = State::new();
+        st.set_attr("/", "schema_version", Attr::I64(2));
+        st.set(
+            "/particles/F",
+            Data::F64(ndarray::ArrayD::zeros(ndarray::IxDyn(&[3, 2, 2]))),
+        );
+        provenance::stamp(
+            &mut st,
+            provenance::Record {
+                stage: "detect",
+                step: 1,
+                command_line: "t",
+                parameters: serde_json::Value::Null,
+                input_hash: String::new(),
+                options: None,
+            },
+        );
+        assert_eq!(st.attr_i64("/", "schema_version"), Some(SCHEMA_VERSION));
+        assert_eq!(st.get("/particles/F").unwrap().shape(), [3, 4]);
+        assert_eq!(
+            schema::validate(&st)
+                .iter()
+                .filter(|p| p.path == "/particles/F")
+                .count(),
+            0
+        );
+    }
+
+    #[test]
     fn index_rows_are_range_checked() {
         let mut s = State::new();
         s.set_index_rows("/mesh/triangles", &[[0u32, 1, 2]]);

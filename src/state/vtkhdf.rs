@@ -849,6 +849,38 @@ mod tests {
         assert_eq!(d.read_raw::<f64>().unwrap(), f);
     }
 
+    /// The file is the state's data plus the view's own datasets (and
+    /// metadata): the linked arrays are not stored twice.
+    #[test]
+    fn the_view_adds_only_what_vtk_needs_in_another_shape() {
+        let t = 20_000;
+        let mut s = sample(true);
+        s.set_index_rows("/mesh/triangles", &vec![[0u32, 1, 2]; t]);
+        s.set_f64("/mesh/area", &vec![0.5; t]);
+        s.set_i64("/mesh/piece", &vec![0; t]);
+        s.set_tensors("/gauss/F", &vec![Mat2::new(1.0, 0.5, 0.0, 2.0); t]);
+        s.set_tensors("/gauss/F_old", &vec![Mat2::identity(); t]);
+        s.set_f64_2d("/gauss/eig_C", &vec![1.0; 2 * t], 2);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("big.h5");
+        s.write(&p).unwrap();
+        let bytes = |d: &Data| d.shape().iter().product::<usize>() * if matches!(d, Data::U8(_)) { 1 } else { 8 };
+        let state: usize = s.data.values().map(bytes).sum();
+        let linked: usize = ["/mesh/area", "/mesh/piece", "/gauss/F", "/gauss/F_old", "/gauss/eig_C"]
+            .iter()
+            .map(|k| bytes(s.get(k).unwrap()))
+            .sum();
+        // Connectivity 3t and offsets t + 1 (i64), types t (u8), points 5 x 3.
+        let own = 8 * (3 * t + t + 1) + t + 8 * 15;
+        let size = std::fs::metadata(&p).unwrap().len() as usize;
+        assert!(size > state + own, "{size} vs {state} + {own}");
+        assert!(
+            size < state + own + (64 << 10),
+            "{size} vs {state} + {own} (copies: {linked})"
+        );
+        assert!(linked > 64 << 10, "a copy would be seen");
+    }
+
     #[test]
     fn a_series_fills_what_a_step_lacks_and_marks_the_next_losses() {
         let a = sample(false);
