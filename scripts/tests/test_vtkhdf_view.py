@@ -252,3 +252,29 @@ def test_archive_time_series_from_step_0_with_the_lost_segments(tmp_path, run_pf
     mb = pv.wrap(reader.GetOutputDataObject(0))
     assert isinstance(mb, pv.MultiBlock) and mb.field_data["step"].tolist() == [9]
     assert int(mb["boundary"].cell_data["lost"].sum()) == 3
+
+
+def test_listing_a_state_by_links_finds_every_dataset(states):
+    """A hard-linked dataset is one object: visititems names it once, by its
+    /VTKHDF name (the first in name order); visititems_links (the recipe of
+    docs/state-layout.md) lists every state dataset, as a walk of keys() does."""
+    with h5py.File(states["project"], "r") as h:
+
+        def walk(g, prefix=""):
+            for k in g.keys():
+                if isinstance(g[k], h5py.Group):
+                    yield from walk(g[k], f"{prefix}{k}/")
+                else:
+                    yield prefix + k
+
+        by_keys = {n for n in walk(h) if not n.startswith("VTKHDF")}
+        by_links = []
+        h.visititems_links(lambda name, link: by_links.append(name)
+                           if not name.startswith("VTKHDF") and isinstance(h.get(name), h5py.Dataset) else None)
+        by_objects = []
+        h.visititems(lambda name, obj: by_objects.append(name)
+                     if not name.startswith("VTKHDF") and isinstance(obj, h5py.Dataset) else None)
+        assert set(by_links) == by_keys
+        assert {"gauss/F", "particles/F", "mesh/area"} <= by_keys
+        assert "gauss/F" not in by_objects  # seen as VTKHDF/body/CellData/gauss_F
+        assert "boundary/segments" in by_objects  # not linked: seen under its own name
