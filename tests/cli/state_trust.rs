@@ -235,8 +235,7 @@ fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
         assert_eq!(data_hash(&out), data_hash(&step(k)));
         let view = with_h5(|| {
             let h = hdf5::File::open(&out).unwrap();
-            let s = h.dataset("VTKHDF/body/PointData/F").unwrap().shape();
-            s
+            h.dataset("VTKHDF/body/PointData/F").unwrap().shape()
         });
         assert_eq!(view, [25, 4], "step {k}");
     }
