@@ -145,7 +145,7 @@ def test_turning_segment_reaches_alpha_criterion_below_lambda_limit(runs, seps):
     # The eigenvector of that element is not aligned with the segment (Fig. 18):
     # the stretch along the segment, sqrt(N.CN) in the element, is below h/H.
     with h5py.File(pfemio.step_files(runs["turning"])[f["step"] - 1], "r") as hf:
-        F = hf["gauss/F"][e]
+        F = hf["gauss/F"][e].reshape(2, 2)  # rows xx, xy, yx, yy (v3) or 2 x 2 (v2)
     N = (st["X0"][ra] - st["X0"][rb]) / H
     v = st["eig_vec"][e]
     assert abs(abs(float(N @ v)) - 1.0) > 1e-3          # not parallel

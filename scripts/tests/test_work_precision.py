@@ -152,7 +152,7 @@ def test_homogeneous_carry_equals_project(tmp_path, pfem_bin):
         _, out = wp.run_once(pfem_bin, scene, tmp_path / t, 0.5, 3, t)
         assert "error" not in out, out
         with h5py.File(tmp_path / t / "step-0003.h5") as f:
-            X0, x, F = f["particles/X0"][()], f["particles/x"][()], f["particles/F"][()]
+            X0, x, F = f["particles/X0"][()], f["particles/x"][()], f["particles/F"][()].reshape(-1, 2, 2)
         # uniform F: x = F X0 exactly (affine), and every nodal F is that F
         A = np.linalg.lstsq(X0, x, rcond=None)[0].T
         assert np.abs(X0 @ A.T - x).max() < 1e-9

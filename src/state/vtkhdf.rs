@@ -808,6 +808,31 @@ mod tests {
         }
     }
 
+    /// Per-particle arrays of /contact are point data; tables that happen to
+    /// have N rows (the tool polygon, the reactions per [[bc]] entry, the
+    /// Newton log) are not, nor are /mesh/free and /mesh/dangling with T rows.
+    #[test]
+    fn point_data_are_the_per_particle_datasets_only() {
+        let mut s = sample(true);
+        let five = [[0.0, 1.0]; 5];
+        s.set_f64("/contact/gap", &[0.0, 0.1, 0.0, 0.0, 0.0]);
+        s.set_points("/contact/force", &five);
+        s.set_points("/contact/polygon", &five);
+        s.set_f64_2d("/solution/bc_reaction", &[0.0; 10], 2);
+        s.set_f64_2d("/solution/newton", &[0.0; 25], 5);
+        s.set_points("/solution/u", &five);
+        // Two rows, as many as triangles: still not per triangle.
+        s.set_i64("/mesh/free", &[4, 4]);
+        s.set_index_rows("/mesh/dangling", &[[0u32, 1], [1, 2]]);
+        let v = view_of(&s).unwrap();
+        let mut names: Vec<&str> = v.body.point_data.iter().map(|a| a.name.as_str()).collect();
+        names.sort_unstable();
+        assert_eq!(names, ["F", "X0", "contact_force", "contact_gap", "id", "solution_u"]);
+        let mut cells: Vec<&str> = v.body.cell_data.iter().map(|a| a.name.as_str()).collect();
+        cells.sort_unstable();
+        assert_eq!(cells, ["gauss_F", "mesh_area"]);
+    }
+
     #[test]
     fn the_view_links_to_the_state_datasets() {
         let dir = tempfile::tempdir().unwrap();
