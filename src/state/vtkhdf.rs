@@ -14,7 +14,7 @@
 //! - `boundary`: `VTK_LINE` cells, the segments of `/boundary/segments`
 //!   followed by those of `/boundary/lost` (the previous boundary's segments
 //!   this step's detection lost, drawn at the current positions); cell data
-//!   `kind`, `stretch`, `continuum_stretch` and `lost` ([`boundary_block`]);
+//!   `kind`, `stretch`, `continuum_stretch` and `lost` (`boundary_block`);
 //!   in an archive also `lost_next` ([`View::mark_lost_next`]). No cells
 //!   before `detect`.
 //!
