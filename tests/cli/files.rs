@@ -213,7 +213,7 @@ fn info_json_has_step_stage_sizes_and_history() {
     let last = chain(p, 1);
     let j = json(&pfem(p, &["info", "--json", last.to_str().unwrap()]).ok());
     assert_eq!(j["schema"], "pfem-state");
-    assert_eq!(j["schema_version"], 2);
+    assert_eq!(j["schema_version"], 3);
     assert_eq!(j["stage"], "project");
     assert_eq!(j["step"], 1);
     assert_eq!(j["scene"], "small");
@@ -702,7 +702,7 @@ fn compression_is_off_by_default_and_on_by_output_compression() {
             (ds.is_chunked(), !ds.filters().is_empty())
         })
     };
-    for ds in ["particles/x", "particles/F", "VTKHDF/Points"] {
+    for ds in ["particles/x", "particles/F", "VTKHDF/body/Points"] {
         assert_eq!(filtered("plain.h5", ds), (false, false), "{ds} in plain.h5");
         assert_eq!(filtered("deflated.h5", ds), (true, true), "{ds} in deflated.h5");
     }
