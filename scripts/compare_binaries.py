@@ -146,7 +146,8 @@ def h5_equal(fa, fb):
 
     def walk(f):
         items = {}
-        f.visititems(lambda name, obj: items.__setitem__(name, obj))
+        # by links: a v3 file's view holds hard links to the state's datasets
+        f.visititems_links(lambda name, link: items.__setitem__(name, f[name]))
         items[""] = f
         return items
 

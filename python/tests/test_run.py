@@ -35,7 +35,11 @@ def test_step_arrays_are_the_files_datasets(small_run):
     st = pfem.open(folder).step(3)
     with h5py.File(folder / "step-0003.h5") as f:
         for name in ("/particles/x", "/particles/F", "/gauss/F", "/gauss/eig_C", "/mesh/triangles", "/boundary/segments"):
-            np.testing.assert_array_equal(st.arrays[name], f[name][()])
+            raw = f[name][()]
+            # tensors are rows of 4 in the file (schema v3: xx, xy, yx, yy), 2 x 2 from the package
+            want = raw.reshape(-1, 2, 2) if name.endswith("/F") else raw
+            assert name.endswith("/F") == (raw.ndim == 2 and raw.shape[1] == 4 and "F" in name), name
+            np.testing.assert_array_equal(st.arrays[name], want)
         assert st.alpha == f["boundary"].attrs["alpha"]
     assert st.arrays["/gauss/F"].shape[1:] == (2, 2)
 
@@ -93,3 +97,16 @@ def test_archive_extract_is_the_step_file(small_run, tmp_path, pfem_bin):
     a, b = pfem.read_step(out), pfem.open(folder).step(2)
     for name in b.arrays:
         np.testing.assert_array_equal(a.arrays[name], b.arrays[name])
+
+
+def test_listing_finds_datasets_the_view_links(small_run):
+    """Schema v3's view holds hard links to the state's datasets (one object,
+    two names): the listing goes by links, so /gauss/F and /particles/F are
+    there under their own names, and nothing under /VTKHDF is."""
+    folder, _ = small_run
+    st = pfem.open(folder).step(2)
+    names = list(st.arrays)
+    for n in ("/gauss/F", "/particles/F", "/mesh/area", "/particles/x", "/boundary/segments"):
+        assert n in names and n in st.arrays, n
+    assert not any(n.startswith("/VTKHDF") for n in names)
+    assert st.arrays["/gauss/F"].shape[1:] == (2, 2)

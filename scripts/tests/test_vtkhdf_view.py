@@ -27,6 +27,8 @@ POINT_ARRAYS = {
     "particles/id": "id",
     "particles/X0": "X0",
     "particles/F": "F",
+    "particles/u_prev": "u_prev",
+    "particles/u_prev2": "u_prev2",
     "solution/xi": "solution_xi",
     "solution/u": "solution_u",
     "solution/reaction": "solution_reaction",

@@ -146,7 +146,7 @@ pub enum Command {
         json: bool,
     },
     /// The results table per step: load factor, prescribed displacement and
-    /// reaction of every [[bc]], energy, tool force, separation counts.
+    /// reaction of every `[[bc]]`, energy, tool force, separation counts.
     #[command(long_about = results::LONG_ABOUT)]
     Results {
         /// A run folder, an archive, or one or more state files (init, solve or project outputs).

@@ -153,7 +153,7 @@ pub struct StepProblem<'a> {
     /// instead. `None`: no contact term at all.
     pub contact: Option<&'a StepContact>,
     /// The previous load step's displacement increment per particle (the
-    /// rows of `xi`), for the predicted start ([`predicted_start`]); `None`:
+    /// rows of `xi`), for the predicted start (`Newton::predicted`, docs/method.md §4.6); `None`:
     /// every step starts with the tangent predictor.
     pub previous: Option<&'a [Point]>,
     /// The increment of the step before the previous one: with it the
@@ -348,7 +348,7 @@ fn proportion(a: impl Fn(usize) -> f64, b: impl Fn(usize) -> f64, presc: &[f64],
 /// the prescribed dofs start at their prescribed value `xi + du_p`; dofs of
 /// particles in no triangle keep `xi`. The scale `s` is this step's
 /// prescribed increments over the previous step's increments at the same
-/// dofs ([`proportion`]), and the start is used only when they are
+/// dofs (`proportion`), and the start is used only when they are
 /// proportional with `s > 0`. That excludes step 1 (no previous increment),
 /// a changed set of constrained dofs (a newly fixed or held dof moved in
 /// the previous step, a newly displaced one did not move as prescribed), a

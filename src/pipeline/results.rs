@@ -542,7 +542,10 @@ mod tests {
             assert!(e > 0.0 && close(e, st.attr_f64(solution::GROUP, "energy").unwrap(), 1e-12));
             let newton = st.f64s(solution::NEWTON.path).unwrap();
             let predictors = newton.chunks(5).filter(|r| r[1] == 0.0).count();
-            assert!(predictors >= 1);
+            // A step started from the carried increments (docs/method.md §4.6)
+            // logs no tangent-predictor row; the others log one per sub-increment.
+            let predicted = st.attr_str(solution::GROUP, solution::PREDICTOR) == Some("predicted");
+            assert!(predicted || predictors >= 1, "step {}: no predictor row", r.step);
             assert_eq!(r.newton_iterations.unwrap() + predictors, newton.len() / 5);
             assert_eq!(
                 (r.lost, r.gained, r.pieces, r.free),

@@ -12,7 +12,7 @@
 //! - `summary.jsonl`: one JSON line per finished step (counts, wall times
 //!   per stage, what was reused or skipped, and the step's results row
 //!   under `results`, [`results`]; not part of any state). The line on
-//!   stderr ([`progress_line`]) says the step, load factor, main reaction,
+//!   stderr (`progress_line`) says the step, load factor, main reaction,
 //!   first separation and time left; the internals only with `--verbose`.
 //!
 //! - `stopped.json`, `.lock`: see [`run_dir`].

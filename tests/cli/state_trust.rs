@@ -139,10 +139,39 @@ fn shape(f: &Path, path: &str) -> Vec<usize> {
     read(f).get(path).unwrap_or_else(|| panic!("{path}")).shape().to_vec()
 }
 
+/// Positions and deformation gradients of two states of the same step agree
+/// to 1e-8: the same answer to the Newton tolerance (relative residual 1e-10
+/// on the small scene).
+fn assert_close_motion(a: &pfem::state::State, b: &pfem::state::State, what: &str) {
+    let (xa, xb) = (a.points("/particles/x").unwrap(), b.points("/particles/x").unwrap());
+    assert_eq!(xa.len(), xb.len(), "{what}");
+    for (p, q) in xa.iter().zip(&xb) {
+        for c in 0..2 {
+            assert!(
+                (p[c] - q[c]).abs() <= 1e-8 * (1.0 + q[c].abs()),
+                "{what}: x {p:?} vs {q:?}"
+            );
+        }
+    }
+    for t in ["/particles/F", "/gauss/F"] {
+        let (fa, fb) = (a.tensors(t).unwrap(), b.tensors(t).unwrap());
+        assert_eq!(fa.len(), fb.len(), "{what} {t}");
+        for (m, n) in fa.iter().zip(&fb) {
+            assert!((m - n).abs().max() <= 1e-8, "{what} {t}: {m:?} vs {n:?}");
+        }
+    }
+}
+
 /// The v2 fixture (tensors `n x 2 x 2`) reads, validates against v2, compares
 /// equal to the same steps written as v3 (`pfem diff` at zero tolerance),
-/// resumes into v3 files with the same data hash as an uninterrupted v3 run,
-/// and archives and extracts with its layout kept.
+/// resumes into v3 files that agree with an uninterrupted v3 run, and
+/// archives and extracts with its layout kept.
+///
+/// The fixture was written before the Newton predictor (docs/method.md §4.6),
+/// which changes a step's answer within the Newton tolerance from step 2 on
+/// (step 1 never has a predicted start): steps 0 and 1 are compared bit for
+/// bit, the later ones to the tolerance (positions and tensors to 1e-8; their
+/// Newton logs and predictor records differ, as they should).
 #[test]
 fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
     let d = tempfile::tempdir().unwrap();
@@ -173,7 +202,16 @@ fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
             assert_eq!(shape(&f, t), [n, 2, 2], "{t} in v2");
             assert_eq!(shape(&g, t), [n, 4], "{t} in v3");
             // The same values in memory, whichever the layout.
-            assert_eq!(st.tensors(t).unwrap(), read(&g).tensors(t).unwrap(), "step {k} {t}");
+            if k <= 1 {
+                assert_eq!(st.tensors(t).unwrap(), read(&g).tensors(t).unwrap(), "step {k} {t}");
+            }
+        }
+        // The data hash covers the shapes and /@schema_version: it differs.
+        assert_ne!(data_hash(&f), data_hash(&g));
+        if k >= 2 {
+            // after the predictor's first step: the same motion to the tolerance
+            assert_close_motion(&st, &read(&g), &format!("step {k}"));
+            continue;
         }
         // No difference in values, at zero tolerance, either way round.
         for (a, b) in [(&f, &g), (&g, &f)] {
@@ -191,8 +229,6 @@ fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
             );
             assert_eq!(r.code, 0, "step {k}:\n{}{}", r.stdout, r.stderr);
         }
-        // The data hash covers the shapes and /@schema_version: it differs.
-        assert_ne!(data_hash(&f), data_hash(&g));
     }
     assert!(read(&step(2)).has("/transfer/gauss_F"), "the fixture has every tensor");
     // A v2 file given to a v3 schema check fails on the shape (and vice versa).
@@ -207,15 +243,16 @@ fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
         r.stdout
     );
 
-    // Resume: steps 3 and 4 in v3, chained to the v2 step 2, the same data as
-    // the uninterrupted v3 run (the tensors were read the same).
+    // Resume: steps 3 and 4 in v3, chained to the v2 step 2, the same answer
+    // as the uninterrupted v3 run to the Newton tolerance (the tensors were
+    // read the same; the runs differ by the predictor, above).
     pfem(p, &["resume", "run", "-q"]).ok();
     for k in 3..=4 {
         let st = read(&step(k));
         assert_eq!(st.attr_i64("/", "schema_version"), Some(3));
         assert_eq!(shape(&step(k), "/gauss/F"), [32, 4]);
         assert_eq!(provenance::step_input_hash(&st).unwrap(), data_hash(&step(k - 1)));
-        assert_eq!(data_hash(&step(k)), data_hash(&fresh(k)), "step {k}");
+        assert_close_motion(&st, &read(&fresh(k)), &format!("resumed step {k}"));
     }
     let j = json(&pfem(p, &["info", "--json", "run"]).ok());
     assert_eq!(j["chain_complete"], true, "{j}");

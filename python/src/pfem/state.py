@@ -113,11 +113,15 @@ class Arrays(Mapping):
             with h5py.File(self._file, "r") as f:
                 root = f[self._prefix] if self._prefix else f
 
-                def visit(name, obj):
-                    if isinstance(obj, h5py.Dataset) and not name.startswith("VTKHDF"):
+                # By links, not by objects: in schema v3 the view's arrays are
+                # hard links to the state's datasets (one object, two names),
+                # and visititems would list each object once, perhaps by its
+                # /VTKHDF name only.
+                def visit(name, link):
+                    if not name.startswith("VTKHDF") and isinstance(root.get(name), h5py.Dataset):
                         names.append("/" + name)
 
-                root.visititems(visit)
+                root.visititems_links(visit)
             self._names = sorted(names)
         return self._names
 
