@@ -73,17 +73,34 @@ pub const DEFAULT_PENALTY_FACTOR: f64 = 100.0;
 /// `k_s / (lambda + 2 mu)` of the stabilisation springs of tool-held pieces.
 pub const STABILISATION: f64 = 1e-8;
 
+/// One keyframe of a tool path: at run load factor `t` the tool is
+/// translated by `translate` and rotated by `rotate` radians
+/// (counter-clockwise) about the moving centre `about + translate`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Keyframe {
+    /// Run load factor in `(0, 1]`.
+    pub t: f64,
+    /// Translation at `t`.
+    pub translate: Point,
+    /// Rotation at `t`, radians, counter-clockwise.
+    pub rotate: f64,
+}
+
 /// The tool's motion over the run (see the module doc).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ToolPath {
     /// Counter-clockwise polygon at `t = 0`.
     pub polygon: Vec<Point>,
-    /// Total translation over the run.
+    /// Total translation over the run (single segment; unused with `keys`).
     pub translate: Point,
-    /// Total rotation over the run, radians, counter-clockwise.
+    /// Total rotation over the run, radians, counter-clockwise (single segment; unused with `keys`).
     pub rotate: f64,
     /// Rotation centre at `t = 0` (moves with the translation).
     pub about: Point,
+    /// Keyframes (times strictly increasing in `(0, 1]`), after the implicit
+    /// start `(t = 0, translate = 0, rotate = 0)`; empty: the single segment
+    /// `translate`, `rotate` over `[0, 1]`.
+    pub keys: Vec<Keyframe>,
 }
 
 impl ToolPath {
@@ -96,17 +113,73 @@ impl ToolPath {
             translate,
             rotate,
             about,
+            keys: Vec::new(),
         }
     }
 
-    /// Moves one point of the tool's start configuration to load factor `t`.
+    /// The piecewise linear path of `polygon` through `keys` (after the
+    /// implicit start at `t = 0` with no motion; held after the last key).
+    pub fn keyframed(polygon: Vec<Point>, about: Point, keys: Vec<Keyframe>) -> ToolPath {
+        ToolPath {
+            polygon,
+            translate: [0.0; 2],
+            rotate: 0.0,
+            about,
+            keys,
+        }
+    }
+
+    /// The pose `(T(t), theta(t))` at run load factor `t`: without keys
+    /// `(t translate, t rotate)`; with keys linear between the two keys around
+    /// `t` (`w = (t - t_a)/(t_b - t_a)`, `T = T_a + w (T_b - T_a)`), the start
+    /// pose for `t <= 0` and the last key's for `t >= t_last`.
+    pub fn pose(&self, t: f64) -> (Point, f64) {
+        if self.keys.is_empty() {
+            return ([t * self.translate[0], t * self.translate[1]], self.rotate * t);
+        }
+        let mut a = Keyframe {
+            t: 0.0,
+            translate: [0.0; 2],
+            rotate: 0.0,
+        };
+        if t <= 0.0 {
+            return (a.translate, a.rotate);
+        }
+        for &b in &self.keys {
+            if t <= b.t {
+                let w = (t - a.t) / (b.t - a.t);
+                return (
+                    [
+                        a.translate[0] + w * (b.translate[0] - a.translate[0]),
+                        a.translate[1] + w * (b.translate[1] - a.translate[1]),
+                    ],
+                    a.rotate + w * (b.rotate - a.rotate),
+                );
+            }
+            a = b;
+        }
+        (a.translate, a.rotate)
+    }
+
+    /// Moves one point of the tool's start configuration to load factor `t`:
+    /// `about + T(t) + R(theta(t)) (p - about)`.
     pub fn place(&self, p: Point, t: f64) -> Point {
-        let (s, c) = (self.rotate * t).sin_cos();
+        let (tr, th) = self.pose(t);
+        let (s, c) = th.sin_cos();
         let (dx, dy) = (p[0] - self.about[0], p[1] - self.about[1]);
         [
-            self.about[0] + t * self.translate[0] + c * dx - s * dy,
-            self.about[1] + t * self.translate[1] + s * dx + c * dy,
+            self.about[0] + tr[0] + c * dx - s * dy,
+            self.about[1] + tr[1] + s * dx + c * dy,
         ]
+    }
+
+    /// The inverse of [`ToolPath::place`]: the start-configuration point that
+    /// the pose at `t` moves to `x`, `about + R(-theta(t)) (x - about - T(t))`.
+    pub fn unplace(&self, x: Point, t: f64) -> Point {
+        let (tr, th) = self.pose(t);
+        let (s, c) = th.sin_cos();
+        let (dx, dy) = (x[0] - self.about[0] - tr[0], x[1] - self.about[1] - tr[1]);
+        [self.about[0] + c * dx + s * dy, self.about[1] - s * dx + c * dy]
     }
 
     /// The polygon at load factor `t` of the run.
@@ -116,14 +189,35 @@ impl ToolPath {
 
     /// Upper bound of the distance any tool point travels for `t` in
     /// `[t0, t1]`: `|dt| (|translate| + |theta| r_max)` (arc length),
-    /// `r_max` the largest vertex distance from `about`.
+    /// `r_max` the largest vertex distance from `about`; with keys the sum of
+    /// that bound over the parts of `[t0, t1]` in each key interval (speeds
+    /// `|T_b - T_a| / (t_b - t_a)`, `|theta_b - theta_a| / (t_b - t_a)`).
     pub fn max_travel(&self, t0: f64, t1: f64) -> f64 {
         let r = self
             .polygon
             .iter()
             .map(|p| (p[0] - self.about[0]).hypot(p[1] - self.about[1]))
             .fold(0.0, f64::max);
-        (t1 - t0).abs() * (self.translate[0].hypot(self.translate[1]) + self.rotate.abs() * r)
+        if self.keys.is_empty() {
+            return (t1 - t0).abs() * (self.translate[0].hypot(self.translate[1]) + self.rotate.abs() * r);
+        }
+        let (lo, hi) = (t0.min(t1), t0.max(t1));
+        let mut a = Keyframe {
+            t: 0.0,
+            translate: [0.0; 2],
+            rotate: 0.0,
+        };
+        let mut sum = 0.0;
+        for &b in &self.keys {
+            let overlap = hi.min(b.t) - lo.max(a.t);
+            if overlap > 0.0 {
+                let dt = b.t - a.t;
+                let dtr = (b.translate[0] - a.translate[0]).hypot(b.translate[1] - a.translate[1]);
+                sum += overlap * (dtr + (b.rotate - a.rotate).abs() * r) / dt;
+            }
+            a = b;
+        }
+        sum
     }
 }
 
@@ -295,6 +389,237 @@ pub struct StepContact {
     pub spacing: f64,
     /// Stabilisation spring stiffness `k_s` for tool-held pieces.
     pub k_stab: f64,
+    /// Coulomb coefficient `mu_f` (0: frictionless, and no friction code runs).
+    pub friction: f64,
+    /// The body's boundary at the step start ([`StepContact::with_mesh`]),
+    /// for the tool's corners and the report of the friction forces.
+    pub body: Option<BodyBoundary>,
+    /// The tool's convex vertices act on the body's boundary segments
+    /// (needs `body`); false: particles against the tool only.
+    pub corners: bool,
+}
+
+/// The body's boundary segments as the tool's corners see them: the edges of
+/// exactly one triangle, oriented with the body on the left, each with the
+/// third particle of its triangle.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BodyBoundary {
+    /// `[a, b, c]`: segment `a -> b` (body on the left) of triangle `(a, b, c)`.
+    pub segments: Vec<[u32; 3]>,
+    /// Particle is in at least one triangle.
+    pub in_mesh: Vec<bool>,
+}
+
+impl BodyBoundary {
+    /// The boundary of the mesh `triangles` at positions `x` (a clockwise
+    /// triangle's edges are reversed, so the body is on the left either way).
+    pub fn of_mesh(x: &[Point], triangles: &[[u32; 3]]) -> BodyBoundary {
+        let mut in_mesh = vec![false; x.len()];
+        let mut edges: Vec<([u32; 2], [u32; 3])> = Vec::with_capacity(3 * triangles.len());
+        for t in triangles {
+            let [p, q, r] = t.map(|i| x[i as usize]);
+            let ccw = (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]) >= 0.0;
+            let t = if ccw { *t } else { [t[0], t[2], t[1]] };
+            for k in 0..3 {
+                in_mesh[t[k] as usize] = true;
+                let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+                edges.push(([a.min(b), a.max(b)], [a, b, c]));
+            }
+        }
+        edges.sort_unstable();
+        let mut segments = Vec::new();
+        let mut i = 0;
+        while i < edges.len() {
+            let mut j = i + 1;
+            while j < edges.len() && edges[j].0 == edges[i].0 {
+                j += 1;
+            }
+            if j - i == 1 {
+                segments.push(edges[i].1);
+            }
+            i = j;
+        }
+        BodyBoundary { segments, in_mesh }
+    }
+}
+
+/// The convex vertices of a counter-clockwise polygon (interior angle below
+/// 180 degrees: `(v - u) x (w - v) > 0` for the neighbours `u`, `w`).
+pub fn convex_vertices(poly: &[Point]) -> Vec<usize> {
+    let m = poly.len();
+    (0..m)
+        .filter(|&i| {
+            let (u, v, w) = (poly[(i + m - 1) % m], poly[i], poly[(i + 1) % m]);
+            (v[0] - u[0]) * (w[1] - v[1]) - (v[1] - u[1]) * (w[0] - v[0]) > 0.0
+        })
+        .collect()
+}
+
+/// `(b - a) x (p - a)`: positive when `p` is left of `a -> b`.
+fn orient(a: Point, b: Point, p: Point) -> f64 {
+    (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+}
+
+/// A tool corner `v` against the boundary segment `a -> b` of triangle
+/// `(a, b, c)` (body on the left): the penetration
+/// `g = (b - a) x (v - a) / |b - a|`, the distance of `v` from the
+/// segment's line into the body, active when `g > 0`, the projection
+/// `s = (v - a).(b - a) / |b - a|^2` is in `(0, 1)` and `v` is inside the
+/// triangle (left of `b -> c` and `c -> a`): a corner that has entered the
+/// body through this segment. Returns `(g, s)`.
+pub fn corner_gap(v: Point, a: Point, b: Point, c: Point) -> Option<(f64, f64)> {
+    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+    let l2 = ex * ex + ey * ey;
+    if !(l2 > 0.0) {
+        return None;
+    }
+    let g = orient(a, b, v) / l2.sqrt();
+    let s = ((v[0] - a[0]) * ex + (v[1] - a[1]) * ey) / l2;
+    (g > 0.0 && s > 0.0 && s < 1.0 && orient(b, c, v) >= 0.0 && orient(c, a, v) >= 0.0).then_some((g, s))
+}
+
+/// Energy `E = 1/2 eps g^2`, residual `dE/du` and tangent `d2E/du2` of a
+/// tool corner `v` (fixed) against the segment with end positions
+/// `u = (x_a, x_b)` (dofs `[a_x, a_y, b_x, b_y]`), with `g = c / l`,
+/// `c = e x w`, `e = x_b - x_a`, `w = v - x_a`, `l = |e|`:
+///
+/// * `dc/dx_b = (w_y, -w_x)`, `dc/dx_a = (e_y - w_y, w_x - e_x)`;
+///   `d2c`: only the mixed blocks, `d2c/dx_a dx_b = [[0, 1], [-1, 0]]`;
+/// * `dl/dx_b = e/l = -dl/dx_a`; `d2l = (I - e e / l^2) / l` times
+///   `[[1, -1], [-1, 1]]` over the blocks;
+/// * `dg = dc / l - c dl / l^2`,
+///   `d2g = d2c / l - (dc dl + dl dc) / l^2 - c d2l / l^2 + 2 c dl dl / l^3`;
+/// * residual `eps g dg`, tangent `eps (dg dg + g d2g)` (symmetric).
+///
+/// The force on the segment's particles is `-eps g dg`; the corner (the tool)
+/// takes `+eps g dg` summed over both.
+pub fn corner_term(v: Point, xa: Point, xb: Point, eps: f64) -> (f64, [f64; 4], [[f64; 4]; 4]) {
+    let e = [xb[0] - xa[0], xb[1] - xa[1]];
+    let w = [v[0] - xa[0], v[1] - xa[1]];
+    let l = e[0].hypot(e[1]);
+    let c = e[0] * w[1] - e[1] * w[0];
+    let g = c / l;
+    let dc = [e[1] - w[1], w[0] - e[0], w[1], -w[0]];
+    let dl = [-e[0] / l, -e[1] / l, e[0] / l, e[1] / l];
+    let mut d2c = [[0.0; 4]; 4];
+    d2c[0][3] = 1.0;
+    d2c[1][2] = -1.0;
+    d2c[3][0] = 1.0;
+    d2c[2][1] = -1.0;
+    let mut d2l = [[0.0; 4]; 4];
+    for i in 0..4 {
+        for j in 0..4 {
+            let p = f64::from(u8::from(i % 2 == j % 2)) - e[i % 2] * e[j % 2] / (l * l);
+            let sign = if (i < 2) == (j < 2) { 1.0 } else { -1.0 };
+            d2l[i][j] = sign * p / l;
+        }
+    }
+    let dg: [f64; 4] = std::array::from_fn(|i| dc[i] / l - c * dl[i] / (l * l));
+    let mut r = [0.0; 4];
+    let mut k = [[0.0; 4]; 4];
+    for i in 0..4 {
+        r[i] = eps * g * dg[i];
+        for j in 0..4 {
+            let d2g = d2c[i][j] / l - (dc[i] * dl[j] + dl[i] * dc[j]) / (l * l) - c * d2l[i][j] / (l * l)
+                + 2.0 * c * dl[i] * dl[j] / (l * l * l);
+            k[i][j] = eps * (dg[i] * dg[j] + g * d2g);
+        }
+    }
+    (0.5 * eps * g * g, r, k)
+}
+
+/// Regularised Coulomb friction of a particle in contact with a tool edge
+/// (outward normal `n`, penetration `g`, normal force `eps g`), slip `w`
+/// (the particle's position relative to the tool point it started the step
+/// on). With the tangent `tau = (-n_y, n_x)`, `w_t = tau . w` and the trial
+/// force `eps_t w_t`:
+///
+/// * **stick** `eps_t |w_t| <= mu_f eps g`: residual `eps_t w_t tau`,
+///   tangent `eps_t tau (x) tau` (symmetric);
+/// * **slip**: residual `mu_f eps g sign(w_t) tau`, tangent
+///   `d/dx = mu_f eps sign(w_t) tau (x) dg/dx = -mu_f eps sign(w_t) tau (x) n`
+///   (not symmetric: the friction force follows the normal force).
+///
+/// (`n` is constant on an edge, so `dw_t/dx = tau`.) The force on the
+/// particle is minus the residual: it opposes the slip. Returns
+/// `(residual, consistent tangent, slipping)`.
+pub fn friction_term(n: Point, g: f64, w: Point, eps: f64, eps_t: f64, mu_f: f64) -> (Point, [[f64; 2]; 2], bool) {
+    let tau = [-n[1], n[0]];
+    let wt = tau[0] * w[0] + tau[1] * w[1];
+    let limit = mu_f * eps * g;
+    if eps_t * wt.abs() <= limit {
+        let f = eps_t * wt;
+        (
+            [f * tau[0], f * tau[1]],
+            [
+                [eps_t * tau[0] * tau[0], eps_t * tau[0] * tau[1]],
+                [eps_t * tau[1] * tau[0], eps_t * tau[1] * tau[1]],
+            ],
+            false,
+        )
+    } else {
+        let sg = wt.signum();
+        let f = limit * sg;
+        let k = -mu_f * eps * sg;
+        (
+            [f * tau[0], f * tau[1]],
+            [
+                [k * tau[0] * n[0], k * tau[0] * n[1]],
+                [k * tau[1] * n[0], k * tau[1] * n[1]],
+            ],
+            true,
+        )
+    }
+}
+
+/// A tool corner inside a triangle: the first `(vertex, triangle)` with a
+/// convex vertex of `poly` inside triangle `(a, b, c)` of `triangles` at
+/// positions `x` (either orientation) by more than `tol` from each of its
+/// three edge lines, else `None`. The invariant "no tool corner ends inside
+/// a triangle" for pipeline tests; `tol` allows for the penalty's small
+/// penetration of a corner resting on a segment (e.g. 1 % of the spacing).
+pub fn corner_inside_triangle(poly: &[Point], x: &[Point], triangles: &[[u32; 3]], tol: f64) -> Option<(usize, usize)> {
+    let corners = convex_vertices(poly);
+    for (t, tri) in triangles.iter().enumerate() {
+        let [a, b, c] = tri.map(|i| x[i as usize]);
+        let sign = orient(a, b, c).signum();
+        let depth = |p: Point, q: Point, v: Point| sign * orient(p, q, v) / (q[0] - p[0]).hypot(q[1] - p[1]);
+        for &k in &corners {
+            let v = poly[k];
+            if depth(a, b, v) > tol && depth(b, c, v) > tol && depth(c, a, v) > tol {
+                return Some((k, t));
+            }
+        }
+    }
+    None
+}
+
+/// The largest depth of a convex tool vertex inside the body: over the
+/// triangles of `triangles` holding a corner of `poly` (closed), its
+/// distance to the nearest boundary segment of `boundary` (the corner's
+/// penetration); 0 if no corner is inside.
+pub fn corner_penetration(poly: &[Point], x: &[Point], triangles: &[[u32; 3]], boundary: &BodyBoundary) -> f64 {
+    let mut worst: f64 = 0.0;
+    for &k in &convex_vertices(poly) {
+        let v = poly[k];
+        let inside_any = triangles.iter().any(|tri| {
+            let [a, b, c] = tri.map(|i| x[i as usize]);
+            let sign = orient(a, b, c).signum();
+            sign * orient(a, b, v) > 0.0 && sign * orient(b, c, v) > 0.0 && sign * orient(c, a, v) > 0.0
+        });
+        if !inside_any {
+            continue;
+        }
+        let mut d = f64::INFINITY;
+        for sg in &boundary.segments {
+            let (a, b) = (x[sg[0] as usize], x[sg[1] as usize]);
+            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+            let s = (((v[0] - a[0]) * ex + (v[1] - a[1]) * ey) / (ex * ex + ey * ey)).clamp(0.0, 1.0);
+            d = d.min((a[0] + s * ex - v[0]).hypot(a[1] + s * ey - v[1]));
+        }
+        worst = worst.max(d);
+    }
+    worst
 }
 
 impl StepContact {
@@ -315,6 +640,113 @@ impl StepContact {
             eps,
             spacing: h,
             k_stab: STABILISATION * stiff,
+            friction: 0.0,
+            body: None,
+            corners: false,
+        }
+    }
+
+    /// The same tool with its corners acting on the body's boundary segments
+    /// (`on`; needs [`StepContact::with_mesh`]) or not.
+    pub fn with_corners(self, on: bool) -> StepContact {
+        StepContact { corners: on, ..self }
+    }
+
+    /// The same tool with Coulomb coefficient `mu_f` (0: frictionless).
+    pub fn with_friction(self, mu_f: f64) -> StepContact {
+        StepContact { friction: mu_f, ..self }
+    }
+
+    /// The same tool knowing the boundary of the mesh `triangles` at the
+    /// step-start positions `xi` ([`BodyBoundary::of_mesh`]; used by the
+    /// corners when [`StepContact::corners`] is on, and by the friction report).
+    pub fn with_mesh(self, xi: &[Point], triangles: &[[u32; 3]]) -> StepContact {
+        StepContact {
+            body: Some(BodyBoundary::of_mesh(xi, triangles)),
+            ..self
+        }
+    }
+
+    /// The tool point the particle at `xi` (step start) touched, carried to
+    /// step load factor `s`: `place(unplace(xi, t0), t(s))`.
+    pub fn carried(&self, xi: Point, s: f64) -> Point {
+        self.path.place(self.path.unplace(xi, self.t0), self.t_at(s))
+    }
+
+    /// What the contact adds beyond the particles' normal penalty at the end
+    /// of the step (`s = 1`, positions `x`, step start `xi`): friction on the
+    /// particles and the corners' forces on the segments' particles. Returns
+    /// `(force on the tool, force per particle, largest corner penetration)`;
+    /// all zero when there is no friction and no corner is active.
+    pub fn extra_forces(&self, xi: &[Point], x: &[Point]) -> (Point, Vec<Point>, f64) {
+        let mut f_tool = [0.0; 2];
+        let mut force = vec![[0.0; 2]; x.len()];
+        let mut worst: f64 = 0.0;
+        let poly = self.polygon(1.0);
+        let Some(body) = &self.body else {
+            return (f_tool, force, worst);
+        };
+        if self.friction > 0.0 {
+            for i in 0..x.len() {
+                if !body.in_mesh[i] {
+                    continue;
+                }
+                if let Some(gp) = gap(&poly, x[i]) {
+                    if let Region::Edge(_) = gp.region {
+                        let q = self.carried(xi[i], 1.0);
+                        let w = [x[i][0] - q[0], x[i][1] - q[1]];
+                        let (r, _, _) = friction_term(gp.n, gp.g, w, self.eps, self.eps, self.friction);
+                        force[i] = [force[i][0] - r[0], force[i][1] - r[1]];
+                        f_tool = [f_tool[0] + r[0], f_tool[1] + r[1]];
+                    }
+                }
+            }
+        }
+        let corners = if self.corners {
+            convex_vertices(&poly)
+        } else {
+            Vec::new()
+        };
+        for &k in &corners {
+            let v = poly[k];
+            for sg in &body.segments {
+                let [a, b, c] = sg.map(|i| x[i as usize]);
+                if let Some((g, _)) = corner_gap(v, a, b, c) {
+                    let (_, r, _) = corner_term(v, a, b, self.eps);
+                    worst = worst.max(g);
+                    for (j, &p) in [sg[0], sg[1]].iter().enumerate() {
+                        let p = p as usize;
+                        force[p] = [force[p][0] - r[2 * j], force[p][1] - r[2 * j + 1]];
+                        f_tool = [f_tool[0] + r[2 * j], f_tool[1] + r[2 * j + 1]];
+                    }
+                }
+            }
+        }
+        (f_tool, force, worst)
+    }
+
+    /// Adds [`StepContact::extra_forces`] of the end positions `xi + u` to a
+    /// step's report: the force on the tool, the per-particle forces, and the
+    /// corners' penetration into `max_penetration` when larger. Values are
+    /// only touched where the extra force is non-zero, so a frictionless step
+    /// without active corners keeps its report bit for bit.
+    pub fn complete_report(&self, rep: &mut ContactReport, xi: &[Point], u: &[Point]) {
+        let x: Vec<Point> = xi.iter().zip(u).map(|(p, d)| [p[0] + d[0], p[1] + d[1]]).collect();
+        let (f_tool, force, corner) = self.extra_forces(xi, &x);
+        for d in 0..2 {
+            if f_tool[d] != 0.0 {
+                rep.force_on_tool[d] += f_tool[d];
+            }
+        }
+        for (i, f) in force.iter().enumerate() {
+            for d in 0..2 {
+                if f[d] != 0.0 && i < rep.force.len() {
+                    rep.force[i][d] += f[d];
+                }
+            }
+        }
+        if corner > rep.max_penetration {
+            rep.max_penetration = corner;
         }
     }
 
@@ -438,6 +870,12 @@ pub(crate) struct ContactTerm<'a> {
     stab_slots: Vec<[u32; 4]>,
     /// Bounding box of the swept tool; particles outside skip the polygon test.
     bbox: [f64; 4],
+    /// Step load factor of the current attempt (friction's tool point).
+    s: std::cell::Cell<f64>,
+    /// Convex vertices of the tool (the corners).
+    corners: Vec<usize>,
+    /// Value slots of the 4x4 block `[a_x, a_y, b_x, b_y]^2` per boundary segment.
+    seg_slots: Vec<[u32; 16]>,
 }
 
 impl<'a> ContactTerm<'a> {
@@ -455,6 +893,14 @@ impl<'a> ContactTerm<'a> {
         let nodes: Vec<u32> = (0..in_mesh.len() as u32).filter(|&i| in_mesh[i as usize]).collect();
         let slots = nodes.iter().map(|&i| node_slots(pattern, eq, i)).collect();
         let stab_slots = stab.iter().map(|&i| node_slots(pattern, eq, i)).collect();
+        let seg_slots = match (&c.body, c.corners) {
+            (Some(b), true) => b
+                .segments
+                .iter()
+                .map(|sg| segment_slots(pattern, eq, sg[0], sg[1]))
+                .collect(),
+            _ => Vec::new(),
+        };
         ContactTerm {
             c,
             poly: std::cell::RefCell::new(c.polygon(0.0)),
@@ -463,6 +909,13 @@ impl<'a> ContactTerm<'a> {
             stab,
             stab_slots,
             bbox,
+            s: std::cell::Cell::new(0.0),
+            corners: if c.corners {
+                convex_vertices(&c.path.polygon)
+            } else {
+                Vec::new()
+            },
+            seg_slots,
         }
     }
 
@@ -474,6 +927,7 @@ impl<'a> ContactTerm<'a> {
     /// Puts the tool at step load factor `s` for the evaluations that follow.
     pub(crate) fn place_at(&self, s: f64) {
         *self.poly.borrow_mut() = self.c.polygon(s);
+        self.s.set(s);
     }
 
     /// Adds the contact (and stabilisation) residual and tangent; returns the energy.
@@ -488,14 +942,64 @@ impl<'a> ContactTerm<'a> {
                 continue;
             }
             let (e, r, kk, gp) = particle_term(&poly, xp, eps);
-            if gp.is_none() {
+            let Some(gp) = gp else {
                 continue;
-            }
+            };
             energy += e;
             r_full[2 * i as usize] += r[0];
             r_full[2 * i as usize + 1] += r[1];
             if let Some(v) = vals.as_mut() {
                 add_block(v, &self.slots[k], &kk);
+            }
+            if self.c.friction > 0.0 {
+                if let Region::Edge(_) = gp.region {
+                    // Friction (edge regions only): the slip relative to the
+                    // tool point the particle started the step on.
+                    let q = self.c.carried(xi[i as usize], self.s.get());
+                    let w = [xp[0] - q[0], xp[1] - q[1]];
+                    let (rf, _, slip) = friction_term(gp.n, gp.g, w, eps, eps, self.c.friction);
+                    r_full[2 * i as usize] += rf[0];
+                    r_full[2 * i as usize + 1] += rf[1];
+                    // Assembled: the symmetric stick tangent; when slipping,
+                    // nothing (the consistent slip tangent is not symmetric,
+                    // and the Cholesky factorisation reads one triangle only).
+                    if let (Some(v), false) = (vals.as_mut(), slip) {
+                        let tau = [-gp.n[1], gp.n[0]];
+                        let kt = [
+                            [eps * tau[0] * tau[0], eps * tau[0] * tau[1]],
+                            [eps * tau[1] * tau[0], eps * tau[1] * tau[1]],
+                        ];
+                        add_block(v, &self.slots[k], &kt);
+                    }
+                }
+            }
+        }
+        if let Some(body) = &self.c.body {
+            // The tool's corners against the body's boundary segments.
+            for &kv in &self.corners {
+                let v = poly[kv];
+                if v[0] < b[0] || v[0] > b[2] || v[1] < b[1] || v[1] > b[3] {
+                    continue;
+                }
+                for (j, sg) in body.segments.iter().enumerate() {
+                    let [pa, pb, pc] = sg.map(|i| x[i as usize]);
+                    if corner_gap(v, pa, pb, pc).is_none() {
+                        continue;
+                    }
+                    let (e, r, kk) = corner_term(v, pa, pb, eps);
+                    energy += e;
+                    for (m, &p) in [sg[0], sg[1]].iter().enumerate() {
+                        r_full[2 * p as usize] += r[2 * m];
+                        r_full[2 * p as usize + 1] += r[2 * m + 1];
+                    }
+                    if let Some(vv) = vals.as_mut() {
+                        for (q, &idx) in self.seg_slots[j].iter().enumerate() {
+                            if idx != NONE {
+                                vv[idx as usize] += kk[q / 4][q % 4];
+                            }
+                        }
+                    }
+                }
             }
         }
         let ks = self.c.k_stab;
@@ -529,6 +1033,28 @@ fn add_block(vals: &mut [f64], s: &[u32; 4], k: &[[f64; 2]; 2]) {
             vals[idx as usize] += k[j / 2][j % 2];
         }
     }
+}
+
+/// Value slots of the 4x4 block of the dofs `[a_x, a_y, b_x, b_y]` (row-major;
+/// NONE where a dof is eliminated). `a` and `b` share a triangle, so the
+/// element pattern holds every entry.
+fn segment_slots(pattern: &Pattern, eq: &[u32], a: u32, b: u32) -> [u32; 16] {
+    let sym = pattern.symbolic();
+    let (cp, ri) = (sym.col_ptr(), sym.row_idx());
+    let dofs = [2 * a as usize, 2 * a as usize + 1, 2 * b as usize, 2 * b as usize + 1];
+    let mut s = [NONE; 16];
+    for i in 0..4 {
+        for j in 0..4 {
+            let (r, c) = (eq[dofs[i]], eq[dofs[j]]);
+            if r != NONE && c != NONE {
+                let (lo, hi) = (cp[c as usize], cp[c as usize + 1]);
+                if let Ok(pos) = ri[lo..hi].binary_search(&(r as usize)) {
+                    s[4 * i + j] = (lo + pos) as u32;
+                }
+            }
+        }
+    }
+    s
 }
 
 /// Value slots of the 2x2 diagonal block of particle `i`.
@@ -652,6 +1178,7 @@ mod tests {
             translate: [10.0, 0.0],
             rotate: std::f64::consts::FRAC_PI_2,
             about: [1.0, 0.0],
+            keys: Vec::new(),
         };
         assert_eq!(path.polygon_at(0.0), path.polygon);
         let p = path.polygon_at(1.0);
@@ -684,12 +1211,16 @@ mod tests {
                 translate: [0.0, -10.0],
                 rotate: 0.0,
                 about: [0.0, 0.0],
+                keys: Vec::new(),
             },
             t0: 0.0,
             t1: 0.1,
             eps: 1.0,
             spacing: 0.5,
             k_stab: 0.0,
+            friction: 0.0,
+            body: None,
+            corners: false,
         };
         // travel 1.0 per step, limit min(0.5 / 2, 0.25 / 4) = 0.0625 -> 16.
         assert_eq!(c.sub_increments(), 16);
@@ -697,5 +1228,228 @@ mod tests {
         assert_eq!(c.sub_increments(), 1);
         let b = c.swept_box();
         assert!(b[0] < 0.0 && b[2] > 1.0 && b[1] < -0.01 && b[3] > 0.25);
+    }
+
+    /// Corner against a segment: residual = dE/du and tangent = d(residual)/du
+    /// by central differences at random segments and corners in the active
+    /// region; the tangent is symmetric.
+    #[test]
+    fn corner_term_matches_finite_differences() {
+        let eps = 2.9e3;
+        let h = 1e-6;
+        let mut rng = Rng(23);
+        let mut n = 0;
+        for _ in 0..2000 {
+            let a = [rng.f() - 0.5, rng.f() - 0.5];
+            let b = [a[0] + 0.5 + rng.f(), a[1] + 0.6 * (rng.f() - 0.5)];
+            let c = [0.5 * (a[0] + b[0]), a[1].max(b[1]) + 1.0];
+            let s = 0.05 + 0.9 * rng.f();
+            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+            let l = ex.hypot(ey);
+            let depth = 0.2 * rng.f();
+            let v = [a[0] + s * ex - depth * ey / l, a[1] + s * ey + depth * ex / l];
+            let Some((g, _)) = corner_gap(v, a, b, c) else { continue };
+            assert!((g - depth).abs() < 1e-12, "g {g} vs depth {depth}");
+            n += 1;
+            let (_, r, k) = corner_term(v, a, b, eps);
+            let u = [a[0], a[1], b[0], b[1]];
+            let at = |u: [f64; 4]| corner_term(v, [u[0], u[1]], [u[2], u[3]], eps);
+            for d in 0..4 {
+                let (mut up, mut um) = (u, u);
+                up[d] += h;
+                um[d] -= h;
+                let ((ep, rp, _), (em, rm, _)) = (at(up), at(um));
+                let fd = (ep - em) / (2.0 * h);
+                assert!((fd - r[d]).abs() <= 1e-6 * eps, "residual {d}: {} vs fd {fd}", r[d]);
+                for q in 0..4 {
+                    let fdk = (rp[q] - rm[q]) / (2.0 * h);
+                    assert!(
+                        (fdk - k[q][d]).abs() <= 1e-5 * eps,
+                        "tangent ({q},{d}): {} vs fd {fdk}",
+                        k[q][d]
+                    );
+                    assert!((k[q][d] - k[d][q]).abs() <= 1e-12 * eps);
+                }
+            }
+            // The forces on the segment push it out of the corner's way, into
+            // the body: their sum is eps g along the inward normal.
+            let nin = [-ey / l, ex / l];
+            let fsum = [-(r[0] + r[2]), -(r[1] + r[3])];
+            assert!((fsum[0] - eps * g * nin[0]).abs() < 1e-9 * eps && (fsum[1] - eps * g * nin[1]).abs() < 1e-9 * eps);
+        }
+        assert!(n > 1500, "{n} active");
+    }
+
+    /// The activity of a corner: outside the body, beyond the segment's ends
+    /// and outside the triangle it is inactive.
+    #[test]
+    fn corner_gap_activity() {
+        let (a, b, c) = ([0.0, 0.0], [1.0, 0.0], [0.5, -1.0]);
+        // Body on the left of a -> b is y > 0; the triangle (a, b, c) is
+        // clockwise here, so use (b, a) with c below: body below.
+        assert!(corner_gap([0.5, -0.1], b, a, c).is_some());
+        assert!(corner_gap([0.5, 0.1], b, a, c).is_none());
+        assert!(corner_gap([1.2, -0.1], b, a, c).is_none());
+        assert!(corner_gap([0.05, -0.5], b, a, c).is_none()); // outside the triangle
+        assert!(corner_gap([0.5, -0.1], a, b, c).is_none());
+    }
+
+    /// Regularised Coulomb: the tangent is the derivative of the residual
+    /// (central differences) in stick and in slip, the force is capped at
+    /// `mu_f eps g` and opposes the slip.
+    #[test]
+    fn friction_term_matches_finite_differences() {
+        let (eps, mu_f) = (1.3e3, 0.3);
+        let h = 1e-7;
+        let mut rng = Rng(5);
+        let (mut n_stick, mut n_slip) = (0, 0);
+        for _ in 0..2000 {
+            let th = 6.3 * rng.f();
+            let n = [th.cos(), th.sin()];
+            // The particle at x below a tool edge through the origin with normal n:
+            // g = -(x . n), the slip w = x - q with a fixed tool point q.
+            let x = [rng.f() - 0.5, rng.f() - 0.5];
+            let q = [0.02 * (rng.f() - 0.5), 0.02 * (rng.f() - 0.5)];
+            let g = -(x[0] * n[0] + x[1] * n[1]);
+            if g <= 0.0 {
+                continue;
+            }
+            let term = |x: Point| {
+                let g = -(x[0] * n[0] + x[1] * n[1]);
+                friction_term(n, g, [x[0] - q[0], x[1] - q[1]], eps, eps, mu_f)
+            };
+            let (r, k, slip) = term(x);
+            let same = (0..2).all(|d| {
+                [-h, h].iter().all(|&s| {
+                    let mut y = x;
+                    y[d] += s;
+                    term(y).2 == slip
+                })
+            });
+            if !same {
+                continue;
+            }
+            if slip {
+                n_slip += 1;
+                let fr = r[0].hypot(r[1]);
+                assert!((fr - mu_f * eps * g).abs() <= 1e-12 * eps);
+            } else {
+                n_stick += 1;
+                assert!(r[0].hypot(r[1]) <= mu_f * eps * g * (1.0 + 1e-12));
+            }
+            // Opposes the tangential slip: force . w_t < 0, i.e. residual . w >= 0.
+            let w = [x[0] - q[0], x[1] - q[1]];
+            assert!(r[0] * w[0] + r[1] * w[1] >= 0.0);
+            assert!((r[0] * n[0] + r[1] * n[1]).abs() < 1e-12 * eps, "tangential only");
+            for d in 0..2 {
+                let (mut xp, mut xm) = (x, x);
+                xp[d] += h;
+                xm[d] -= h;
+                let (rp, rm) = (term(xp).0, term(xm).0);
+                for c in 0..2 {
+                    let fd = (rp[c] - rm[c]) / (2.0 * h);
+                    assert!(
+                        (fd - k[c][d]).abs() <= 1e-5 * eps,
+                        "slip {slip} ({c},{d}): {} vs fd {fd}",
+                        k[c][d]
+                    );
+                }
+            }
+        }
+        assert!(n_stick > 50 && n_slip > 200, "stick {n_stick} slip {n_slip}");
+    }
+
+    /// Keyframes: the pose at each key, linear in between, held after the
+    /// last; one key at t = 1 is the single-segment path bit for bit;
+    /// `unplace` inverts `place`; the travel bound holds across keys.
+    #[test]
+    fn keyframed_path() {
+        let poly = vec![[1.0, 0.0], [2.0, 0.0], [2.0, 1.0]];
+        let single = ToolPath::new(poly.clone(), [0.3, -2.0], 0.7, [0.5, 0.25]);
+        let one = ToolPath::keyframed(
+            poly.clone(),
+            [0.5, 0.25],
+            vec![Keyframe {
+                t: 1.0,
+                translate: [0.3, -2.0],
+                rotate: 0.7,
+            }],
+        );
+        let mut rng = Rng(3);
+        for _ in 0..100 {
+            let t = rng.f();
+            let p = [rng.f(), rng.f()];
+            assert_eq!(single.place(p, t), one.place(p, t));
+        }
+        let keys = vec![
+            Keyframe {
+                t: 0.25,
+                translate: [0.0, -1.0],
+                rotate: 0.0,
+            },
+            Keyframe {
+                t: 0.75,
+                translate: [4.0, -1.0],
+                rotate: -0.5,
+            },
+        ];
+        let path = ToolPath::keyframed(poly.clone(), [0.0, 0.0], keys.clone());
+        assert_eq!(path.pose(0.0), ([0.0, 0.0], 0.0));
+        assert_eq!(path.pose(0.125), ([0.0, -0.5], 0.0));
+        assert_eq!(path.pose(0.25), ([0.0, -1.0], 0.0));
+        assert_eq!(path.pose(0.5), ([2.0, -1.0], -0.25));
+        assert_eq!(path.pose(0.75), ([4.0, -1.0], -0.5));
+        assert_eq!(path.pose(1.0), ([4.0, -1.0], -0.5));
+        for _ in 0..200 {
+            let t = rng.f();
+            let p = [3.0 * rng.f(), 3.0 * rng.f()];
+            let q = path.unplace(path.place(p, t), t);
+            assert!((q[0] - p[0]).abs() < 1e-14 && (q[1] - p[1]).abs() < 1e-14);
+            let (t0, t1) = (t, (t + 0.3 * rng.f()).min(1.0));
+            let bound = path.max_travel(t0, t1);
+            for k in 0..=20 {
+                let tk = t0 + (t1 - t0) * k as f64 / 20.0;
+                for v in &poly {
+                    let (a, b) = (path.place(*v, t0), path.place(*v, tk));
+                    assert!((a[0] - b[0]).hypot(a[1] - b[1]) <= bound + 1e-12, "t {t0}..{tk}");
+                }
+            }
+        }
+        // Travel over the plunge alone: 1.0 over [0, 0.25].
+        assert!((path.max_travel(0.0, 0.25) - 1.0).abs() < 1e-15);
+        assert_eq!(path.max_travel(0.8, 1.0), 0.0);
+    }
+
+    /// The boundary of a two-triangle square: four segments, body on the left;
+    /// a corner inside a triangle is found, one outside is not.
+    #[test]
+    fn mesh_boundary_and_corner_inside() {
+        let x = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        let tris = [[0, 1, 2], [0, 2, 3]];
+        let b = BodyBoundary::of_mesh(&x, &tris);
+        assert_eq!(b.segments.len(), 4);
+        for sg in &b.segments {
+            let (p, q, r) = (x[sg[0] as usize], x[sg[1] as usize], x[sg[2] as usize]);
+            assert!(orient(p, q, r) > 0.0);
+        }
+        // Clockwise input triangles give the same oriented boundary.
+        let cw = BodyBoundary::of_mesh(&x, &[[0, 2, 1], [0, 3, 2]]);
+        let key = |b: &BodyBoundary| {
+            let mut v: Vec<[u32; 2]> = b.segments.iter().map(|s| [s[0], s[1]]).collect();
+            v.sort_unstable();
+            v
+        };
+        assert_eq!(key(&b), key(&cw));
+        let wedge = vec![[0.5, 0.9], [0.7, 1.5], [0.3, 1.5]];
+        assert_eq!(convex_vertices(&wedge), vec![0, 1, 2]);
+        assert_eq!(corner_inside_triangle(&wedge, &x, &tris, 0.0), Some((0, 1)));
+        assert_eq!(corner_inside_triangle(&wedge, &x, &tris, 0.1001), None);
+        assert!(
+            corner_penetration(&wedge, &x, &tris, &b) > 0.0999 && corner_penetration(&wedge, &x, &tris, &b) < 0.1001
+        );
+        let above = vec![[0.5, 1.1], [0.7, 1.5], [0.3, 1.5]];
+        assert_eq!(corner_inside_triangle(&above, &x, &tris, 0.0), None);
+        assert_eq!(corner_penetration(&above, &x, &tris, &b), 0.0);
+        assert_eq!(convex_vertices(&L), vec![0, 1, 2, 4, 5]);
     }
 }

@@ -146,6 +146,7 @@ pub fn run(
             .spacing
             .unwrap_or_else(|| crate::mechanics::contact::median_edge_length(&xi, &tris));
         super::tool::step_contact(tool, step as u32, scene.steps.count, material.mu, material.lambda, h)
+            .with_mesh(&xi, &tris)
     });
     let problem = problem.with_contact(tool_step.as_ref());
     let before = reuse.stats;
@@ -171,6 +172,10 @@ pub fn run(
         }
     })?;
 
+    let mut sol = sol;
+    if let (Some(c), Some(rep)) = (&tool_step, sol.contact.as_mut()) {
+        c.complete_report(rep, &xi, &sol.u); // friction and the tool's corners
+    }
     let mut x: Vec<Point> = xi.iter().zip(&sol.u).map(|(p, u)| [p[0] + u[0], p[1] + u[1]]).collect();
     // Prescribed components land on their total targets bit for bit (x = X0 + u_target),
     // so no rounding accumulates over steps. Components the solver did not move as

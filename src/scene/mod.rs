@@ -423,6 +423,32 @@ pub struct Tool {
     /// Contact penalty (MPa/mm); absent: scaled from the material and the spacing.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub penalty: Option<f64>,
+    /// Coulomb friction coefficient (>= 0); absent: frictionless.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<f64>,
+    /// The tool's convex vertices act on the body's boundary segments too
+    /// (docs/method.md §7.4). Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub corners: bool,
+    /// `[[tool.keyframe]]`: a piecewise linear path instead of `translate` /
+    /// `rotate_deg` (times increasing in `(0, 1]`, after the implicit start
+    /// `t = 0` with no motion; held after the last).
+    #[serde(default, rename = "keyframe", skip_serializing_if = "Vec::is_empty")]
+    pub keyframes: Vec<ToolKeyframe>,
+}
+
+/// One `[[tool.keyframe]]`: the tool's pose at run load factor `t`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolKeyframe {
+    /// Run load factor, in `(0, 1]`, larger than the previous key's.
+    pub t: f64,
+    /// Translation at `t` (from the start). Default `[0, 0]`.
+    #[serde(default)]
+    pub translate: Point,
+    /// Rotation at `t` (degrees, counter-clockwise, about `about + translate`). Default 0.
+    #[serde(default)]
+    pub rotate_deg: f64,
 }
 
 /// A named particle set (chosen on `X0`, see [`crate::scene::sets`]).

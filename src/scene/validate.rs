@@ -527,6 +527,72 @@ fn validate_tool(c: &Check, t: &Tool) -> Result<(), SceneError> {
     if let Some(k) = t.penalty {
         c.positive("tool.penalty", k)?;
     }
+    if let Some(f) = t.friction {
+        c.finite("tool.friction", f)?;
+        if f < 0.0 {
+            return Err(c.err("tool.friction", format!("must be >= 0, got {}", Num(f))));
+        }
+    }
+    validate_keyframes(c, t)?;
+    Ok(())
+}
+
+/// `[[tool.keyframe]]`: with keys, `translate` and `rotate_deg` are zero (the
+/// path is the keys); each key's `t` is finite, in `(0, 1]` and larger than
+/// the previous one; its motion is finite and keeps every vertex finite.
+fn validate_keyframes(c: &Check, t: &Tool) -> Result<(), SceneError> {
+    if t.keyframes.is_empty() {
+        return Ok(());
+    }
+    if t.translate != [0.0, 0.0] {
+        return Err(c.err(
+            "tool.translate",
+            "must be absent with [[tool.keyframe]] (the keyframes give the translation)",
+        ));
+    }
+    if t.rotate_deg != 0.0 {
+        return Err(c.err(
+            "tool.rotate_deg",
+            "must be absent with [[tool.keyframe]] (the keyframes give the rotation)",
+        ));
+    }
+    let norm = |p: Point| p[0].hypot(p[1]);
+    let mut prev = 0.0;
+    for (k, key) in t.keyframes.iter().enumerate() {
+        let name = |f: &str| format!("tool.keyframe[{k}].{f}");
+        c.finite(&name("t"), key.t)?;
+        if !(key.t > 0.0 && key.t <= 1.0) {
+            return Err(c.err(
+                name("t"),
+                format!(
+                    "must be in (0, 1] (a load factor of the run; t = 0 is the polygon as given), got {}",
+                    Num(key.t)
+                ),
+            ));
+        }
+        if key.t <= prev {
+            return Err(c.err(
+                name("t"),
+                format!(
+                    "must be larger than the previous key's t = {}, got {}",
+                    Num(prev),
+                    Num(key.t)
+                ),
+            ));
+        }
+        prev = key.t;
+        c.point(&name("translate"), key.translate)?;
+        c.finite(&name("rotate_deg"), key.rotate_deg)?;
+        for (i, p) in t.polygon.iter().enumerate() {
+            let bound = norm([p[0] - t.about[0], p[1] - t.about[1]]) + norm(t.about) + norm(key.translate);
+            if !bound.is_finite() {
+                return Err(c.err(
+                    name("translate"),
+                    format!("moves tool.polygon[{i}] out of the finite numbers"),
+                ));
+            }
+        }
+    }
     Ok(())
 }
 

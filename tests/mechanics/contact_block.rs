@@ -51,12 +51,16 @@ fn flat_tool(bottom: f64, thickness: f64, d: f64, eps: f64) -> StepContact {
             translate: [0.0, -d],
             rotate: 0.0,
             about: [0.0, 0.0],
+            keys: Vec::new(),
         },
         t0: 0.0,
         t1: 1.0,
         eps,
         spacing: W / N as f64,
         k_stab: 1e-8 * (MAT.lambda + 2.0 * MAT.mu),
+        friction: 0.0,
+        body: None,
+        corners: false,
     }
 }
 
@@ -337,12 +341,16 @@ fn rotating_wedge_converges_quadratically() {
             translate: [0.05, -0.2],
             rotate: 10f64.to_radians(),
             about: [0.55, 1.02],
+            keys: Vec::new(),
         },
         t0: 0.0,
         t1: 1.0,
         eps,
         spacing: 0.1,
         k_stab: 1e-8 * (MAT.lambda + 2.0 * MAT.mu),
+        friction: 0.0,
+        body: None,
+        corners: false,
     };
     let sol = solve(&m, &presc, Some(&tool));
     let c = sol.contact.as_ref().unwrap();
@@ -437,12 +445,16 @@ fn reflex_vertex_region_in_a_step() {
             translate: [-0.04, -0.04],
             rotate: 0.0,
             about: [0.0, 0.0],
+            keys: Vec::new(),
         },
         t0: 0.0,
         t1: 1.0,
         eps,
         spacing: 0.1,
         k_stab: 0.0,
+        friction: 0.0,
+        body: None,
+        corners: false,
     };
     let sol = solve(&m, &presc, Some(&tool));
     let c = sol.contact.as_ref().unwrap();

@@ -9,6 +9,8 @@ mod support;
 
 mod closed_forms;
 mod contact_block;
+mod contact_corner;
+mod contact_friction;
 mod contact_run;
 mod convergence;
 mod fbar;
