@@ -470,7 +470,7 @@ fn orient(a: Point, b: Point, p: Point) -> f64 {
 pub fn corner_gap(v: Point, a: Point, b: Point, c: Point) -> Option<(f64, f64)> {
     let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
     let l2 = ex * ex + ey * ey;
-    if !(l2 > 0.0) {
+    if l2.is_nan() || l2 <= 0.0 {
         return None;
     }
     let g = orient(a, b, v) / l2.sqrt();
@@ -733,15 +733,15 @@ impl StepContact {
     pub fn complete_report(&self, rep: &mut ContactReport, xi: &[Point], u: &[Point]) {
         let x: Vec<Point> = xi.iter().zip(u).map(|(p, d)| [p[0] + d[0], p[1] + d[1]]).collect();
         let (f_tool, force, corner) = self.extra_forces(xi, &x);
-        for d in 0..2 {
-            if f_tool[d] != 0.0 {
-                rep.force_on_tool[d] += f_tool[d];
+        for (r, f) in rep.force_on_tool.iter_mut().zip(f_tool) {
+            if f != 0.0 {
+                *r += f;
             }
         }
-        for (i, f) in force.iter().enumerate() {
-            for d in 0..2 {
-                if f[d] != 0.0 && i < rep.force.len() {
-                    rep.force[i][d] += f[d];
+        for (r, f) in rep.force.iter_mut().zip(&force) {
+            for (rd, &fd) in r.iter_mut().zip(f) {
+                if fd != 0.0 {
+                    *rd += fd;
                 }
             }
         }

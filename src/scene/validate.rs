@@ -728,4 +728,46 @@ mod tests {
         let bow = [[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]];
         assert!(self_intersection(&bow).is_some());
     }
+
+    /// `[[tool.keyframe]]` and `tool.friction`: the accepted form, and one
+    /// error per rule naming its key.
+    #[test]
+    fn tool_keyframes_and_friction() {
+        let base =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/contact_scenes/press.toml")).unwrap();
+        // press.toml's [tool] has translate; keyframes replace it.
+        let strip = |t: &str| {
+            t.lines()
+                .filter(|l| !l.starts_with("translate") && !l.starts_with("rotate_deg"))
+                .collect::<Vec<_>>()
+                .join("\n")
+        };
+        let parse = |extra: &str, keep: bool| {
+            let text = if keep { base.clone() } else { strip(&base) };
+            Scene::from_str(&format!("{text}\n{extra}"), "s.toml", std::path::Path::new("."))
+        };
+        let ok = "friction = 0.2\n[[tool.keyframe]]\nt = 0.5\ntranslate = [0.0, -0.1]\n[[tool.keyframe]]\nt = 1.0\ntranslate = [0.5, -0.1]\nrotate_deg = 3.0\n";
+        // friction belongs to [tool]: put it before the keyframe tables.
+        let sc = parse(ok, false).unwrap_or_else(|e| panic!("{e}"));
+        let t = sc.tool.unwrap();
+        assert_eq!(t.friction, Some(0.2));
+        assert_eq!(t.keyframes.len(), 2);
+        assert_eq!(t.keyframes[1].rotate_deg, 3.0);
+        let err = |extra: &str, keep: bool| parse(extra, keep).unwrap_err().to_string();
+        let e = err("[[tool.keyframe]]\nt = 0.5\n", true);
+        assert!(e.contains("tool.translate") && e.contains("keyframe"), "{e}");
+        let e = err("[[tool.keyframe]]\nt = 0.0\n", false);
+        assert!(e.contains("tool.keyframe[0].t") && e.contains("(0, 1]"), "{e}");
+        let e = err("[[tool.keyframe]]\nt = 1.5\n", false);
+        assert!(e.contains("tool.keyframe[0].t"), "{e}");
+        let e = err("[[tool.keyframe]]\nt = 0.5\n[[tool.keyframe]]\nt = 0.5\n", false);
+        assert!(
+            e.contains("tool.keyframe[1].t") && e.contains("larger than the previous"),
+            "{e}"
+        );
+        let e = err("[[tool.keyframe]]\nt = 0.5\nrotate = 1.0\n", false);
+        assert!(e.contains("rotate"), "{e}");
+        let e = err("friction = -0.1\n", false);
+        assert!(e.contains("tool.friction") && e.contains(">= 0"), "{e}");
+    }
 }

@@ -11,6 +11,7 @@ mod closed_forms;
 mod contact_block;
 mod contact_corner;
 mod contact_friction;
+mod contact_hertz;
 mod contact_run;
 mod convergence;
 mod fbar;
