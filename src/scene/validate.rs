@@ -527,6 +527,72 @@ fn validate_tool(c: &Check, t: &Tool) -> Result<(), SceneError> {
     if let Some(k) = t.penalty {
         c.positive("tool.penalty", k)?;
     }
+    if let Some(f) = t.friction {
+        c.finite("tool.friction", f)?;
+        if f < 0.0 {
+            return Err(c.err("tool.friction", format!("must be >= 0, got {}", Num(f))));
+        }
+    }
+    validate_keyframes(c, t)?;
+    Ok(())
+}
+
+/// `[[tool.keyframe]]`: with keys, `translate` and `rotate_deg` are zero (the
+/// path is the keys); each key's `t` is finite, in `(0, 1]` and larger than
+/// the previous one; its motion is finite and keeps every vertex finite.
+fn validate_keyframes(c: &Check, t: &Tool) -> Result<(), SceneError> {
+    if t.keyframes.is_empty() {
+        return Ok(());
+    }
+    if t.translate != [0.0, 0.0] {
+        return Err(c.err(
+            "tool.translate",
+            "must be absent with [[tool.keyframe]] (the keyframes give the translation)",
+        ));
+    }
+    if t.rotate_deg != 0.0 {
+        return Err(c.err(
+            "tool.rotate_deg",
+            "must be absent with [[tool.keyframe]] (the keyframes give the rotation)",
+        ));
+    }
+    let norm = |p: Point| p[0].hypot(p[1]);
+    let mut prev = 0.0;
+    for (k, key) in t.keyframes.iter().enumerate() {
+        let name = |f: &str| format!("tool.keyframe[{k}].{f}");
+        c.finite(&name("t"), key.t)?;
+        if !(key.t > 0.0 && key.t <= 1.0) {
+            return Err(c.err(
+                name("t"),
+                format!(
+                    "must be in (0, 1] (a load factor of the run; t = 0 is the polygon as given), got {}",
+                    Num(key.t)
+                ),
+            ));
+        }
+        if key.t <= prev {
+            return Err(c.err(
+                name("t"),
+                format!(
+                    "must be larger than the previous key's t = {}, got {}",
+                    Num(prev),
+                    Num(key.t)
+                ),
+            ));
+        }
+        prev = key.t;
+        c.point(&name("translate"), key.translate)?;
+        c.finite(&name("rotate_deg"), key.rotate_deg)?;
+        for (i, p) in t.polygon.iter().enumerate() {
+            let bound = norm([p[0] - t.about[0], p[1] - t.about[1]]) + norm(t.about) + norm(key.translate);
+            if !bound.is_finite() {
+                return Err(c.err(
+                    name("translate"),
+                    format!("moves tool.polygon[{i}] out of the finite numbers"),
+                ));
+            }
+        }
+    }
     Ok(())
 }
 
@@ -661,5 +727,47 @@ mod tests {
         assert_eq!(self_intersection(&sq), None);
         let bow = [[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]];
         assert!(self_intersection(&bow).is_some());
+    }
+
+    /// `[[tool.keyframe]]` and `tool.friction`: the accepted form, and one
+    /// error per rule naming its key.
+    #[test]
+    fn tool_keyframes_and_friction() {
+        let base =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/contact_scenes/press.toml")).unwrap();
+        // press.toml's [tool] has translate; keyframes replace it.
+        let strip = |t: &str| {
+            t.lines()
+                .filter(|l| !l.starts_with("translate") && !l.starts_with("rotate_deg"))
+                .collect::<Vec<_>>()
+                .join("\n")
+        };
+        let parse = |extra: &str, keep: bool| {
+            let text = if keep { base.clone() } else { strip(&base) };
+            Scene::from_str(&format!("{text}\n{extra}"), "s.toml", std::path::Path::new("."))
+        };
+        let ok = "friction = 0.2\n[[tool.keyframe]]\nt = 0.5\ntranslate = [0.0, -0.1]\n[[tool.keyframe]]\nt = 1.0\ntranslate = [0.5, -0.1]\nrotate_deg = 3.0\n";
+        // friction belongs to [tool]: put it before the keyframe tables.
+        let sc = parse(ok, false).unwrap_or_else(|e| panic!("{e}"));
+        let t = sc.tool.unwrap();
+        assert_eq!(t.friction, Some(0.2));
+        assert_eq!(t.keyframes.len(), 2);
+        assert_eq!(t.keyframes[1].rotate_deg, 3.0);
+        let err = |extra: &str, keep: bool| parse(extra, keep).unwrap_err().to_string();
+        let e = err("[[tool.keyframe]]\nt = 0.5\n", true);
+        assert!(e.contains("tool.translate") && e.contains("keyframe"), "{e}");
+        let e = err("[[tool.keyframe]]\nt = 0.0\n", false);
+        assert!(e.contains("tool.keyframe[0].t") && e.contains("(0, 1]"), "{e}");
+        let e = err("[[tool.keyframe]]\nt = 1.5\n", false);
+        assert!(e.contains("tool.keyframe[0].t"), "{e}");
+        let e = err("[[tool.keyframe]]\nt = 0.5\n[[tool.keyframe]]\nt = 0.5\n", false);
+        assert!(
+            e.contains("tool.keyframe[1].t") && e.contains("larger than the previous"),
+            "{e}"
+        );
+        let e = err("[[tool.keyframe]]\nt = 0.5\nrotate = 1.0\n", false);
+        assert!(e.contains("rotate"), "{e}");
+        let e = err("friction = -0.1\n", false);
+        assert!(e.contains("tool.friction") && e.contains(">= 0"), "{e}");
     }
 }

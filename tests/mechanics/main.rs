@@ -9,6 +9,9 @@ mod support;
 
 mod closed_forms;
 mod contact_block;
+mod contact_corner;
+mod contact_friction;
+mod contact_hertz;
 mod contact_run;
 mod convergence;
 mod fbar;
