@@ -34,6 +34,18 @@
 //! * `jitter`: `m x m` grid (`m = round(sqrt N)`), each point moved by
 //!   `U(-0.1, 0.1)` in x and y (seed 43); `r = 1.3 h_min`.
 //! * `grid`: exact `m x m` integer grid; `r = 1.3 h_min = 1.3`.
+//! * `shuffled`: the `jitter` points in a random order (Fisher-Yates, seed 45),
+//!   as a file of particles from another program may come; `r = 1.3 h_min`.
+//!
+//! Baseline (`--baseline --kind K --n N --runs R`): what a user would write
+//! with spade instead of pfem's detect, in one process without I/O: spade's
+//! bulk load, `h_min` as the shortest edge, and the same alpha classification
+//! (triangles with `R <= r`, regular and singular segments, with pfem's exact
+//! predicates) on spade's own half-edge structure, no canonical form. Its
+//! triangle and segment sets are checked equal to pfem's (`alpha_shape_of`) once,
+//! outside the timing. `--csv FILE` writes the points as `x,y` rows (shortest
+//! round-trip decimals) for `pfem init` (`shape = "file"`), so `pfem detect` runs on
+//! exactly the same points (`scripts/bench_geometry.sh`, the peers' part).
 
 mod common;
 use common::median;
@@ -42,6 +54,7 @@ use std::time::Instant;
 
 use pfem::geometry::alpha_shape::alpha_shape_of;
 use pfem::geometry::delaunay::{retriangulate, triangulate, triangulate_counting};
+use pfem::geometry::predicates::{circumradius_le, edge_le_2r, strictly_in_diametral_circle};
 use pfem::geometry::topology::mesh_report;
 use pfem::testing::{self, Rng};
 use pfem::Point;
@@ -58,7 +71,15 @@ fn points(kind: &str, n: usize) -> Vec<Point> {
                 g
             }
         }
-        _ => panic!("unknown kind {kind} (uniform | jitter | grid)"),
+        "shuffled" => {
+            let mut p = points("jitter", n);
+            let mut rng = Rng(45);
+            for i in (1..p.len()).rev() {
+                p.swap(i, rng.below(i + 1));
+            }
+            p
+        }
+        _ => panic!("unknown kind {kind} (uniform | jitter | grid | shuffled)"),
     }
 }
 
@@ -156,6 +177,125 @@ fn case(kind: &str, n: usize, runs: usize, write: Option<&str>) {
     );
 }
 
+#[derive(Clone, Copy)]
+struct Vtx {
+    pos: spade::Point2<f64>,
+    idx: u32,
+}
+
+impl spade::HasPosition for Vtx {
+    type Scalar = f64;
+    fn position(&self) -> spade::Point2<f64> {
+        self.pos
+    }
+}
+
+/// The baseline: spade's bulk load, `h_min` = the shortest edge, `r = 1.3 h_min`
+/// (`uniform`: 1.0) and the alpha classification on spade's half-edges.
+/// Returns the complex's triangles (ccw, as spade gives them) and the segments.
+fn spade_detect(kind: &str, pts: &[Point]) -> (Vec<[u32; 3]>, Vec<[u32; 2]>) {
+    use spade::handles::FixedFaceHandle;
+    use spade::{DelaunayTriangulation, Triangulation as _};
+    let verts: Vec<Vtx> = pts
+        .iter()
+        .enumerate()
+        .map(|(i, p)| Vtx {
+            pos: spade::Point2::new(p[0], p[1]),
+            idx: i as u32,
+        })
+        .collect();
+    let dt: DelaunayTriangulation<Vtx> = DelaunayTriangulation::bulk_load(verts).expect("valid points");
+    let p = |v: u32| pts[v as usize];
+    let mut best2 = f64::INFINITY;
+    for e in dt.undirected_edges() {
+        let [a, b] = e.vertices().map(|v| v.data().idx);
+        let (pa, pb) = (p(a), p(b));
+        best2 = best2.min((pa[0] - pb[0]).powi(2) + (pa[1] - pb[1]).powi(2));
+    }
+    let hmin = best2.sqrt();
+    let r = if kind == "uniform" { 1.0 } else { 1.3 * hmin };
+    let mut inside = vec![false; dt.num_all_faces()];
+    let mut tris = Vec::new();
+    for f in dt.inner_faces() {
+        let t = f.vertices().map(|v| v.data().idx);
+        if circumradius_le(p(t[0]), p(t[1]), p(t[2]), r) {
+            inside[f.fix().index()] = true;
+            tris.push(t);
+        }
+    }
+    let is_in = |f: FixedFaceHandle<spade::handles::PossiblyOuterTag>| inside[f.index()];
+    let mut segs = Vec::new();
+    for e in dt.undirected_edges() {
+        let h = e.as_directed();
+        let (l, r_) = (h.face(), h.rev().face());
+        let (a, b) = (h.from().data().idx, h.to().data().idx);
+        match (is_in(l.fix()), is_in(r_.fix())) {
+            (true, false) => segs.push([a, b]),
+            (false, true) => segs.push([b, a]),
+            (true, true) => {}
+            (false, false) => {
+                if !edge_le_2r(p(a), p(b), r) {
+                    continue;
+                }
+                let gabriel = [h, h.rev()].iter().all(|d| match d.face().as_inner() {
+                    Some(_) => !strictly_in_diametral_circle(p(a), p(b), p(d.prev().from().data().idx)),
+                    None => true,
+                });
+                if gabriel {
+                    segs.push([a.min(b), a.max(b)]);
+                }
+            }
+        }
+    }
+    (tris, segs)
+}
+
+/// Times [`spade_detect`] `runs` times; checks once that it found pfem's
+/// complex and segments (as sets).
+fn baseline(kind: &str, n: usize, runs: usize) {
+    let pts = points(kind, n);
+    let (mut tw, mut tc) = (vec![], vec![]);
+    let mut last = None;
+    for _ in 0..runs {
+        let c0 = cpu_seconds();
+        let t0 = Instant::now();
+        let out = spade_detect(kind, &pts);
+        tw.push(t0.elapsed().as_secs_f64());
+        tc.push(cpu_seconds() - c0);
+        last = Some(out);
+    }
+    let (mut tris, mut segs) = last.unwrap();
+    let tri = triangulate(&pts).expect("valid points");
+    let hmin = tri.shortest_edge(&pts);
+    let shape = alpha_shape_of(&tri, &pts, if kind == "uniform" { 1.0 } else { 1.3 * hmin }).expect("valid r");
+    for t in tris.iter_mut() {
+        let k = (0..3).min_by_key(|&k| t[k]).unwrap();
+        *t = [t[k], t[(k + 1) % 3], t[(k + 2) % 3]];
+    }
+    tris.sort_unstable();
+    segs.sort_unstable();
+    assert!(tris == shape.triangles, "spade baseline: triangles differ from pfem's");
+    assert!(segs == shape.segments, "spade baseline: segments differ from pfem's");
+    println!(
+        "spade {:8} {:>8} runs {:2}  total {:8.4} s  cpu {:8.3} s  tri {:8} seg {:7}  (equal to pfem's)",
+        kind,
+        n,
+        runs,
+        median(tw),
+        median(tc),
+        tris.len(),
+        segs.len()
+    );
+}
+
+/// The points as `x,y` rows for a `shape = "file"` scene.
+fn write_csv(kind: &str, n: usize, path: &str) {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("create csv"));
+    for p in points(kind, n) {
+        writeln!(f, "{:?},{:?}", p[0], p[1]).unwrap();
+    }
+}
+
 fn motion(kind: &str, pts: &[Point]) -> Vec<Point> {
     match kind {
         "random" => {
@@ -244,7 +384,11 @@ fn main() {
     if let Some(kind) = get("--kind") {
         let n: usize = get("--n").map_or(100_000, |s| s.parse().expect("--n N"));
         let runs: usize = get("--runs").map_or(3, |s| s.parse().expect("--runs K"));
-        if let Some(mot) = get("--warm") {
+        if let Some(path) = get("--csv") {
+            write_csv(&kind, n, &path);
+        } else if args.iter().any(|a| a == "--baseline") {
+            baseline(&kind, n, runs);
+        } else if let Some(mot) = get("--warm") {
             warm_case(&kind, &mot, n, runs);
         } else {
             case(&kind, n, runs, get("--write").as_deref());

@@ -184,7 +184,9 @@ pub(super) fn stage_command(
     if skip(out, name.as_str(), &h, &options) {
         return Ok(0);
     }
-    let (o, rep) = Loaded::new(st).and_then(stage).map_err(|e| in_file(input, e))?;
+    let (o, rep) = Loaded::new_hashed(st, &h)
+        .and_then(stage)
+        .map_err(|e| in_file(input, e))?;
     let deflate = o.compression();
     finish(o.state, &rep, h, options, out, deflate)?;
     Ok(0)

@@ -113,7 +113,169 @@ pub fn edge_neighbors(n_points: usize, triangles: &[[u32; 3]]) -> Vec<[u32; 3]> 
 pub fn mesh_report(points: &[Point], triangles: &[[u32; 3]], segments: &[[u32; 2]]) -> MeshReport {
     let n = points.len();
     let idx = EdgeIndex::new(n, triangles);
-    // quality
+    let q = quality(points, triangles);
+    // pieces: flood fill through shared edges, seeds in ascending order
+    let (piece, n_pieces) = flood_pieces(triangles.len(), |t, out| {
+        let tr = triangles[t as usize];
+        for k in 0..3 {
+            let (a, b) = (tr[k], tr[(k + 1) % 3]);
+            // neighbours across this edge, either orientation
+            out.extend(idx.find(b, a).chain(idx.find(a, b)).map(|h| h / 3));
+        }
+    });
+    // free particles
+    let free = (0..n as u32)
+        .filter(|&v| idx.start[v as usize] == idx.start[v as usize + 1])
+        .collect();
+    let dangling = segments
+        .iter()
+        .copied()
+        .filter(|s| idx.find(s[0], s[1]).next().is_none() && idx.find(s[1], s[0]).next().is_none())
+        .collect();
+    q.report(piece, n_pieces, free, dangling)
+}
+
+/// [`mesh_report`] of a part of a triangulation (the alpha complex of a
+/// Delaunay triangulation), given `neighbors[t][k]`: the triangle of the list
+/// across edge `k` of `t`, or [`NONE`] ([`complex_neighbors`]). The same report
+/// as [`mesh_report`] (in a triangulation an edge has at most the two
+/// triangles that are neighbours across it, so the pieces are the same; free
+/// particles and dangling segments do not depend on the adjacency), without
+/// the directed-edge index: at 1e6 particles in a random order the index's
+/// lookups, one cache miss each, were most of the mesh stage.
+pub fn mesh_report_with_neighbors(
+    points: &[Point],
+    triangles: &[[u32; 3]],
+    neighbors: &[[u32; 3]],
+    segments: &[[u32; 2]],
+) -> MeshReport {
+    assert_eq!(neighbors.len(), triangles.len(), "one neighbour triple per triangle");
+    let n = points.len();
+    let q = quality(points, triangles);
+    let (piece, n_pieces) = flood_pieces(triangles.len(), |t, out| {
+        out.extend(neighbors[t as usize].iter().copied().filter(|&g| g != NONE));
+    });
+    let mut used = vec![false; n];
+    for t in triangles {
+        for &v in t {
+            used[v as usize] = true;
+        }
+    }
+    let free = (0..n as u32).filter(|&v| !used[v as usize]).collect();
+    // dangling: segments that are no triangle's edge, either orientation
+    let key = |a: u32, b: u32| (u64::from(a.min(b)) << 32) | u64::from(a.max(b));
+    let mut on_seg = vec![false; n];
+    let mut seg_keys: Vec<u64> = Vec::with_capacity(segments.len());
+    for s in segments {
+        on_seg[s[0] as usize] = true;
+        on_seg[s[1] as usize] = true;
+        seg_keys.push(key(s[0], s[1]));
+    }
+    seg_keys.sort_unstable();
+    seg_keys.dedup();
+    let mut is_edge = vec![false; seg_keys.len()];
+    for t in triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            if on_seg[a as usize] && on_seg[b as usize] {
+                if let Ok(i) = seg_keys.binary_search(&key(a, b)) {
+                    is_edge[i] = true;
+                }
+            }
+        }
+    }
+    let dangling = segments
+        .iter()
+        .copied()
+        .filter(|s| {
+            !is_edge[seg_keys
+                .binary_search(&key(s[0], s[1]))
+                .expect("every segment has a key")]
+        })
+        .collect();
+    q.report(piece, n_pieces, free, dangling)
+}
+
+/// For the triangles `part` of the triangulation `tri` (a subsequence of
+/// `tri.triangles`, in its order, as [`crate::geometry::alpha_shape::AlphaShape::triangles`]
+/// is), the neighbour of each across each edge within `part` (or [`NONE`]).
+/// O(T): one merge of the two sorted lists.
+pub fn complex_neighbors(tri: &crate::geometry::delaunay::Triangulation, part: &[[u32; 3]]) -> Vec<[u32; 3]> {
+    let mut pos = vec![NONE; tri.triangles.len()];
+    let mut j = 0usize;
+    for (t, x) in tri.triangles.iter().enumerate() {
+        if j < part.len() && part[j] == *x {
+            pos[t] = j as u32;
+            j += 1;
+        }
+    }
+    assert_eq!(j, part.len(), "part is not a subsequence of the triangulation");
+    let mut out = Vec::with_capacity(part.len());
+    for (t, &p) in pos.iter().enumerate() {
+        if p != NONE {
+            out.push(tri.neighbors[t].map(|g| if g == NONE { NONE } else { pos[g as usize] }));
+        }
+    }
+    out
+}
+
+/// Connected pieces by flood fill, seeds in ascending triangle order (piece
+/// `k` holds the smallest triangle not in pieces `0..k`); `adjacent(t, out)`
+/// pushes the triangles adjacent to `t`.
+fn flood_pieces(m: usize, mut adjacent: impl FnMut(u32, &mut Vec<u32>)) -> (Vec<u32>, u32) {
+    let mut piece = vec![NONE; m];
+    let mut n_pieces = 0u32;
+    let mut stack: Vec<u32> = Vec::new();
+    let mut adj: Vec<u32> = Vec::new();
+    for seed in 0..m {
+        if piece[seed] != NONE {
+            continue;
+        }
+        piece[seed] = n_pieces;
+        stack.push(seed as u32);
+        while let Some(t) = stack.pop() {
+            adj.clear();
+            adjacent(t, &mut adj);
+            for &g in &adj {
+                if piece[g as usize] == NONE {
+                    piece[g as usize] = n_pieces;
+                    stack.push(g);
+                }
+            }
+        }
+        n_pieces += 1;
+    }
+    (piece, n_pieces)
+}
+
+/// The quality figures of [`MeshReport`].
+struct Quality {
+    n_triangles: usize,
+    min_area: f64,
+    max_area: f64,
+    total_area: f64,
+    min_angle_deg: f64,
+    n_slivers: usize,
+}
+
+impl Quality {
+    fn report(self, piece: Vec<u32>, n_pieces: u32, free: Vec<u32>, dangling: Vec<[u32; 2]>) -> MeshReport {
+        MeshReport {
+            n_triangles: self.n_triangles,
+            min_area: self.min_area,
+            max_area: self.max_area,
+            total_area: self.total_area,
+            min_angle_deg: self.min_angle_deg,
+            n_slivers: self.n_slivers,
+            piece,
+            n_pieces: n_pieces as usize,
+            free,
+            dangling,
+        }
+    }
+}
+
+fn quality(points: &[Point], triangles: &[[u32; 3]]) -> Quality {
     let mut min_area = f64::INFINITY;
     let mut max_area: f64 = 0.0;
     let mut total_area = 0.0;
@@ -134,52 +296,13 @@ pub fn mesh_report(points: &[Point], triangles: &[[u32; 3]], segments: &[[u32; 2
         min_area = 0.0;
         min_angle = 0.0;
     }
-    // pieces: flood fill through shared edges, seeds in ascending order
-    let mut piece = vec![NONE; triangles.len()];
-    let mut n_pieces = 0u32;
-    let mut stack: Vec<u32> = Vec::new();
-    for seed in 0..triangles.len() {
-        if piece[seed] != NONE {
-            continue;
-        }
-        piece[seed] = n_pieces;
-        stack.push(seed as u32);
-        while let Some(t) = stack.pop() {
-            let tr = triangles[t as usize];
-            for k in 0..3 {
-                let (a, b) = (tr[k], tr[(k + 1) % 3]);
-                // neighbours across this edge, either orientation
-                for h in idx.find(b, a).chain(idx.find(a, b)) {
-                    let g = (h / 3) as usize;
-                    if piece[g] == NONE {
-                        piece[g] = n_pieces;
-                        stack.push(g as u32);
-                    }
-                }
-            }
-        }
-        n_pieces += 1;
-    }
-    // free particles
-    let free = (0..n as u32)
-        .filter(|&v| idx.start[v as usize] == idx.start[v as usize + 1])
-        .collect();
-    let dangling = segments
-        .iter()
-        .copied()
-        .filter(|s| idx.find(s[0], s[1]).next().is_none() && idx.find(s[1], s[0]).next().is_none())
-        .collect();
-    MeshReport {
+    Quality {
         n_triangles: triangles.len(),
         min_area,
         max_area,
         total_area,
         min_angle_deg: min_angle,
         n_slivers,
-        piece,
-        n_pieces: n_pieces as usize,
-        free,
-        dangling,
     }
 }
 
@@ -312,6 +435,57 @@ mod tests {
         let rep = mesh_report(&pts, &[[0, 1, 2]], &[]);
         assert_eq!(rep.n_slivers, 1);
         assert!((rep.min_angle_deg - (0.02f64).atan().to_degrees()).abs() < 1e-9);
+    }
+
+    /// The neighbour-based report equals the directed-edge one on alpha
+    /// complexes with several pieces, hinges, free particles and dangling
+    /// (singular) segments: sparse random points at several radii, shuffled
+    /// and gridded sets.
+    #[test]
+    fn report_with_neighbors_is_the_edge_index_report() {
+        use crate::geometry::alpha_shape::alpha_shape_of;
+        use crate::geometry::delaunay::triangulate;
+        use crate::testing::{self, Rng};
+        let mut rng = Rng(11);
+        let mut sets: Vec<(Vec<Point>, Vec<f64>)> = vec![
+            (testing::uniform(400, 20.0, &mut rng), vec![0.3, 0.6, 0.9, 1.5, 40.0]),
+            (testing::grid(12, 9, 1.0), vec![0.7072, 1.0, 3.0]),
+        ];
+        let mut sh = testing::jitter(&testing::grid(30, 30, 1.0), 0.2, &mut rng);
+        for i in (1..sh.len()).rev() {
+            sh.swap(i, rng.below(i + 1));
+        }
+        sets.push((sh, vec![0.55, 0.7, 1.0]));
+        let mut seen_pieces = 0;
+        let mut seen_dangling = 0;
+        for (pts, radii) in &sets {
+            let tri = triangulate(pts).unwrap();
+            for &r in radii {
+                let shape = alpha_shape_of(&tri, pts, r).unwrap();
+                let nb = complex_neighbors(&tri, &shape.triangles);
+                assert_eq!(nb, edge_neighbors(pts.len(), &shape.triangles), "r = {r}");
+                let want = mesh_report(pts, &shape.triangles, &shape.segments);
+                let got = mesh_report_with_neighbors(pts, &shape.triangles, &nb, &shape.segments);
+                assert_eq!(got, want, "r = {r}");
+                seen_pieces = seen_pieces.max(want.n_pieces);
+                seen_dangling = seen_dangling.max(want.dangling.len());
+            }
+        }
+        // the sets exercise what they are meant to
+        assert!(
+            seen_pieces > 5 && seen_dangling > 5,
+            "{seen_pieces} pieces, {seen_dangling} dangling"
+        );
+        // the hand-made mesh of two pieces at a hinge (not a Delaunay part: explicit neighbours)
+        let pts = [[0.0, 0.0], [1.0, 0.0], [0.5, 1.0], [0.0, 2.0], [1.0, 2.0], [5.0, 5.0]];
+        let tris = [[0, 1, 2], [2, 4, 3]];
+        let segs = [[0, 1], [1, 2], [2, 0], [2, 4], [4, 3], [3, 2], [1, 5]];
+        let got = mesh_report_with_neighbors(&pts, &tris, &edge_neighbors(6, &tris), &segs);
+        assert_eq!(got, mesh_report(&pts, &tris, &segs));
+        assert_eq!(
+            mesh_report_with_neighbors(&pts, &[], &[], &segs),
+            mesh_report(&pts, &[], &segs)
+        );
     }
 
     #[test]

@@ -107,16 +107,26 @@ pub fn run(input: &Loaded, opts: &DetectOptions, cache: &mut GeomCache) -> Resul
         Vec::new()
     };
     let prev_set: BTreeSet<(i64, i64)> = prev.iter().map(|&s| id_key(&ids, s)).collect();
-    let row_of: std::collections::HashMap<i64, usize> = ids.iter().enumerate().map(|(k, &id)| (id, k)).collect();
-    let stretch_ids = |(a, b): (i64, i64)| {
-        let (i, j) = (row_of[&a], row_of[&b]);
-        dist(x[i], x[j]) / dist(x0[i], x0[j])
-    };
     let lost: Vec<(i64, i64)> = prev_set.difference(&now).copied().collect();
     let gained: Vec<(i64, i64)> = if prev.is_empty() {
         Vec::new()
     } else {
         now.difference(&prev_set).copied().collect()
+    };
+    // rows of the ids of lost and gained segments only (a map of all 1e6 ids took 0.2 s)
+    let wanted: BTreeSet<i64> = lost.iter().chain(&gained).flat_map(|&(a, b)| [a, b]).collect();
+    let row_of: std::collections::HashMap<i64, usize> = if wanted.is_empty() {
+        Default::default()
+    } else {
+        ids.iter()
+            .enumerate()
+            .filter(|(_, id)| wanted.contains(id))
+            .map(|(k, &id)| (id, k))
+            .collect()
+    };
+    let stretch_ids = |(a, b): (i64, i64)| {
+        let (i, j) = (row_of[&a], row_of[&b]);
+        dist(x[i], x[j]) / dist(x0[i], x0[j])
     };
     // Area of the previous mesh at the moved positions: what remeshing starts from.
     let area_before = match input.field(mesh::TRIANGLES, n) {

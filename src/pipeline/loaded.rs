@@ -31,6 +31,14 @@ impl Loaded {
     /// Validate a state read from a file (every problem `pfem validate` would
     /// list is an error here, the data hash included) and parse its scene.
     pub fn new(state: State) -> Result<Loaded> {
+        let h = state.data_hash();
+        Loaded::new_hashed(state, &h)
+    }
+
+    /// [`Loaded::new`] with the state's data hash already computed (`pfem
+    /// <stage>` needs it for the output's provenance anyway: at 1e6
+    /// particles each hash is about 0.1 s).
+    pub fn new_hashed(state: State, data_hash: &str) -> Result<Loaded> {
         let problems = schema::validate(&state);
         if let Some(p) = problems.first() {
             return Err(Error::Input(format!(
@@ -38,7 +46,7 @@ impl Loaded {
                 problems.len()
             )));
         }
-        check_data_hash(&state)?;
+        check_recorded_hash(&state, data_hash)?;
         Ok(Loaded::trusted(state))
     }
 
@@ -118,8 +126,13 @@ impl Loaded {
 /// so that nothing is computed from it and no fresh hash is stamped over the
 /// damage. A state without a recorded hash (written by hand) passes.
 pub fn check_data_hash(st: &State) -> Result<()> {
+    check_recorded_hash(st, &st.data_hash())
+}
+
+/// [`check_data_hash`] against `data_hash`, the state's data hash computed by the caller.
+fn check_recorded_hash(st: &State, data_hash: &str) -> Result<()> {
     match st.attr_str("/provenance", "data_hash") {
-        Some(h) if h != st.data_hash() => Err(Error::Input(
+        Some(h) if h != data_hash => Err(Error::Input(
             "/provenance@data_hash: does not match the data (the file was changed or damaged after it was written); run `pfem validate` on it"
                 .into(),
         )),

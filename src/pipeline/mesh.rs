@@ -4,7 +4,8 @@ use super::detect::GeomCache;
 use super::loaded::{connects_loads, geometry_error, sets_of, Loaded};
 use super::report::{MeshSummary, Report, Summary};
 use crate::error::{Error, Result};
-use crate::geometry::alpha_shape::{self, Method};
+use crate::geometry::alpha_shape;
+use crate::geometry::delaunay::{self, GeometryError};
 use crate::geometry::topology;
 use crate::state::layout::Stage;
 use crate::state::layout::{boundary, particles, MeshView};
@@ -33,24 +34,36 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
         .ok_or_else(|| Error::Input("/boundary@r: missing".into()))?;
     let segs = input.field(boundary::SEGMENTS, x.len()).map_err(Error::Input)?;
     let mut reused: Vec<&str> = Vec::new();
+    // The Delaunay triangulation (detect's, or built here) gives the complex and,
+    // through its neighbours, the complex's adjacency for the pieces.
+    let built;
+    let tri = match cache.triangulation_of(&x) {
+        Some(t) => t,
+        None => {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(geometry_error(input, GeometryError::InvalidRadius { r }));
+            }
+            built = delaunay::triangulate(&x).map_err(|e| geometry_error(input, e))?;
+            &built
+        }
+    };
     let tris = match (cache.triangulation_of(&x), &cache.complex) {
         (Some(_), Some((rc, t))) if *rc == r => {
             reused.push("alpha-complex of detect");
             t.clone()
         }
-        (Some(tri), _) => {
-            reused.push("triangulation of detect");
+        (cached, _) => {
+            if cached.is_some() {
+                reused.push("triangulation of detect");
+            }
             alpha_shape::alpha_shape_of(tri, &x, r)
                 .map_err(|e| geometry_error(input, e))?
                 .triangles
         }
-        _ => {
-            alpha_shape::alpha_shape(&x, r, Method::Delaunay)
-                .map_err(|e| geometry_error(input, e))?
-                .triangles
-        }
     };
-    let rep = topology::mesh_report(&x, &tris, &segs);
+    let neighbors = topology::complex_neighbors(tri, &tris);
+    let rep = topology::mesh_report_with_neighbors(&x, &tris, &neighbors, &segs);
+    drop(neighbors);
     let area: Vec<f64> = tris
         .iter()
         .map(|t| topology::area_and_min_angle(x[t[0] as usize], x[t[1] as usize], x[t[2] as usize]).0)

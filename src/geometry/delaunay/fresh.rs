@@ -236,6 +236,36 @@ mod tests {
         }
     }
 
+    /// Shuffled and spatially sorted input give the same triangles (as
+    /// position triples): without co-circular quadruples the Delaunay
+    /// triangulation does not depend on the order (spade sorts the points
+    /// itself, by distance from their median, before its sweep).
+    #[test]
+    fn shuffled_and_sorted_input_give_the_same_triangles() {
+        let mut rng = Rng(21);
+        let sorted = crate::testing::jitter(&crate::testing::grid(40, 30, 1.0), 0.2, &mut rng);
+        let mut perm: Vec<usize> = (0..sorted.len()).collect();
+        for i in (1..perm.len()).rev() {
+            perm.swap(i, rng.below(i + 1));
+        }
+        let shuffled: Vec<Point> = perm.iter().map(|&i| sorted[i]).collect();
+        let a = triangulate(&sorted).unwrap();
+        let b = triangulate(&shuffled).unwrap();
+        // b's vertex k is a's vertex perm[k]: rename, rotate to the smallest, sort
+        let mut renamed: Vec<[u32; 3]> = b
+            .triangles
+            .iter()
+            .map(|t| {
+                let u = t.map(|k| perm[k as usize] as u32);
+                let m = (0..3).min_by_key(|&m| u[m]).unwrap();
+                [u[m], u[(m + 1) % 3], u[(m + 2) % 3]]
+            })
+            .collect();
+        renamed.sort_unstable();
+        assert_eq!(renamed, a.triangles);
+        b.check(&shuffled).unwrap();
+    }
+
     #[test]
     fn fresh_grid_is_the_brute_force_perturbed_delaunay() {
         // 4x4 grid and a 3x5 grid with a scattered labelling
