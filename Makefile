@@ -63,12 +63,13 @@ stress: $(STAMP)/system
 	PFEM_STRESS=long $(CARGO) test --locked --release --test stress
 	PFEM_STRESS=long $(CARGO) test --locked --release --test cli state_trust::a_run_folder_grows_linearly -- --nocapture
 
-# Benchmarks next to their peers (scipy; scikit-fem): see docs/benchmarks-*.md.
+# Benchmarks next to their peers (scipy, spade, Kratos; scikit-fem): see docs/benchmarks-*.md.
 bench-deps: venv
 	$(PY) -m pip install -q -r scripts/requirements-bench.txt
 
 bench: $(STAMP)/system bench-deps
 	PYTHON=$(CURDIR)/$(PY) bash scripts/bench_geometry.sh
+	PYTHON=$(CURDIR)/$(PY) bash scripts/bench_geometry.sh peers
 	PYTHON=$(CURDIR)/$(PY) bash scripts/bench_solve.sh
 
 # Proof that a change kept every result: run every committed scene (reduced

@@ -7,8 +7,64 @@
 # (default "uniform jitter grid"). One process per case and side, so the peak
 # RSS (/usr/bin/time -v "Maximum resident set size") belongs to that case only.
 # Prints each side's line (medians) and the ratios ours/peer.
+#
+#   bash scripts/bench_geometry.sh peers [SIZES...]   (default: 10000 100000 1000000)
+#
+# The peers of the whole commands, on the `shuffled` points (jittered unit grid
+# in a random order) written once as a scene's points file and a state by
+# `pfem init` (not timed): per round, interleaved, (a) the spade baseline in one
+# process without I/O (benches/geometry.rs --baseline), (b) `pfem detect` and
+# (c) `pfem mesh` as whole processes (release binary, wall time with reading
+# and writing), (d) Kratos' TriGenPFEMModeler in-memory call
+# (scripts/bench_geometry_kratos.py, nodal h = pfem's h_min, alpha 1.3), its
+# triangles and boundary edges checked equal to pfem's in round 1. ROUNDS
+# (default 5) rounds; prints medians, b/a, (b+c)/d and the log-log slopes of
+# detect and mesh between the sizes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+if [ "${1:-}" = peers ]; then
+  shift
+  SIZES=${*:-"10000 100000 1000000"}
+  ROUNDS=${ROUNDS:-5}
+  PY=${PYTHON:-.venv/bin/python}
+  [ -x "$PY" ] || PY=python3
+  cargo build --release --bin pfem 2>/dev/null
+  PFEM=target/release/pfem
+  BIN=$(cargo bench --bench geometry --no-run 2>&1 | sed -n 's/.*Executable.*(\(.*\)).*/\1/p' | tail -1)
+  TMP=$(mktemp -d)
+  trap 'rm -rf "$TMP"' EXIT
+  med() { sort -g | awk '{v[NR]=$1} END{ if (NR%2) print v[(NR+1)/2]; else print (v[NR/2]+v[NR/2+1])/2 }'; }
+  wall() { local t0 t1; t0=$(date +%s.%N); "$@" >/dev/null 2>&1 || { echo "failed: $*" >&2; exit 1; }; t1=$(date +%s.%N); echo "$t1 - $t0" | bc -l; }
+  echo "# $(date -u +%FT%TZ) $(nproc) cores, load average: $(cut -d' ' -f1-3 /proc/loadavg); $ROUNDS rounds, medians (s)"
+  printf '%8s | %9s %9s %9s %9s | %6s %9s\n' n spade_a detect_b mesh_c kratos_d 'b/a' '(b+c)/d'
+  : >"$TMP/table"
+  for n in $SIZES; do
+    d="$TMP/$n"; mkdir -p "$d"
+    "$BIN" --kind shuffled --n "$n" --csv "$d/points.csv"
+    printf '[particles]\nshape = "file"\nfile = "points.csv"\n[alpha_shape]\nalpha = 1.3\n[steps]\ncount = 1\n' >"$d/scene.toml"
+    "$PFEM" init "$d/scene.toml" -o "$d/s0.h5" 2>/dev/null
+    : >"$d/a"; : >"$d/b"; : >"$d/c"; : >"$d/d"
+    for r in $(seq "$ROUNDS"); do
+      "$BIN" --baseline --kind shuffled --n "$n" --runs 1 | sed -n 's/.* total *\([0-9.]*\) s.*/\1/p' >>"$d/a"
+      wall "$PFEM" detect "$d/s0.h5" -o "$d/d1.h5" --force >>"$d/b"
+      wall "$PFEM" mesh "$d/d1.h5" -o "$d/m1.h5" --force >>"$d/c"
+      if [ "$r" = 1 ]; then
+        h=$("$PY" -c 'import h5py,sys; print(repr(float(h5py.File(sys.argv[1])["boundary"].attrs["h_min"])))' "$d/d1.h5")
+        k=$("$PY" scripts/bench_geometry_kratos.py "$d/points.csv" "$h" 1.3 "$d/m1.h5" "$d/d1.h5" 2>/dev/null) || { echo "$k" >&2; exit 1; }
+        echo "  $k" >&2
+      else
+        k=$("$PY" scripts/bench_geometry_kratos.py "$d/points.csv" "$h" 1.3 2>/dev/null)
+      fi
+      sed -n 's/.* remesh *\([0-9.]*\) s.*/\1/p' <<<"$k" >>"$d/d"
+    done
+    a=$(med <"$d/a"); b=$(med <"$d/b"); c=$(med <"$d/c"); k=$(med <"$d/d")
+    echo "$n $b $c" >>"$TMP/table"
+    awk -v n="$n" -v a="$a" -v b="$b" -v c="$c" -v k="$k" 'BEGIN{ printf "%8d | %9.3f %9.3f %9.3f %9.3f | %6.2f %9.2f\n", n, a, b, c, k, b/a, (b+c)/k }'
+    rm -rf "$d"
+  done
+  awk 'NR>1{ printf "# slope %d -> %d: detect %.3f, mesh %.3f\n", n0, $1, log($2/b0)/log($1/n0), log($3/c0)/log($1/n0) } {n0=$1; b0=$2; c0=$3}' "$TMP/table"
+  exit 0
+fi
 SIZES=${*:-"10000 100000 1000000"}
 KINDS=${KINDS:-"uniform jitter grid"}
 PY=${PYTHON:-.venv/bin/python}
