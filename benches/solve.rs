@@ -38,14 +38,17 @@ use std::io::Write;
 use std::time::Instant;
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::perm::PermRef;
 use faer::reborrow::Reborrow;
 use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbolicParams, SymmetricOrdering};
 use faer::{Conj, MatMut, Par, Side};
 use pfem::mechanics::assembly::{Pattern, NONE};
 use pfem::mechanics::element::{self, RefGeometry};
+use pfem::mechanics::linear_solver::{time_factorization, FillOrdering};
 use pfem::mechanics::material::NeoHooke;
 use pfem::mechanics::newton::{solve_step, NewtonOptions, Prescribed, Reuse, StepProblem};
 use pfem::{Mat2, Point};
+use rayon::prelude::*;
 
 const MAT: NeoHooke = NeoHooke {
     mu: 925.0,
@@ -131,22 +134,41 @@ fn iteration(
     x: &[Point],
     kvals: &mut [f64],
     rhs: &mut [f64],
+    threads: usize,
 ) -> (IterTimes, f64) {
     let f_old = Mat2::identity();
+    let par = if threads > 1 { Par::rayon(threads) } else { Par::Seq };
     let t0 = Instant::now();
     kvals.iter_mut().for_each(|v| *v = 0.0);
     rhs.iter_mut().for_each(|v| *v = 0.0);
-    for (t, tri) in tris.iter().enumerate() {
+    // As pfem's Newton loop: chunks of 8,192 elements computed in parallel,
+    // added in element order.
+    let element_of = |t: usize| {
+        let tri = tris[t];
         let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
         let st = element::evaluate(t, &geoms[t], xe, &f_old, &MAT).expect("admissible state");
-        for a in 0..6 {
-            let e = eq[2 * tri[a / 2] as usize + a % 2];
-            if e != NONE {
-                rhs[e as usize] -= st.f_int[a];
-            }
-        }
         let ke = element::stiffness(&st);
-        pat.add_element(kvals, t, &ke);
+        (st.f_int, ke)
+    };
+    let mut chunk = Vec::new();
+    for lo in (0..tris.len()).step_by(8192) {
+        let hi = (lo + 8192).min(tris.len());
+        if threads > 1 {
+            (lo..hi).into_par_iter().map(element_of).collect_into_vec(&mut chunk);
+        } else {
+            chunk.clear();
+            chunk.extend((lo..hi).map(element_of));
+        }
+        for (t, (f_int, ke)) in (lo..hi).zip(chunk.drain(..)) {
+            let tri = &tris[t];
+            for a in 0..6 {
+                let e = eq[2 * tri[a / 2] as usize + a % 2];
+                if e != NONE {
+                    rhs[e as usize] -= f_int[a];
+                }
+            }
+            pat.add_element(kvals, t, &ke);
+        }
     }
     let t1 = Instant::now();
     let a = pat.matrix(kvals);
@@ -156,7 +178,7 @@ fn iteration(
             a,
             Side::Lower,
             Default::default(),
-            Par::Seq,
+            par,
             MemStack::new(mem),
             Default::default(),
         )
@@ -166,7 +188,7 @@ fn iteration(
     llt.solve_in_place_with_conj(
         Conj::No,
         MatMut::from_column_major_slice_mut(rhs, n, 1),
-        Par::Seq,
+        par,
         MemStack::new(mem),
     );
     let t3 = Instant::now();
@@ -182,7 +204,15 @@ fn iteration(
     )
 }
 
-fn case(m: usize, runs: usize, write: Option<&str>) {
+struct Opts {
+    runs: usize,
+    threads: usize,
+    ordering: FillOrdering,
+    orderings: bool,
+}
+
+fn case(m: usize, o: &Opts, write: Option<&str>) {
+    let (runs, threads) = (o.runs, o.threads);
     let (pts, tris) = block(m);
     let bc = boundary(m, &pts);
     let f_old = vec![Mat2::identity(); tris.len()];
@@ -195,7 +225,11 @@ fn case(m: usize, runs: usize, write: Option<&str>) {
         material: MAT,
         prescribed: &bc,
         body_force: [0.0, 0.0],
-        options: NewtonOptions::default(),
+        options: NewtonOptions {
+            threads,
+            factor_threads: threads,
+            ..NewtonOptions::default()
+        },
         contact: None,
     };
     // Whole step, fresh cache each run.
@@ -203,7 +237,8 @@ fn case(m: usize, runs: usize, write: Option<&str>) {
     let mut sol = None;
     for _ in 0..runs {
         let t0 = Instant::now();
-        let s = solve_step(&problem, &mut Reuse::default()).expect("step converges");
+        let mut reuse = Reuse::with_ordering(o.ordering);
+        let s = solve_step(&problem, &mut reuse).expect("step converges");
         steps.push(t0.elapsed().as_secs_f64());
         sol = Some(s);
     }
@@ -228,6 +263,8 @@ fn case(m: usize, runs: usize, write: Option<&str>) {
             }
         }
         write_f64_pairs(&format!("{dir}/u_ours.f64"), &sol.u);
+        let reaction: f64 = ((m - 1) * m..m * m).map(|i| sol.reactions[i][1]).sum();
+        std::fs::write(format!("{dir}/reaction.f64"), reaction.to_le_bytes()).unwrap();
     }
     // One iteration, piece by piece, at the converged state.
     let n = pts.len();
@@ -254,18 +291,26 @@ fn case(m: usize, runs: usize, write: Option<&str>) {
     let t0 = Instant::now();
     let pat = Pattern::new(&tris, &eq, n_eq);
     let t_pattern = t0.elapsed().as_secs_f64();
+    let par = if threads > 1 { Par::rayon(threads) } else { Par::Seq };
     let t0 = Instant::now();
-    let sym = factorize_symbolic_cholesky(
-        pat.symbolic().rb(),
-        Side::Lower,
-        SymmetricOrdering::Amd,
-        CholeskySymbolicParams::default(),
-    )
-    .expect("symbolic Cholesky");
+    let fwd = o.ordering.permutation(&tris, &eq, n_eq);
+    let inv = fwd.as_ref().map(|f| {
+        let mut v = vec![0usize; f.len()];
+        for (new, &old) in f.iter().enumerate() {
+            v[old] = new;
+        }
+        v
+    });
+    let ord = match (&fwd, &inv) {
+        (Some(f), Some(i)) => SymmetricOrdering::Custom(PermRef::new_checked(f, i, n_eq)),
+        _ => SymmetricOrdering::Amd,
+    };
+    let sym = factorize_symbolic_cholesky(pat.symbolic().rb(), Side::Lower, ord, CholeskySymbolicParams::default())
+        .expect("symbolic Cholesky");
     let t_sym = t0.elapsed().as_secs_f64();
     let req = StackReq::any_of(&[
-        sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
-        sym.solve_in_place_scratch::<f64>(1, Par::Seq),
+        sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        sym.solve_in_place_scratch::<f64>(1, par),
     ]);
     let mut mem = MemBuffer::new(req);
     let mut l_values = vec![0.0; sym.len_val()];
@@ -290,6 +335,7 @@ fn case(m: usize, runs: usize, write: Option<&str>) {
             &x,
             &mut kvals,
             &mut rhs,
+            threads,
         );
         its_t.push(t);
         checksum = c;
@@ -299,13 +345,86 @@ fn case(m: usize, runs: usize, write: Option<&str>) {
     let solve = median(its_t.iter().map(|t| t.solve).collect());
     let iter = median(its_t.iter().map(|t| t.asm + t.fact + t.solve).collect());
     let umax = sol.u.iter().flat_map(|u| u.iter()).fold(0.0f64, |a, v| a.max(v.abs()));
+    // Reaction of the pulled top row (y component).
+    let reaction: f64 = ((m - 1) * m..m * m).map(|i| sol.reactions[i][1]).sum();
+    if o.orderings {
+        // Fill and one numeric factorisation per ordering, of this matrix.
+        for ord in [FillOrdering::Amd, FillOrdering::NestedDissection] {
+            let mut t = Vec::new();
+            let mut last = None;
+            for _ in 0..runs.max(3) {
+                let ft = time_factorization(&tris, &eq, &pat, &kvals, ord, threads).expect("factorisation");
+                t.push(ft.numeric);
+                last = Some(ft);
+            }
+            let ft = last.unwrap();
+            println!(
+                "ordering nodes={} eqs={} threads={} ordering={} fact={:.6} sym={:.6} nnzA={} nnzL={} stored={} flops={:.4e}",
+                n,
+                n_eq,
+                threads,
+                ord.as_str(),
+                median(t),
+                ft.symbolic,
+                ft.nnz_a,
+                ft.nnz_l,
+                ft.stored,
+                ft.flops
+            );
+        }
+    }
+    if threads > 1 {
+        // faer's parallel factorisation against the sequential one: the
+        // solution of K x = 1 (K the tangent at the converged state).
+        let solve_with = |par: Par| {
+            let mut mem = MemBuffer::new(StackReq::any_of(&[
+                sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+                sym.solve_in_place_scratch::<f64>(1, par),
+            ]));
+            let mut lv = vec![0.0; sym.len_val()];
+            let llt = sym
+                .factorize_numeric_llt::<f64>(
+                    &mut lv,
+                    pat.matrix(&kvals),
+                    Side::Lower,
+                    Default::default(),
+                    par,
+                    MemStack::new(&mut mem),
+                    Default::default(),
+                )
+                .expect("positive definite");
+            let mut x = vec![1.0; n_eq];
+            llt.solve_in_place_with_conj(
+                Conj::No,
+                MatMut::from_column_major_slice_mut(&mut x, n_eq, 1),
+                par,
+                MemStack::new(&mut mem),
+            );
+            x
+        };
+        let seq = solve_with(Par::Seq);
+        let p1 = solve_with(par);
+        let p2 = solve_with(par);
+        let xmax = seq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let diff = seq.iter().zip(&p1).fold(0.0f64, |a, (s, p)| a.max((s - p).abs())) / xmax;
+        println!(
+            "threads nodes={} threads={} par_vs_seq={:.3e} par_repeat_identical={}",
+            n,
+            threads,
+            diff,
+            p1 == p2
+        );
+    }
     println!(
-        "ours nodes={} eqs={} tris={} runs={} iter={:.6} asm={:.6} fact={:.6} solve={:.6} sym={:.6} pattern={:.6} \
-         step={:.6} its={} step_asm={:.6} step_res={:.6} step_sym={:.6} step_fs={:.6} nnzL={} umax={:.6e} du={:.3e}",
+        "ours nodes={} eqs={} tris={} runs={} threads={} ordering={} iter={:.6} asm={:.6} fact={:.6} solve={:.6} \
+         sym={:.6} pattern={:.6} step={:.6} its={} step_asm={:.6} step_res={:.6} step_sym={:.6} step_fs={:.6} \
+         nnzL={} umax={:.6e} du={:.3e} reaction={:.17e}",
         n,
         n_eq,
         tris.len(),
         runs,
+        threads,
+        o.ordering.as_str(),
         iter,
         asm,
         fact,
@@ -320,7 +439,8 @@ fn case(m: usize, runs: usize, write: Option<&str>) {
         tm.factor_solve,
         sym.len_val(),
         umax,
-        checksum
+        checksum,
+        reaction
     );
 }
 
@@ -332,17 +452,36 @@ fn main() {
             .and_then(|i| args.get(i + 1))
             .cloned()
     };
+    let ordering = match get("--ordering").as_deref() {
+        None | Some("amd") => FillOrdering::Amd,
+        Some("nd") => FillOrdering::NestedDissection,
+        Some(o) => panic!("--ordering {o}: expected amd or nd"),
+    };
+    let threads: usize = get("--threads").map_or(1, |s| s.parse().expect("--threads N"));
+    let orderings = args.iter().any(|a| a == "--orderings");
     if let Some(m) = get("--m") {
         let m: usize = m.parse().expect("--m M");
         assert!(m >= 2, "--m must be at least 2");
         let runs: usize = get("--runs").map_or(3, |s| s.parse().expect("--runs K"));
-        case(m, runs, get("--write").as_deref());
+        let o = Opts {
+            runs,
+            threads,
+            ordering,
+            orderings,
+        };
+        case(m, &o, get("--write").as_deref());
         return;
     }
     println!(
         "# one Newton iteration and a whole step (median of runs), ours only; see scripts/bench_solve.sh for the peer"
     );
     for (m, runs) in [(32usize, 5usize), (100, 5), (316, 3)] {
-        case(m, runs, None);
+        let o = Opts {
+            runs,
+            threads,
+            ordering,
+            orderings,
+        };
+        case(m, &o, None);
     }
 }

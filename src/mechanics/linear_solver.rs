@@ -6,15 +6,53 @@
 //! pivoting. The one used is reported ([`Factorization`]). Everything runs
 //! sequentially (`Par::Seq`) unless threads are asked for, so results are
 //! bit-for-bit reproducible.
+//!
+//! The fill-reducing ordering of LL^T and LDL^T ([`FillOrdering`]) is faer's
+//! approximate minimum degree (the default) or the nested dissection of
+//! [`crate::mechanics::ordering`]. Nested dissection has 7.5 % fewer flops
+//! at 1e5 nodes of the clamped block but measured slower there and at 1e4
+//! (docs/benchmarks-solve.md), so pfem keeps AMD. [`time_factorization`]
+//! times one numeric factorisation of a given matrix and reports its fill.
 
 use crate::mechanics::assembly::{spmv, Pattern};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::perm::PermRef;
 use faer::reborrow::Reborrow;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering,
 };
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuSymbolicParams, NumericLu, SymbolicLu};
 use faer::{Conj, MatMut, Par, Side};
+
+/// The fill-reducing ordering of the Cholesky (and LDL^T) factorisation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum FillOrdering {
+    /// faer's approximate minimum degree (the default).
+    #[default]
+    Amd,
+    /// Nested dissection of the node graph ([`crate::mechanics::ordering`]).
+    NestedDissection,
+}
+
+impl FillOrdering {
+    /// The lower-case name (`amd`, `nd`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FillOrdering::Amd => "amd",
+            FillOrdering::NestedDissection => "nd",
+        }
+    }
+
+    /// The permutation (`perm[new] = old`) for the mesh `triangles` with the
+    /// equation numbering `eq`: `None` for AMD (faer computes it from the
+    /// pattern).
+    pub fn permutation(self, triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Option<Vec<usize>> {
+        match self {
+            FillOrdering::NestedDissection => Some(crate::mechanics::ordering::nested_dissection(triangles, eq, n_eq)),
+            _ => None,
+        }
+    }
+}
 
 /// Which factorisation solved the linear systems.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -62,6 +100,9 @@ pub struct Reuse {
     solver: LinearSolver,
     /// What was (re)computed.
     pub stats: ReuseStats,
+    /// The fill-reducing ordering (default [`FillOrdering::Amd`]); a change
+    /// takes effect at the next new pattern.
+    pub ordering: FillOrdering,
 }
 
 impl std::fmt::Debug for Reuse {
@@ -71,6 +112,14 @@ impl std::fmt::Debug for Reuse {
 }
 
 impl Reuse {
+    /// An empty cache that orders the factorisation with `ordering`.
+    pub fn with_ordering(ordering: FillOrdering) -> Reuse {
+        Reuse {
+            ordering,
+            ..Reuse::default()
+        }
+    }
+
     /// Makes the cached pattern the one of `triangles` with the equation
     /// numbering `eq` (`n_eq` equations): kept when both are unchanged,
     /// otherwise rebuilt and the symbolic factorisations dropped.
@@ -80,6 +129,7 @@ impl Reuse {
             self.key_triangles = triangles.to_vec();
             self.key_eq = eq.to_vec();
             self.solver.reset();
+            self.solver.perm = self.ordering.permutation(triangles, eq, n_eq);
             self.stats.pattern_builds += 1;
         }
     }
@@ -108,6 +158,8 @@ pub(crate) struct LinearSolver {
     check: Vec<f64>,
     symbolic_time: f64,
     par: Par,
+    /// The fill-reducing permutation (`perm[new] = old`); `None`: AMD.
+    perm: Option<Vec<usize>>,
 }
 
 impl Default for LinearSolver {
@@ -123,6 +175,7 @@ impl Default for LinearSolver {
             check: Vec::new(),
             symbolic_time: 0.0,
             par: Par::Seq,
+            perm: None,
         }
     }
 }
@@ -217,18 +270,13 @@ impl LinearSolver {
         }
     }
 
-    /// The symbolic Cholesky factorisation of the pattern (AMD ordering,
-    /// shared by LL^T and LDL^T) and its scratch memory.
+    /// The symbolic Cholesky factorisation of the pattern (AMD ordering or
+    /// the permutation set by [`Reuse::prepare`], shared by LL^T and LDL^T)
+    /// and its scratch memory.
     fn symbolic_cholesky(&mut self, p: &Pattern, stats: &mut ReuseStats) -> Result<(), String> {
         let par = self.par;
         let t0 = std::time::Instant::now();
-        let s = factorize_symbolic_cholesky(
-            p.symbolic().rb(),
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            CholeskySymbolicParams::default(),
-        )
-        .map_err(|e| format!("symbolic Cholesky: {e:?}"))?;
+        let s = symbolic(p, self.perm.as_deref())?;
         let req = StackReq::any_of(&[
             s.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
             s.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
@@ -290,6 +338,147 @@ impl LinearSolver {
             .sqrt();
         rn <= 1e-8 * bn.max(1e-300)
     }
+}
+
+/// The symbolic Cholesky factorisation of `p`'s lower triangle with faer's
+/// AMD (`perm = None`) or the permutation `perm` (`perm[new] = old`).
+fn symbolic(p: &Pattern, perm: Option<&[usize]>) -> Result<SymbolicCholesky<usize>, String> {
+    let inv;
+    let ord = match perm {
+        None => SymmetricOrdering::Amd,
+        Some(fwd) => {
+            let mut v = vec![usize::MAX; fwd.len()];
+            for (new, &old) in fwd.iter().enumerate() {
+                v[old] = new;
+            }
+            inv = v;
+            SymmetricOrdering::Custom(PermRef::new_checked(fwd, &inv, fwd.len()))
+        }
+    };
+    factorize_symbolic_cholesky(p.symbolic().rb(), Side::Lower, ord, CholeskySymbolicParams::default())
+        .map_err(|e| format!("symbolic Cholesky: {e:?}"))
+}
+
+/// What [`time_factorization`] measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FactorTiming {
+    /// The ordering used.
+    pub ordering: FillOrdering,
+    /// Seconds of the symbolic factorisation (ordering included).
+    pub symbolic: f64,
+    /// Seconds of the numeric LL^T factorisation.
+    pub numeric: f64,
+    /// Entries of `L` (lower triangle, diagonal included), from the column
+    /// counts of the elimination tree: the fill of this ordering.
+    pub nnz_l: usize,
+    /// Values faer's symbolic factorisation allocates for `L`
+    /// (`SymbolicCholesky::len_val`: the supernodes' dense blocks, so at
+    /// least `nnz_l`).
+    pub stored: usize,
+    /// Multiply-adds of the factorisation, `sum_j c_j (c_j + 1) / 2` over the
+    /// column counts `c_j` of `L` (below the diagonal), plus one division per
+    /// entry.
+    pub flops: f64,
+    /// Entries of the lower triangle of the matrix.
+    pub nnz_a: usize,
+}
+
+/// Times one numeric sparse LL^T factorisation of the matrix `values` on
+/// the pattern `p` of the mesh `triangles` with equation numbering `eq`
+/// (the symbolic factorisation is done first and timed apart), with the
+/// fill-reducing `ordering` on `threads` threads (faer `Par::Seq` for 1).
+/// Errors if the matrix is not positive definite.
+pub fn time_factorization(
+    triangles: &[[u32; 3]],
+    eq: &[u32],
+    p: &Pattern,
+    values: &[f64],
+    ordering: FillOrdering,
+    threads: usize,
+) -> Result<FactorTiming, String> {
+    let n = p.n_eq();
+    let t0 = std::time::Instant::now();
+    let perm = ordering.permutation(triangles, eq, n);
+    let s = symbolic(p, perm.as_deref())?;
+    let t_sym = t0.elapsed().as_secs_f64();
+    let par = if threads <= 1 { Par::Seq } else { Par::rayon(threads) };
+    let mut mem = MemBuffer::new(s.factorize_numeric_llt_scratch::<f64>(par, Default::default()));
+    let mut l_values = vec![0.0; s.len_val()];
+    let t0 = std::time::Instant::now();
+    s.factorize_numeric_llt::<f64>(
+        &mut l_values,
+        p.matrix(values),
+        Side::Lower,
+        Default::default(),
+        par,
+        MemStack::new(&mut mem),
+        Default::default(),
+    )
+    .map_err(|e| format!("not positive definite: {e:?}"))?;
+    let t_num = t0.elapsed().as_secs_f64();
+    let (nnz_l, flops) = fill(p, &s);
+    Ok(FactorTiming {
+        ordering,
+        symbolic: t_sym,
+        numeric: t_num,
+        nnz_l,
+        stored: s.len_val(),
+        flops,
+        nnz_a: (p.nnz() + n) / 2,
+    })
+}
+
+/// The exact fill of the symbolic factorisation `s` of `p`: the column
+/// counts of `L` of the permuted lower triangle (faer's elimination tree),
+/// summed, and the flops `sum_j (c_j + c_j (c_j + 1) / 2)`, `c_j` the entries
+/// below the diagonal of column `j`.
+fn fill(p: &Pattern, s: &SymbolicCholesky<usize>) -> (usize, f64) {
+    use faer::sparse::linalg::cholesky::simplicial::prefactorize_symbolic_cholesky;
+    use faer::sparse::SymbolicSparseColMatRef;
+    let n = p.n_eq();
+    // inv[old] = new (identity without a permutation).
+    let inv: Vec<usize> = match s.perm() {
+        Some(perm) => perm.arrays().1.to_vec(),
+        None => (0..n).collect(),
+    };
+    // The upper triangle of P A P^T, column by column (rows unsorted).
+    let a = p.symbolic();
+    let mut count = vec![0usize; n + 1];
+    let mut entries = Vec::new();
+    for j in 0..n {
+        for &i in a.row_idx_of_col_raw(j) {
+            let (ni, nj) = (inv[i], inv[j]);
+            if ni <= nj {
+                count[nj + 1] += 1;
+                entries.push((ni, nj));
+            }
+        }
+    }
+    for j in 0..n {
+        count[j + 1] += count[j];
+    }
+    let mut next = count.clone();
+    let mut rows = vec![0usize; entries.len()];
+    for (i, j) in entries {
+        rows[next[j]] = i;
+        next[j] += 1;
+    }
+    let upper = SymbolicSparseColMatRef::new_unsorted_checked(n, n, &count, None, &rows);
+    let mut etree = vec![0isize; n];
+    let mut col_counts = vec![0usize; n];
+    let mut mem = MemBuffer::new(
+        faer::sparse::linalg::cholesky::simplicial::prefactorize_symbolic_cholesky_scratch::<usize>(n, rows.len()),
+    );
+    prefactorize_symbolic_cholesky(&mut etree, &mut col_counts, upper, MemStack::new(&mut mem));
+    let nnz: usize = col_counts.iter().sum();
+    let flops = col_counts
+        .iter()
+        .map(|&c| {
+            let below = (c - 1) as f64;
+            below + below * (below + 1.0) / 2.0
+        })
+        .sum();
+    (nnz, flops)
 }
 
 #[cfg(test)]

@@ -11,6 +11,7 @@ pub mod fbar;
 pub mod linear_solver;
 pub mod material;
 pub mod newton;
+pub mod ordering;
 pub mod pieces;
 pub mod plasticity;
 pub mod projection;

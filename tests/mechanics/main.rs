@@ -12,6 +12,7 @@ mod contact_block;
 mod contact_run;
 mod convergence;
 mod fbar;
+mod ordering;
 mod perf;
 mod plasticity;
 mod predictor;

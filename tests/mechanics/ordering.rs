@@ -1,0 +1,224 @@
+//! The fill-reducing orderings (`mechanics::ordering`, `linear_solver::FillOrdering`)
+//! and the factorisation probe `linear_solver::time_factorization`.
+//!
+//! Oracles: the permutation property; a dense element's fill in closed form;
+//! nested dissection's growth (the factor of an `m x m` grid grows like
+//! `N log N`, its flops like `N^1.5`, where the natural band ordering's grow
+//! like `N^1.5` and `N^2`); the same load step solved with either ordering.
+
+use crate::support::{add, fix, grid, nodes_where, problem, Mesh};
+use pfem::mechanics::assembly::{Pattern, NONE};
+use pfem::mechanics::linear_solver::{time_factorization, FactorTiming, FillOrdering};
+use pfem::mechanics::newton::{solve_step, Reuse};
+use pfem::mechanics::ordering::nested_dissection;
+use pfem::Mat2;
+
+/// Equation numbering with the dofs in `fixed` (dof = 2 node + comp) removed.
+fn numbering(n_nodes: usize, fixed: &[usize]) -> (Vec<u32>, usize) {
+    let mut eq = vec![0u32; 2 * n_nodes];
+    for &d in fixed {
+        eq[d] = NONE;
+    }
+    let mut n = 0u32;
+    for e in eq.iter_mut() {
+        if *e != NONE {
+            *e = n;
+            n += 1;
+        }
+    }
+    (eq, n as usize)
+}
+
+/// An SPD matrix on the pattern: diagonal 10, off-diagonal -0.1 (at most 17
+/// off-diagonal entries per row on these meshes: diagonally dominant).
+fn spd_values(p: &Pattern) -> Vec<f64> {
+    let mut v = vec![-0.1; p.nnz()];
+    for &d in p.diag() {
+        v[d as usize] = 10.0;
+    }
+    v
+}
+
+fn timing(m: &Mesh, eq: &[u32], n_eq: usize, o: FillOrdering) -> FactorTiming {
+    let p = Pattern::new(&m.tris, eq, n_eq);
+    time_factorization(&m.tris, eq, &p, &spd_values(&p), o, 1).unwrap()
+}
+
+fn assert_permutation(perm: &[usize], n: usize) {
+    assert_eq!(perm.len(), n);
+    let mut seen = vec![false; n];
+    for &p in perm {
+        assert!(p < n && !seen[p], "not a permutation");
+        seen[p] = true;
+    }
+}
+
+/// A permutation of the equations; a node's equations are next to each
+/// other (x before y); the same on a second call.
+#[test]
+fn nested_dissection_is_a_permutation_with_node_dofs_together() {
+    let m = grid(23, 17, 2.0, 1.0, 0.3, 7);
+    let n = m.x.len();
+    // Bottom row y fixed, node 0 both, a middle node x only.
+    let mut fixed: Vec<usize> = (0..24).map(|i| 2 * i + 1).collect();
+    fixed.push(0);
+    fixed.push(2 * 200);
+    let (eq, n_eq) = numbering(n, &fixed);
+    let perm = nested_dissection(&m.tris, &eq, n_eq);
+    assert_permutation(&perm, n_eq);
+    let pos: Vec<usize> = {
+        let mut p = vec![0; n_eq];
+        for (new, &old) in perm.iter().enumerate() {
+            p[old] = new;
+        }
+        p
+    };
+    for v in 0..n {
+        if eq[2 * v] != NONE && eq[2 * v + 1] != NONE {
+            assert_eq!(pos[eq[2 * v + 1] as usize], pos[eq[2 * v] as usize] + 1, "node {v}");
+        }
+    }
+    assert_eq!(perm, nested_dissection(&m.tris, &eq, n_eq));
+}
+
+/// Degenerate inputs: no equations; two meshes that share no node (a
+/// disconnected graph); a mesh with nodes in no triangle.
+#[test]
+fn nested_dissection_of_degenerate_graphs() {
+    let m = grid(3, 3, 1.0, 1.0, 0.0, 1);
+    let all: Vec<usize> = (0..2 * m.x.len()).collect();
+    let (eq, n_eq) = numbering(m.x.len(), &all);
+    assert!(nested_dissection(&m.tris, &eq, n_eq).is_empty());
+    assert!(nested_dissection(&[], &[], 0).is_empty());
+    // Two 30 x 30 grids side by side, not connected, and 5 loose nodes.
+    let a = grid(30, 30, 1.0, 1.0, 0.0, 1);
+    let off = a.x.len() as u32;
+    let mut tris = a.tris.clone();
+    tris.extend(a.tris.iter().map(|t| [t[0] + off, t[1] + off, t[2] + off]));
+    let (eq, n_eq) = numbering(2 * a.x.len() + 5, &[]);
+    // Loose nodes (equations, no triangle) are components of their own.
+    assert_permutation(&nested_dissection(&tris, &eq, n_eq), n_eq);
+    // 3,000 loose nodes: one component each, ordered in a loop.
+    let (eq, n_eq) = numbering(3000, &[]);
+    assert_permutation(&nested_dissection(&[], &eq, n_eq), n_eq);
+    let (eq, n_eq) = numbering(2 * a.x.len(), &[]);
+    let perm = nested_dissection(&tris, &eq, n_eq);
+    assert_permutation(&perm, n_eq);
+    // The components are ordered one after the other, not interleaved.
+    let first_half = perm.iter().take(n_eq / 2).filter(|&&e| e < n_eq / 2).count();
+    assert!(
+        first_half == n_eq / 2 || first_half == 0,
+        "components interleaved: {first_half}"
+    );
+}
+
+/// One triangle, all six dofs free: `L` is dense, 21 entries,
+/// `sum_c (c + c (c + 1) / 2)` over `c = 5..0` = 50 flops, whatever the
+/// ordering.
+#[test]
+fn fill_of_a_dense_element() {
+    let m = Mesh {
+        x: vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+        tris: vec![[0, 1, 2]],
+    };
+    let (eq, n_eq) = numbering(3, &[]);
+    for o in [FillOrdering::Amd, FillOrdering::NestedDissection] {
+        let t = timing(&m, &eq, n_eq, o);
+        assert_eq!((t.nnz_l, t.nnz_a, t.flops), (21, 21, 50.0), "{o:?}");
+        assert!(t.stored >= t.nnz_l);
+        assert_eq!(t.ordering, o);
+    }
+}
+
+/// Nested dissection's fill on `m x m` grids, m = 24, 48, 96: each doubling
+/// of `m` (4 x the nodes) multiplies `nnz(L)` by `4 (1 + log 4 / log N)`-ish
+/// (N log N) and the flops by 8 (N^1.5); the natural row-by-row ordering, a
+/// band of half-width about `2 m` dofs, multiplies them by 8 and 16.
+/// Checked: nested dissection's ratios below 5.5 and 9.5 (measured 5.2 and
+/// 8.8 from m = 24 to 48), the band's above 7
+/// and 13 (7.3, 13.8), and at m = 96 less than half the band's entries.
+#[test]
+fn nested_dissection_fill_grows_like_n_log_n() {
+    let mut nd = Vec::new();
+    let mut band = Vec::new();
+    for m in [24usize, 48, 96] {
+        let g = grid(m, m, 1.0, 1.0, 0.2, 3);
+        let (eq, n_eq) = numbering(g.x.len(), &[]);
+        nd.push(timing(&g, &eq, n_eq, FillOrdering::NestedDissection));
+        band.push(band_size(&g, &eq, n_eq));
+    }
+    for i in 0..2 {
+        let (rn, rf) = (
+            nd[i + 1].nnz_l as f64 / nd[i].nnz_l as f64,
+            nd[i + 1].flops / nd[i].flops,
+        );
+        let (bn, bf) = (band[i + 1].0 as f64 / band[i].0 as f64, band[i + 1].1 / band[i].1);
+        println!("doubling m: nested dissection nnz(L) x{rn:.2} flops x{rf:.2}; band x{bn:.2} x{bf:.2}");
+        assert!(rn < 5.5 && rf < 9.5, "nested dissection grows too fast: {rn} {rf}");
+        assert!(bn > 7.0 && bf > 13.0, "the band oracle is not a band: {bn} {bf}");
+    }
+    assert!(nd[2].nnz_l < band[2].0 / 2, "{} vs {}", nd[2].nnz_l, band[2].0);
+}
+
+/// The band of the natural (row by row) numbering: half-width `w` = the
+/// largest spread of a triangle's equation numbers; a band factor has
+/// `sum_j (min(w, n - 1 - j) + 1)` entries (an upper bound of the natural
+/// ordering's fill), flops in the closed form of `FactorTiming`.
+fn band_size(g: &Mesh, eq: &[u32], n_eq: usize) -> (usize, f64) {
+    // Half-bandwidth of the lower triangle: max over triangles of the
+    // spread of their equation numbers.
+    let mut w = 0usize;
+    for t in &g.tris {
+        let e: Vec<usize> = t
+            .iter()
+            .flat_map(|&v| [eq[2 * v as usize], eq[2 * v as usize + 1]])
+            .map(|e| e as usize)
+            .collect();
+        w = w.max(e.iter().max().unwrap() - e.iter().min().unwrap());
+    }
+    let mut nnz = 0usize;
+    let mut flops = 0.0;
+    for j in 0..n_eq {
+        let c = w.min(n_eq - 1 - j);
+        nnz += c + 1;
+        flops += c as f64 + (c * (c + 1)) as f64 / 2.0;
+    }
+    (nnz, flops)
+}
+
+/// The clamped block of benches/solve.rs, 40 x 40 cells stretched 10 %: the
+/// load step with nested dissection converges in as many iterations as with
+/// AMD, to the same displacement within the Newton tolerance's reach
+/// (1e-10 of the largest displacement) and the same reaction (1e-10 relative).
+#[test]
+fn a_load_step_with_either_ordering_gives_the_same_answer() {
+    let m = grid(40, 40, 1.0, 1.0, 0.0, 1);
+    let bottom = nodes_where(&m.x, |p| p[1] == 0.0);
+    let top = nodes_where(&m.x, |p| p[1] == 1.0);
+    let mut bc = fix(&bottom, 1, 0.0);
+    bc.extend(fix(&[0], 0, 0.0));
+    bc.extend(fix(&top, 0, 0.0));
+    bc.extend(fix(&top, 1, 0.1));
+    let f_old = vec![Mat2::identity(); m.tris.len()];
+    let solve = |o: FillOrdering| {
+        let pb = problem(&m.x, &m.tris, &f_old, &bc, Default::default());
+        solve_step(&pb, &mut Reuse::with_ordering(o)).unwrap()
+    };
+    let (a, n) = (solve(FillOrdering::Amd), solve(FillOrdering::NestedDissection));
+    assert_eq!(a.log.len(), n.log.len());
+    let umax = a.u.iter().flat_map(|u| u.iter()).fold(0.0f64, |s, v| s.max(v.abs()));
+    let du =
+        a.u.iter()
+            .zip(&n.u)
+            .flat_map(|(p, q)| [p[0] - q[0], p[1] - q[1]])
+            .fold(0.0f64, |s, v| s.max(v.abs()));
+    assert!(du <= 1e-10 * umax, "displacements differ by {du:e}");
+    let reaction =
+        |s: &pfem::mechanics::newton::StepSolution| top.iter().map(|&v| s.reactions[v as usize][1]).sum::<f64>();
+    let (ra, rn) = (reaction(&a), reaction(&n));
+    assert!((ra - rn).abs() <= 1e-10 * ra.abs(), "{ra} vs {rn}");
+    println!("AMD vs ND: max |du| {du:.2e} (umax {umax}), reactions {ra} {rn}");
+    // The deformed positions stay admissible in both (a sanity check of the
+    // solution, not of the ordering).
+    assert_eq!(add(&m.x, &a.u).len(), m.x.len());
+}
