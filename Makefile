@@ -66,6 +66,13 @@ stress: $(STAMP)/system
 # Benchmarks next to their peers (scipy; scikit-fem): see docs/benchmarks-*.md.
 bench-deps: venv
 	$(PY) -m pip install -q -r scripts/requirements-bench.txt
+	@# DOLFINx peer of scripts/bench_solve.sh: Debian's FEniCSx (PETSc, MUMPS) for
+	@# the system python3, and OpenBLAS (else MUMPS runs on the reference BLAS).
+	@if ! dpkg -s python3-dolfinx libopenblas0-pthread >/dev/null 2>&1; then \
+	  echo "installing python3-dolfinx libopenblas0-pthread (apt)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] && echo "" || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq python3-dolfinx libopenblas0-pthread >/dev/null; \
+	fi
 
 bench: $(STAMP)/system bench-deps
 	PYTHON=$(CURDIR)/$(PY) bash scripts/bench_geometry.sh
