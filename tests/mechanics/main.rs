@@ -15,6 +15,7 @@ mod contact_hertz;
 mod contact_run;
 mod convergence;
 mod fbar;
+mod ordering;
 mod perf;
 mod plasticity;
 mod predictor;
