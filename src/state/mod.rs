@@ -20,6 +20,7 @@ pub mod provenance;
 pub mod schema;
 mod tree;
 pub mod vtkhdf;
+pub mod xdmf;
 
 pub use tree::*;
 
