@@ -9,7 +9,7 @@
 //! is in [`crate::pipeline`]): `stage.rs` the stage commands (init, detect,
 //! mesh, solve, project), `run.rs` the whole-run commands (run, resume,
 //! archive, extract, separation), `inspect.rs` info, validate and diff,
-//! `results.rs` the results table.
+//! `results.rs` the results table, `xdmf.rs` the XDMF sidecar.
 
 use std::path::PathBuf;
 
@@ -25,6 +25,7 @@ mod inspect;
 mod results;
 mod run;
 mod stage;
+mod xdmf;
 
 pub use crate::state::provenance::command_line;
 pub use inspect::info_json;
@@ -159,6 +160,18 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write the XDMF sidecar (references, no copy) of a state, a run folder or an archive, for ParaView.
+    #[command(long_about = xdmf::LONG_ABOUT)]
+    Xdmf {
+        /// A state file, a run folder or an archive.
+        src: PathBuf,
+        /// Output file; default: SRC.xdmf beside a file, RUN/run.xdmf in a run folder.
+        #[arg(short = 'o', long = "output")]
+        output: Option<PathBuf>,
+        /// Print a JSON summary (output, source kind, steps, time values) on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Show what a state file holds: step, stage, sizes, provenance.
     #[command(visible_alias = "inspect")]
     Info {
@@ -251,6 +264,7 @@ pub fn main(cli: Cli) -> Result<u8> {
                 _ => results::Format::Human,
             },
         ),
+        Command::Xdmf { src, output, json } => xdmf::xdmf(&src, output.as_deref(), json),
         Command::Info { file, json } => inspect::info(&file, json),
         Command::Validate { file, json } => inspect::validate(&file, json),
         Command::Diff {

@@ -89,6 +89,10 @@ pub fn archive(dir: &Path, out: &Path) -> Result<usize> {
         Attr::Str(serde_json::to_string(&hashes).unwrap()),
     );
     all.write_compressed_with(out, |h| vtkhdf::write_series(h, &views, true, 1 << 16))?;
+    // The XDMF sidecar ARCHIVE.xdmf for ParaView (state/xdmf.rs); the archive is complete without it.
+    if let Err(e) = crate::state::xdmf::write_archive(out, &all, &crate::state::xdmf::sidecar_of(out)) {
+        eprintln!("pfem: warning: the XDMF sidecar of {} not written: {e}", out.display());
+    }
     Ok(n)
 }
 

@@ -824,6 +824,13 @@ fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: O
     if let Some(msg) = &stopped {
         eprintln!("pfem: {msg}");
     }
+    // The XDMF sidecar of the run for ParaView (state/xdmf.rs); the steps are complete without it.
+    if let Err(e) = crate::state::xdmf::write_run(
+        &step_files(dir).into_iter().map(|(_, p)| p).collect::<Vec<_>>(),
+        &dir.join(crate::state::xdmf::RUN_XDMF),
+    ) {
+        eprintln!("pfem: warning: {} not written: {e}", crate::state::xdmf::RUN_XDMF);
+    }
     Ok(RunOutcome {
         last_step: last,
         steps_total: total,

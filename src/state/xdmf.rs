@@ -58,6 +58,13 @@ use super::vtkhdf::load_factor;
 /// The sidecar of a run folder: `RUN/run.xdmf`.
 pub const RUN_XDMF: &str = "run.xdmf";
 
+/// The sidecar of a file (a state or an archive): `FILE.xdmf` beside it.
+pub fn sidecar_of(file: &Path) -> PathBuf {
+    let mut s = file.as_os_str().to_owned();
+    s.push(".xdmf");
+    PathBuf::from(s)
+}
+
 /// One step of a sidecar: where its datasets are and what it holds.
 #[derive(Clone, Debug)]
 pub struct StepRef<'a> {
@@ -380,7 +387,9 @@ pub fn document(steps: &[StepRef<'_>], temporal: bool) -> Result<String, String>
             .map_err(|e| format!("{}{}: {e}", s.href, if s.prefix.is_empty() { "" } else { &s.prefix }))?;
     }
     let mut out = String::from("<?xml version=\"1.0\" encoding=\"utf-8\"?>\n");
-    out.push_str("<!-- written by pfem: references into the HDF5 files named below (paths relative to this file's folder) -->\n");
+    out.push_str(
+        "<!-- written by pfem: references into the HDF5 files named below (paths relative to this file's folder) -->\n",
+    );
     out.push_str("<Xdmf xmlns:xi=\"http://www.w3.org/2001/XInclude\" Version=\"3.0\">\n  <Domain>\n");
     if temporal {
         out.push_str("  <Grid Name=\"pfem\" GridType=\"Collection\" CollectionType=\"Temporal\">\n");
@@ -660,14 +669,20 @@ mod tests {
     /// returns the paths referenced.
     fn check_refs(xml: &str, href: &str, prefix: &str, st: &State) -> Vec<String> {
         let mut seen = Vec::new();
-        for e in parse(xml).iter().filter(|e| e.0 == "DataItem" && attr(e, "Format") == Some("HDF")) {
+        for e in parse(xml)
+            .iter()
+            .filter(|e| e.0 == "DataItem" && attr(e, "Format") == Some("HDF"))
+        {
             let (file, path) = e.2.split_once(':').unwrap();
             assert_eq!(file, href);
             let path = path.strip_prefix(prefix).unwrap();
             let d = st.get(path).unwrap_or_else(|| panic!("{path} referenced but missing"));
             assert_eq!(attr(e, "Dimensions").unwrap(), dims(d.shape()), "{path}");
             let (nt, p) = number_type(d);
-            assert_eq!((attr(e, "NumberType").unwrap(), attr(e, "Precision").unwrap()), (nt, &*p.to_string()));
+            assert_eq!(
+                (attr(e, "NumberType").unwrap(), attr(e, "Precision").unwrap()),
+                (nt, &*p.to_string())
+            );
             seen.push(path.to_string());
         }
         seen
@@ -717,11 +732,25 @@ mod tests {
             .filter(|e| e.0 == "Attribute")
             .map(|e| attr(e, "Name").unwrap())
             .collect();
-        for n in ["F_xx", "F_xy", "F_yx", "F_yy", "gauss_F_old_yx", "X0", "unknown", "step", "load_factor"] {
+        for n in [
+            "F_xx",
+            "F_xy",
+            "F_yx",
+            "F_yy",
+            "gauss_F_old_yx",
+            "X0",
+            "unknown",
+            "step",
+            "load_factor",
+        ] {
             assert!(names.contains(&n), "{n} in {names:?}");
         }
         // Grids and topologies.
-        let grids: Vec<&str> = els.iter().filter(|e| e.0 == "Grid").map(|e| attr(e, "Name").unwrap()).collect();
+        let grids: Vec<&str> = els
+            .iter()
+            .filter(|e| e.0 == "Grid")
+            .map(|e| attr(e, "Name").unwrap())
+            .collect();
         assert_eq!(grids, ["step-0003", "body", "boundary", "lost"]);
         let topo: Vec<(&str, &str)> = els
             .iter()
@@ -730,7 +759,11 @@ mod tests {
             .collect();
         assert_eq!(topo, [("Triangle", "4"), ("Polyline", "5"), ("Polyline", "1")]);
         // The time is the load factor 3/8; the component hyperslab of F_yx starts at column 2.
-        let time: Vec<&str> = els.iter().filter(|e| e.0 == "Time").map(|e| attr(e, "Value").unwrap()).collect();
+        let time: Vec<&str> = els
+            .iter()
+            .filter(|e| e.0 == "Time")
+            .map(|e| attr(e, "Value").unwrap())
+            .collect();
         assert_eq!(time, ["0.375"]);
         assert!(xml.contains(r#"Name="F_yx""#));
         let slab = els
@@ -777,7 +810,10 @@ mod tests {
         .unwrap();
         check_refs(&xml, "s.h5", "", &st);
         let els = parse(&xml);
-        let lost = els.iter().position(|e| e.0 == "Grid" && attr(e, "Name") == Some("lost")).unwrap();
+        let lost = els
+            .iter()
+            .position(|e| e.0 == "Grid" && attr(e, "Name") == Some("lost"))
+            .unwrap();
         assert_eq!(els[lost + 2].2, "0 2");
         let stretch = els[lost..].iter().find(|e| e.0 == "DataItem" && e.2 == "2.5");
         assert!(stretch.is_some());
@@ -849,8 +885,14 @@ mod tests {
         let run = d.path().join("run");
         std::fs::create_dir_all(run.join("sub")).unwrap();
         assert_eq!(relative(&run.join("step-0001.h5"), &run), Path::new("step-0001.h5"));
-        assert_eq!(relative(&run.join("step-0001.h5"), &run.join("sub")), Path::new("../step-0001.h5"));
-        assert_eq!(relative(&d.path().join("a.h5"), &run.join("sub/../sub")), Path::new("../../a.h5"));
+        assert_eq!(
+            relative(&run.join("step-0001.h5"), &run.join("sub")),
+            Path::new("../step-0001.h5")
+        );
+        assert_eq!(
+            relative(&d.path().join("a.h5"), &run.join("sub/../sub")),
+            Path::new("../../a.h5")
+        );
         assert_eq!(href(&run.join("s.h5"), &run.join("s.h5.xdmf")), "s.h5");
     }
 }

@@ -8,7 +8,8 @@
 //! `pfem separation` of inconsistent run folders and its table
 //! (`separation`), what state files and archives can be trusted for
 //! (`state_trust`), the results table of `pfem results` and summary.jsonl
-//! (`results`) and the per-step progress line (`progress`). Helpers in `support`.
+//! (`results`), the per-step progress line (`progress`) and the XDMF
+//! sidecars (`xdmf`). Helpers in `support`.
 
 mod support;
 
@@ -25,3 +26,4 @@ mod separation;
 mod skip;
 mod state_trust;
 mod threads;
+mod xdmf;
