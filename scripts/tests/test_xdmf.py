@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 import pytest
 import vtk
+from conftest import REPO, SMALL_SCENE
 from vtk.util.numpy_support import vtk_to_numpy
 
 STEPS = 4  # steps.count of the small scene
@@ -91,10 +92,9 @@ def check_step(blocks, g):
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory, run_pfem, pfem_bin):
+def run(tmp_path_factory, run_pfem):
     d = tmp_path_factory.mktemp("xdmf")
-    small = pfem_bin.parents[2] / "tests/fixtures/small.toml"
-    run_pfem(d, "run", small, "-o", "run", "-q")
+    run_pfem(d, "run", SMALL_SCENE, "-o", "run", "-q")
     run_pfem(d, "archive", "run", "-o", "a.h5")
     return d
 
@@ -136,10 +136,10 @@ def test_a_moved_run_folder_still_opens(run, tmp_path):
         check_step(blocks, h)
 
 
-def test_a_detection_that_lost_segments_has_a_lost_grid(tmp_path, run_pfem, pfem_bin):
+def test_a_detection_that_lost_segments_has_a_lost_grid(tmp_path, run_pfem):
     """Pulled 3 mm with alpha 0.75 the block comes apart at step 3; with
     --keep-stages that detection is kept and holds the lost segments."""
-    text = (pfem_bin.parents[2] / "tests/fixtures/small.toml").read_text()
+    text = SMALL_SCENE.read_text()
     (tmp_path / "s.toml").write_text(text.replace("uy = 0.8", "uy = 3.0").replace("alpha = 1.0", "alpha = 0.75"))
     run_pfem(tmp_path, "run", "s.toml", "-o", "run", "-q", "--keep-stages")
     det = tmp_path / "run" / "stages" / "step-0003-detect.h5"
@@ -149,3 +149,15 @@ def test_a_detection_that_lost_segments_has_a_lost_grid(tmp_path, run_pfem, pfem
         assert h["boundary/lost"].shape[0] > 0
         check_step(blocks, h)
     assert blocks["lost"].GetNumberOfCells() > 0
+
+
+def test_v2_tensors_stored_n_x_2_x_2_read_as_components(tmp_path, run_pfem):
+    """tests/fixtures/v2-run holds schema-v2 steps (tensors n x 2 x 2): the
+    sidecar, written elsewhere, slices them by three-index hyperslabs."""
+    src = REPO / "tests/fixtures/v2-run"
+    run_pfem(tmp_path, "xdmf", src, "-o", tmp_path / "v2.xdmf")
+    times, _ = read(tmp_path / "v2.xdmf")
+    for k, t in enumerate(times):
+        _, blocks = read(tmp_path / "v2.xdmf", t)
+        with h5py.File(src / f"step-{k:04d}.h5") as h:
+            check_step(blocks, h)

@@ -1,8 +1,8 @@
 //! The XDMF sidecar: an XDMF 3 file (XML) that describes a state file, the
 //! step files of a run folder or the steps of an archive by **references**
-//! into their HDF5 datasets, so that ParaView (every version since 5.0,
-//! Debian 12's 5.11 included: its *Xdmf3 Reader* and its legacy *XDMF
-//! Reader*), VTK's `vtkXdmfReader` and pyvista open pfem's files as a
+//! into their HDF5 datasets, so that ParaView (measured with Debian 12's
+//! 5.11: its legacy *XDMF Reader*, and its *Xdmf3 Reader* without the tensor
+//! components), VTK's `vtkXdmfReader` and pyvista open pfem's files as a
 //! time series without a copy of the data. `pfem xdmf` writes it; `pfem run`
 //! and `pfem resume` write `RUN/run.xdmf`, `pfem archive` `ARCHIVE.xdmf`.
 //!
@@ -43,7 +43,12 @@
 //! `n x 4` tensors, rows `xx, xy, yx, yy`; an `n x 2 x 2` tensor of a v1/v2
 //! state) is written as one `Scalar` per component, each a `HyperSlab` of the
 //! dataset (still a reference): `F_xx`, `F_xy`, `F_yx`, `F_yy`
-//! (`NAME_0`, `NAME_1`, ... for other widths). Both readers read them alike.
+//! (`NAME_0`, `NAME_1`, ... for other widths). The Xdmf2 readers read them;
+//! ParaView 5.11's Xdmf3 reader does not read `HyperSlab`s and skips them
+//! ("Skipping unrecognized array type"), with everything else read. A
+//! 4-component attribute instead would be right in Xdmf3 and wrong (9- or
+//! 100-component tuples) in Xdmf2, so the components are the choice that is
+//! never wrong.
 //!
 //! Paths in the sidecar (`file.h5:/particles/x`) are relative to the
 //! sidecar's folder, so a run folder can be moved with its `run.xdmf`.
@@ -612,11 +617,14 @@ mod tests {
         s
     }
 
+    /// An element: name, attributes, text.
+    type Element = (String, Vec<(String, String)>, String);
+
     /// A minimal XML reader for the tests: checks that every tag is closed in
     /// order, that attribute values are quoted, and returns every element as
     /// (name, attributes, text).
-    fn parse(xml: &str) -> Vec<(String, Vec<(String, String)>, String)> {
-        let mut out: Vec<(String, Vec<(String, String)>, String)> = Vec::new();
+    fn parse(xml: &str) -> Vec<Element> {
+        let mut out: Vec<Element> = Vec::new();
         let mut open: Vec<(String, usize)> = Vec::new();
         let mut rest = xml;
         let mut text = String::new();
@@ -660,7 +668,7 @@ mod tests {
         out
     }
 
-    fn attr<'a>(e: &'a (String, Vec<(String, String)>, String), k: &str) -> Option<&'a str> {
+    fn attr<'a>(e: &'a Element, k: &str) -> Option<&'a str> {
         e.1.iter().find(|(n, _)| n == k).map(|(_, v)| v.as_str())
     }
 
