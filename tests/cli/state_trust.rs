@@ -288,7 +288,13 @@ fn a_run_folder_grows_linearly_with_the_step_count() {
             n / 2
         );
     }
-    let total: u64 = listing(&p.join("r")).iter().map(|(_, s)| s).sum();
+    // The XDMF sidecar run.xdmf (a few kB of XML per step, whatever the step's size) apart.
+    let sidecar = fs::metadata(p.join("r/run.xdmf")).unwrap().len();
+    assert!(
+        sidecar <= (n as u64 + 1) * 10_000,
+        "run.xdmf: {sidecar} bytes for {n} steps"
+    );
+    let total: u64 = listing(&p.join("r")).iter().map(|(_, s)| s).sum::<u64>() - sidecar;
     assert!(
         total <= (n as u64 + 1) * s10 * 105 / 100 + (n as u64) * 2000,
         "the folder holds {total} bytes for {n} steps of {s10} bytes"
