@@ -391,6 +391,11 @@ pub fn document(steps: &[StepRef<'_>], temporal: bool) -> Result<String, String>
         s.grid(&mut body)
             .map_err(|e| format!("{}{}: {e}", s.href, if s.prefix.is_empty() { "" } else { &s.prefix }))?;
     }
+    Ok(wrap(&body, temporal))
+}
+
+/// The document around the grids `body` (one per step, [`StepRef::grid`]).
+fn wrap(body: &str, temporal: bool) -> String {
     let mut out = String::from("<?xml version=\"1.0\" encoding=\"utf-8\"?>\n");
     out.push_str(
         "<!-- written by pfem: references into the HDF5 files named below (paths relative to this file's folder) -->\n",
@@ -398,13 +403,13 @@ pub fn document(steps: &[StepRef<'_>], temporal: bool) -> Result<String, String>
     out.push_str("<Xdmf xmlns:xi=\"http://www.w3.org/2001/XInclude\" Version=\"3.0\">\n  <Domain>\n");
     if temporal {
         out.push_str("  <Grid Name=\"pfem\" GridType=\"Collection\" CollectionType=\"Temporal\">\n");
-        out.push_str(&body);
+        out.push_str(body);
         out.push_str("  </Grid>\n");
     } else {
-        out.push_str(&body);
+        out.push_str(body);
     }
     out.push_str("  </Domain>\n</Xdmf>\n");
-    Ok(out)
+    out
 }
 
 /// `target` relative to folder `from` (both made absolute first), with `..`
@@ -516,25 +521,31 @@ pub fn write_state(file: &Path, st: &State, out: &Path) -> Result<Summary, State
 /// The sidecar of the step files of a run (`files`, ascending; each read as
 /// a state), as a time series, written to `out` (`RUN/run.xdmf`).
 pub fn write_run(files: &[PathBuf], out: &Path) -> Result<Summary, StateError> {
-    let mut states = Vec::with_capacity(files.len());
+    // One state in memory at a time: each step file is read whole (only the
+    // datasets' shapes and a few values are needed, but there is no
+    // shape-only reader), its grid written, and its data dropped, so a long
+    // run of big steps needs the memory of one step, not of the run.
+    let mut body = String::new();
+    let (mut steps, mut time_values) = (Vec::with_capacity(files.len()), Vec::with_capacity(files.len()));
     for f in files {
-        // Only the datasets' shapes and a few values are needed, but the
-        // tree is read whole (one state at a time would need a shape-only
-        // reader); the data are dropped with `states`.
-        states.push(State::read(f)?);
-    }
-    let steps: Vec<StepRef<'_>> = files
-        .iter()
-        .zip(&states)
-        .map(|(f, st)| StepRef {
+        let st = State::read(f)?;
+        let s = StepRef {
             href: href(f, out),
             prefix: String::new(),
-            state: st,
-        })
-        .collect();
-    let text = document(&steps, true).map_err(|e| invalid(out, e))?;
-    write_text(out, &text)?;
-    Ok(summary(out, "run", &steps))
+            state: &st,
+        };
+        s.grid(&mut body)
+            .map_err(|e| invalid(out, format!("{}: {e}", s.href)))?;
+        steps.push(s.step());
+        time_values.push(load_factor(&st));
+    }
+    write_text(out, &wrap(&body, true))?;
+    Ok(Summary {
+        output: out.to_path_buf(),
+        source: "run",
+        steps,
+        time_values,
+    })
 }
 
 /// The sidecar of an archive `file` (read as the tree `arch`), its steps
