@@ -189,6 +189,7 @@ fn case(m: usize, runs: usize, write: Option<&str>) {
     let problem = StepProblem {
         previous: None,
         previous2: None,
+        dynamics: None,
         xi: &pts,
         triangles: &tris,
         f_old: &f_old,

@@ -6,6 +6,7 @@
 
 pub mod assembly;
 pub mod contact;
+pub mod dynamics;
 pub mod element;
 pub mod fbar;
 pub mod linear_solver;

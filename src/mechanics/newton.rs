@@ -60,12 +60,14 @@
 
 use crate::mechanics::assembly::{Pattern, NONE};
 use crate::mechanics::contact::{ContactReport, ContactTerm, StepContact};
+use crate::mechanics::dynamics::{self, Dynamics, Inertia};
 use crate::mechanics::element::{self, ElementError, ElementState, RefGeometry};
 use crate::mechanics::linear_solver::LinearSolver;
 use crate::mechanics::material::NeoHooke;
 use crate::mechanics::tensor::det;
 use crate::{Mat2, Point};
 use rayon::prelude::*;
+use std::cell::RefCell;
 use std::time::Instant;
 use thiserror::Error;
 
@@ -110,7 +112,29 @@ pub struct NewtonOptions {
     /// from 1 thread (faer's parallel supernodal kernels sum in another
     /// order), so `pfem` keeps it at 1.
     pub factor_threads: usize,
+    /// Growth of the sub-increment after an easy one (docs/method.md §4.4,
+    /// [`EASY_ITERATIONS`]): `1` (the default) never grows, so a cut
+    /// sub-increment stays cut for the rest of the step and every step
+    /// starts with the whole step; `g > 1` multiplies the sub-increment by
+    /// `g` after every sub-increment that converged in at most
+    /// [`EASY_ITERATIONS`] Newton iterations (up to the whole step, or the
+    /// tool's equal sub-increment), and the step starts with
+    /// [`NewtonOptions::first_fraction`].
+    pub growth: f64,
+    /// The smallest sub-increment (fraction of the step) a cut may make; a
+    /// cut below it fails the step as running out of cuts does. `0` (the
+    /// default): only `max_cuts` limits the cuts.
+    pub min_fraction: f64,
+    /// The first sub-increment of the step (fraction of the step), used
+    /// only with `growth > 1`: the previous step's
+    /// [`Growth::next_fraction`]. Default `1`.
+    pub first_fraction: f64,
 }
+
+/// A sub-increment that converged in at most this many Newton iterations
+/// (after its predictor) is easy: with [`NewtonOptions::growth`] `> 1` the
+/// next one grows.
+pub const EASY_ITERATIONS: u32 = 4;
 
 impl Default for NewtonOptions {
     fn default() -> Self {
@@ -123,6 +147,9 @@ impl Default for NewtonOptions {
             energy_check: false,
             threads: 1,
             factor_threads: 1,
+            growth: 1.0,
+            min_fraction: 0.0,
+            first_fraction: 1.0,
         }
     }
 }
@@ -159,6 +186,11 @@ pub struct StepProblem<'a> {
     /// The increment of the step before the previous one: with it the
     /// predicted start is quadratic ([`predicted_scale`]).
     pub previous2: Option<&'a [Point]>,
+    /// Implicit dynamics ([`crate::mechanics::dynamics`], docs/method.md
+    /// §13): the inertia of the Bossak scheme is added to every evaluation,
+    /// each sub-increment is a time step, loose pieces are not held (their
+    /// mass holds them) and there is no predicted start. `None`: quasi-static.
+    pub dynamics: Option<Dynamics<'a>>,
 }
 
 impl<'a> StepProblem<'a> {
@@ -181,7 +213,13 @@ impl<'a> StepProblem<'a> {
             contact: None,
             previous: None,
             previous2: None,
+            dynamics: None,
         }
+    }
+
+    /// The same step with the dynamics `dynamics` (`None`: quasi-static).
+    pub fn with_dynamics(self, dynamics: Option<Dynamics<'a>>) -> StepProblem<'a> {
+        StepProblem { dynamics, ..self }
     }
 
     /// The same step with the Newton options `options`.
@@ -269,6 +307,42 @@ pub struct StepSolution {
     pub contact: Option<ContactReport>,
     /// The predicted start, when the step had one ([`predicted_scale`]).
     pub prediction: Option<Prediction>,
+    /// The pieces with no path to a support ([`find_held_pieces`]): held
+    /// still in a quasi-static step (then they are `held_pieces` too, except
+    /// those a tool may push), moving under their inertia in a dynamic one.
+    pub loose_pieces: Vec<HeldPiece>,
+    /// With dynamics: the end of the step's motion.
+    pub motion: Option<Motion>,
+    /// With [`NewtonOptions::growth`] `> 1`: how the sub-increments grew.
+    pub growth: Option<Growth>,
+}
+
+/// The velocity and acceleration at the end of a dynamic step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Motion {
+    /// Velocity per particle.
+    pub v: Vec<Point>,
+    /// Acceleration per particle.
+    pub a: Vec<Point>,
+    /// Kinetic energy `1/2 v^T M v` of the mesh's particles (lumped mass of
+    /// the step's triangles).
+    pub kinetic_energy: f64,
+    /// Total mass of the step's triangles.
+    pub mass: f64,
+}
+
+/// What the adaptive sub-increments did in a step ([`NewtonOptions::growth`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Growth {
+    /// The first sub-increment tried (fraction of the step).
+    pub first_fraction: f64,
+    /// The sub-increment the next step starts with: the last one, grown if
+    /// it was easy, at most the whole step.
+    pub next_fraction: f64,
+    /// How many times a sub-increment grew.
+    pub grown: u32,
+    /// The smallest sub-increment that converged.
+    pub smallest: f64,
 }
 
 /// The predicted start of a step ([`predicted_scale`]) and what became of it.
@@ -513,6 +587,11 @@ struct Ctx<'a> {
     f_ext: Vec<f64>,
     /// Tool contact (None: the code path is skipped entirely).
     contact: Option<ContactTerm<'a>>,
+    /// With dynamics: the inertia of the current time (sub-)step, set by
+    /// each Newton attempt (None: quasi-static, the code path is skipped).
+    inertia: RefCell<Option<Inertia>>,
+    /// With dynamics: the lumped mass per dof (empty otherwise).
+    mass: Vec<f64>,
 }
 
 struct Eval {
@@ -523,6 +602,8 @@ struct Eval {
     floor: f64,
     /// Contact + stabilisation energy (included in `energy`).
     contact_energy: f64,
+    /// The inertia potential of a dynamic step (included in `energy`).
+    inertia_energy: f64,
 }
 
 impl Ctx<'_> {
@@ -612,7 +693,38 @@ impl Ctx<'_> {
                 }
             }
         }
-        let fint_norm = r_full.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let mut fint_norm = r_full.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let mut inertia_energy = 0.0;
+        if let Some(inr) = self.inertia.borrow().as_ref() {
+            // The inertia force, potential and mass tangent of the Bossak
+            // step ([`crate::mechanics::dynamics`]); the force's round-off
+            // (its own and that of `c m x`) joins the floor.
+            let c = inr.tangent_factor();
+            let mut f2 = 0.0;
+            for d in 0..r_full.len() {
+                let m = inr.mass[d];
+                if m == 0.0 {
+                    continue;
+                }
+                let xd = x[d / 2][d % 2];
+                let f = inr.force(d, xd);
+                r_full[d] += f;
+                f2 += f * f;
+                inertia_energy += inr.potential(d, xd);
+                let e = self.eq[d];
+                if e != NONE {
+                    if let Some((pat, vals)) = k.as_mut() {
+                        vals[pat.diag()[e as usize] as usize] += c * m;
+                    }
+                    if !floor_sq.is_empty() {
+                        let cx = c * m * xd;
+                        floor_sq[d] += f * f + cx * cx;
+                    }
+                }
+            }
+            fint_norm = fint_norm.max(f2.sqrt());
+            energy += inertia_energy;
+        }
         let floor = if floor_sq.is_empty() {
             f64::NAN
         } else {
@@ -637,6 +749,7 @@ impl Ctx<'_> {
             fint_norm,
             floor,
             contact_energy,
+            inertia_energy,
         })
     }
 
@@ -758,8 +871,42 @@ fn validate(p: &StepProblem) -> Result<(), SolveError> {
         return Err(SolveError::InvalidInput("body force is not finite".into()));
     }
     let o = &p.options;
-    if !(o.tol_rel >= 0.0) || o.max_iter == 0 || o.tol_abs.is_some_and(|t| !(t >= 0.0)) {
+    if !(o.tol_rel >= 0.0)
+        || o.max_iter == 0
+        || o.tol_abs.is_some_and(|t| !(t >= 0.0))
+        || !(o.growth >= 1.0 && o.growth.is_finite())
+        || !(o.min_fraction >= 0.0 && o.min_fraction < 1.0)
+        || !(o.first_fraction > 0.0 && o.first_fraction <= 1.0)
+    {
         return Err(SolveError::InvalidInput(format!("invalid Newton options {o:?}")));
+    }
+    if let Some(dy) = &p.dynamics {
+        let ab = dy.scheme.alpha_b;
+        if !(dy.density > 0.0)
+            || !dy.density.is_finite()
+            || !(dy.dt > 0.0)
+            || !dy.dt.is_finite()
+            || !(-1.0 / 3.0..=0.0).contains(&ab)
+        {
+            return Err(SolveError::InvalidInput(format!(
+                "dynamics: density {} and time step {} must be finite and > 0, alpha_b {ab} in [-1/3, 0]",
+                dy.density, dy.dt
+            )));
+        }
+        for (what, rows) in [("velocity", Some(dy.v)), ("acceleration", dy.a)] {
+            let Some(rows) = rows else { continue };
+            if rows.len() != n {
+                return Err(SolveError::InvalidInput(format!(
+                    "dynamics: the {what} has {} rows for {n} particles",
+                    rows.len()
+                )));
+            }
+            if let Some(i) = rows.iter().position(|q| !q[0].is_finite() || !q[1].is_finite()) {
+                return Err(SolveError::InvalidInput(format!(
+                    "dynamics: the {what} of particle {i} is not finite"
+                )));
+            }
+        }
     }
     if let Some(c) = p.contact {
         if !(c.eps > 0.0) || !c.eps.is_finite() || !(c.spacing > 0.0) || !(c.k_stab >= 0.0) || c.path.polygon.len() < 3
@@ -855,6 +1002,28 @@ fn tool_reach(c: &StepContact, xi: &[Point], in_mesh: &[bool], held: &mut Vec<He
     })
 }
 
+/// Velocity and acceleration per dof at the start of a dynamic step: the
+/// given ones, or (no acceleration given) the one of the balance at the
+/// start, `a = M^-1 (f_ext - f_int(xi))` on the free dofs
+/// ([`dynamics::initial_acceleration`]).
+fn start_motion(ctx: &Ctx, dy: &Dynamics) -> Result<(Vec<f64>, Vec<f64>), SolveError> {
+    let v: Vec<f64> = dy.v.iter().flatten().copied().collect();
+    let a = match dy.a {
+        Some(a) => a.iter().flatten().copied().collect(),
+        None => {
+            if let Some(cc) = &ctx.contact {
+                cc.place_at(0.0);
+            }
+            let mut r = vec![0.0; 2 * ctx.p.xi.len()];
+            ctx.evaluate(ctx.p.xi, &mut r, None, None)
+                .map_err(SolveError::BadElement)?;
+            let free: Vec<bool> = ctx.eq.iter().map(|&e| e != NONE).collect();
+            dynamics::initial_acceleration(&r, &ctx.mass, &free)
+        }
+    };
+    Ok((v, a))
+}
+
 /// What the setup of a step fixes for its sub-increments and its finish.
 struct Setup<'a> {
     ctx: Ctx<'a>,
@@ -871,6 +1040,10 @@ struct Setup<'a> {
     n_eq: usize,
     /// The predicted start, when the step has one.
     predicted: Option<Extrapolation>,
+    /// The pieces with no path to a support (held unless dynamic).
+    loose_pieces: Vec<HeldPiece>,
+    /// With dynamics: velocity and acceleration per dof at the step's start.
+    start_motion: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 impl<'a> Setup<'a> {
@@ -898,6 +1071,12 @@ impl<'a> Setup<'a> {
         let mut presc = prescribed_per_dof(p, &in_mesh)?;
         let mask: Vec<bool> = presc.iter().map(|v| !v.is_nan()).collect();
         let mut held_pieces = find_held_pieces(p.xi, p.triangles, &mask);
+        let loose_pieces = held_pieces.clone();
+        if p.dynamics.is_some() {
+            // Dynamics: a loose piece moves under its inertia; its mass
+            // makes the effective tangent positive definite.
+            held_pieces.clear();
+        }
         // Tool: does its swept box reach the body? Pieces it may push are not held.
         let reach = contact.and_then(|c| tool_reach(c, p.xi, &in_mesh, &mut held_pieces));
         for h in &held_pieces {
@@ -928,8 +1107,8 @@ impl<'a> Setup<'a> {
         };
         // The predicted start: not with the tool in reach (its sub-increments
         // and active set change over the step).
-        let predicted = match (&term, p.previous) {
-            (None, Some(prev)) => predicted_scale(prev, p.previous2, &presc, &in_mesh),
+        let predicted = match (&term, p.previous, &p.dynamics) {
+            (None, Some(prev), None) => predicted_scale(prev, p.previous2, &presc, &in_mesh),
             _ => None,
         };
         let mut tol_abs = p
@@ -941,15 +1120,30 @@ impl<'a> Setup<'a> {
             // positions of size L = sqrt(area), so each carries ~eps * 1e-16 * L.
             tol_abs += 1e-14 * c.eps * total_area.sqrt() * (n as f64).sqrt();
         }
+        let mass = match &p.dynamics {
+            Some(dy) => {
+                let areas: Vec<f64> = geoms.iter().map(|g| g.area).collect();
+                let dets: Vec<f64> = p.f_old.iter().map(det).collect();
+                dynamics::lumped_mass(&areas, &dets, p.triangles, n, dy.density)
+            }
+            None => Vec::new(),
+        };
+        let ctx = Ctx {
+            p,
+            geoms,
+            eq,
+            presc,
+            f_ext,
+            contact: term,
+            inertia: RefCell::new(None),
+            mass,
+        };
+        let start_motion = match &p.dynamics {
+            Some(dy) => Some(start_motion(&ctx, dy)?),
+            None => None,
+        };
         Ok(Setup {
-            ctx: Ctx {
-                p,
-                geoms,
-                eq,
-                presc,
-                f_ext,
-                contact: term,
-            },
+            ctx,
             in_mesh,
             free_particles,
             held_pieces,
@@ -958,6 +1152,8 @@ impl<'a> Setup<'a> {
             tol_abs,
             n_eq,
             predicted,
+            loose_pieces,
+            start_motion,
         })
     }
 
@@ -990,10 +1186,18 @@ impl<'a> Setup<'a> {
             worst_fact: Factorization::Cholesky,
             timings: StepTimings::default(),
             predicted_residual: f64::NAN,
+            motion: self.start_motion.clone(),
         };
         newton.solver.set_threads(p.options.factor_threads);
         let mut t_done = 0.0f64;
         let mut dt = 1.0f64 / self.tool_subs as f64;
+        let (growth, dt_max) = (p.options.growth, dt);
+        let adaptive = growth > 1.0;
+        if adaptive {
+            dt = dt.min(p.options.first_fraction);
+        }
+        let first_fraction = dt;
+        let (mut grown, mut smallest) = (0u32, f64::INFINITY);
         let mut cuts = 0u32;
         let mut attempt = 0u32;
         let mut sub_increments = 0u32;
@@ -1028,8 +1232,9 @@ impl<'a> Setup<'a> {
             }
             let x_start = newton.w.x.clone();
             let start = match predicted.take() {
-                Some(s) => Start::Predicted(s),
-                None => Start::Tangent,
+                // The predicted start extrapolates to the whole step.
+                Some(s) if dt_now == 1.0 => Start::Predicted(s),
+                _ => Start::Tangent,
             };
             let result = newton.attempt(t_done, dt_now, attempt, start);
             if let Start::Predicted(extrapolation) = start {
@@ -1043,6 +1248,31 @@ impl<'a> Setup<'a> {
                 Ok(()) => {
                     t_done = if target >= 1.0 { 1.0 } else { target };
                     sub_increments += 1;
+                    if let Some((v, a)) = newton.motion.as_mut() {
+                        // The end of this time sub-step starts the next.
+                        let inertia = ctx.inertia.borrow();
+                        let inr = inertia.as_ref().expect("a dynamic attempt sets its inertia");
+                        for d in 0..v.len() {
+                            if inr.mass[d] > 0.0 {
+                                (v[d], a[d]) = inr.update(d, newton.w.x[d / 2][d % 2]);
+                            }
+                        }
+                    }
+                    if adaptive {
+                        smallest = smallest.min(dt_now);
+                        let iterations = newton
+                            .log
+                            .iter()
+                            .filter(|l| l.sub_increment == attempt && l.iteration >= 1)
+                            .count() as u32;
+                        if iterations <= EASY_ITERATIONS {
+                            let next = (dt * growth).min(dt_max);
+                            if next > dt {
+                                grown += 1;
+                            }
+                            dt = next;
+                        }
+                    }
                 }
                 Err(_) if start != Start::Tangent => {
                     // The predicted start failed: the same increment again from
@@ -1050,7 +1280,8 @@ impl<'a> Setup<'a> {
                     newton.w.x.copy_from_slice(&x_start);
                 }
                 Err(e) => {
-                    if cuts >= p.options.max_cuts {
+                    let below_min = p.options.min_fraction > 0.0 && dt_now * 0.5 < p.options.min_fraction;
+                    if cuts >= p.options.max_cuts || below_min {
                         let worst_element = e.worst_element.or_else(|| ctx.worst_element(&newton.w.x_trial));
                         let cause = match e.element_error {
                             Some(el) => FailureCause::Element(el),
@@ -1074,7 +1305,16 @@ impl<'a> Setup<'a> {
                             load_factor_start: t_done,
                             iteration: e.iteration,
                             worst_element,
-                            reason: e.reason,
+                            reason: if below_min {
+                                format!(
+                                    "{} (a cut would make the sub-increment {:e} < solver.min_fraction = {:e})",
+                                    e.reason,
+                                    dt_now * 0.5,
+                                    p.options.min_fraction
+                                )
+                            } else {
+                                e.reason
+                            },
                             cuts,
                             cause,
                             predicted_fallback: prediction.is_some_and(|p: Prediction| p.fell_back),
@@ -1096,6 +1336,13 @@ impl<'a> Setup<'a> {
             factorization: newton.worst_fact,
             timings: newton.timings,
             prediction,
+            motion: newton.motion,
+            growth: adaptive.then_some(Growth {
+                first_fraction,
+                next_fraction: dt.min(1.0),
+                grown,
+                smallest,
+            }),
         })
     }
 
@@ -1111,6 +1358,8 @@ impl<'a> Setup<'a> {
             factorization,
             timings,
             prediction,
+            motion,
+            growth,
         } = converged;
         let ctx = &self.ctx;
         let p = ctx.p;
@@ -1140,9 +1389,13 @@ impl<'a> Setup<'a> {
                 reactions[d / 2][d % 2] = w.r_full[d];
             }
         }
-        let u = (0..n).map(|i| [x[i][0] - p.xi[i][0], x[i][1] - p.xi[i][1]]).collect();
+        let mut u: Vec<Point> = (0..n).map(|i| [x[i][0] - p.xi[i][0], x[i][1] - p.xi[i][1]]).collect();
         let contact = p.contact.map(|c| self.contact_report(c, x));
-        let energy = eval.energy - eval.contact_energy
+        let motion = match (&p.dynamics, motion) {
+            (Some(dy), Some((v, a))) => Some(self.motion(dy, v, a, &mut u)),
+            _ => None,
+        };
+        let energy = eval.energy - eval.contact_energy - eval.inertia_energy
             + ctx
                 .f_ext
                 .iter()
@@ -1167,7 +1420,40 @@ impl<'a> Setup<'a> {
             timings,
             contact,
             prediction,
+            loose_pieces: self.loose_pieces,
+            motion,
+            growth,
         })
+    }
+
+    /// The end of a dynamic step's motion from the converged `(v, a)` per
+    /// dof: the mesh's particles as solved; the free particles (in no
+    /// triangle, no dofs) fly over the whole step `h` under the body force
+    /// per unit mass `g = b / rho` alone: `u = h v + h^2/2 g`, `v += h g`,
+    /// `a = g` (their `u` is set here).
+    fn motion(&self, dy: &Dynamics, v: Vec<f64>, a: Vec<f64>, u: &mut [Point]) -> Motion {
+        let n = u.len();
+        let g = [
+            self.ctx.p.body_force[0] / dy.density,
+            self.ctx.p.body_force[1] / dy.density,
+        ];
+        let h = dy.dt;
+        let mut vp: Vec<Point> = (0..n).map(|i| [v[2 * i], v[2 * i + 1]]).collect();
+        let mut ap: Vec<Point> = (0..n).map(|i| [a[2 * i], a[2 * i + 1]]).collect();
+        for i in (0..n).filter(|&i| !self.in_mesh[i]) {
+            for c in 0..2 {
+                u[i][c] = h * vp[i][c] + 0.5 * h * h * g[c];
+                vp[i][c] += h * g[c];
+                ap[i][c] = g[c];
+            }
+        }
+        let mass = &self.ctx.mass;
+        Motion {
+            kinetic_energy: dynamics::kinetic_energy(mass, &v),
+            mass: 0.5 * mass.iter().sum::<f64>(),
+            v: vp,
+            a: ap,
+        }
     }
 
     /// What tool `c` did: the contact state of the end positions `x`
@@ -1211,6 +1497,9 @@ struct Converged {
     factorization: Factorization,
     timings: StepTimings,
     prediction: Option<Prediction>,
+    /// With dynamics: velocity and acceleration per dof at the end.
+    motion: Option<(Vec<f64>, Vec<f64>)>,
+    growth: Option<Growth>,
 }
 
 /// Why a Newton attempt failed.
@@ -1274,6 +1563,9 @@ struct Newton<'s, 'a> {
     timings: StepTimings,
     /// `||R_f||` at the last predicted start (NaN: none, or it inverted an element).
     predicted_residual: f64,
+    /// With dynamics: velocity and acceleration per dof at the start of the
+    /// current time sub-step (the last converged one).
+    motion: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 impl Newton<'_, '_> {
@@ -1285,6 +1577,18 @@ impl Newton<'_, '_> {
         let target = t0 + dt;
         if let Some(cc) = &self.ctx.contact {
             cc.place_at(target);
+        }
+        if let (Some(dy), Some((v, a))) = (&self.ctx.p.dynamics, &self.motion) {
+            // This sub-increment is a time step of `dt` times the step's.
+            let x_n: Vec<f64> = self.w.x.iter().flatten().copied().collect();
+            *self.ctx.inertia.borrow_mut() = Some(Inertia::new(
+                dy.scheme,
+                dt * dy.dt,
+                self.ctx.mass.clone(),
+                x_n,
+                v.clone(),
+                a.clone(),
+            ));
         }
         let (mut ev, mut rnorm) = match start {
             Start::Tangent => self.predictor(dt, target, attempt)?,

@@ -203,7 +203,9 @@ pub fn connects_loads(
 ) -> bool {
     let has_fixed = scene.bc.iter().any(|bc| bc.fix.is_some());
     let has_moving = scene.bc.iter().any(|bc| bc.fix.is_none());
-    if !(has_moving && has_fixed) || scene.tool.is_some() {
+    // A dynamic solve carries loose pieces by their inertia (docs/method.md §13).
+    let dynamic = scene.solver.dynamics == crate::scene::DynamicsMode::Bossak;
+    if !(has_moving && has_fixed) || scene.tool.is_some() || dynamic {
         return true;
     }
     let mut node_piece: Vec<Vec<i64>> = vec![Vec::new(); n];

@@ -119,6 +119,38 @@ pub struct SolveSummary {
     /// when every sub-increment met the tolerance.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub roundoff: Option<RoundoffSummary>,
+    /// A dynamic step (docs/method.md §13); absent when quasi-static.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dynamics: Option<DynamicsSummary>,
+    /// The adaptive sub-increments (`solver.growth > 1`); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub growth: Option<GrowthSummary>,
+}
+
+/// What a dynamic step did.
+#[derive(Clone, Debug, Serialize)]
+pub struct DynamicsSummary {
+    /// Time at the step's end (s).
+    pub time: f64,
+    /// The step's time step (s).
+    pub dt: f64,
+    /// Kinetic energy at the step's end.
+    pub kinetic_energy: f64,
+    /// Pieces with no path to a support, moving under their inertia.
+    pub loose_pieces: usize,
+}
+
+/// How the sub-increments of a step grew and shrank.
+#[derive(Clone, Debug, Serialize)]
+pub struct GrowthSummary {
+    /// The first sub-increment tried (fraction of the step).
+    pub first: f64,
+    /// The smallest one that converged.
+    pub smallest: f64,
+    /// The next step's first sub-increment.
+    pub next: f64,
+    /// How many times a sub-increment grew.
+    pub grown: u32,
 }
 
 /// The sub-increments of a step that converged at round-off.

@@ -11,7 +11,7 @@
 //! |---|---|---|
 //! | `step` | - | `/@step` |
 //! | `load_factor` | - | `t = step / steps.count`: the fraction of every prescribed motion (displace, affine, tool) applied at the step's end ([`crate::scene::sets`]) |
-//! | `time` | s | null: the solve is quasi-static (no time until the solve has dynamics) |
+//! | `time` | s | `step * dt` of a dynamic scene (`solver.dynamics = "bossak"`, docs/method.md §13); null when quasi-static |
 //! | `P.ux`, `P.uy` | mm | the displacement `[[bc]]` entry `k` prescribes at `t` ([`entry_displacement`]; null for a component the entry leaves free) |
 //! | `P.rx`, `P.ry` | N/mm | `/solution/bc_reaction[k]`: the reaction summed over the entry's set |
 //! | `energy` | N mm/mm | stored energy of the body at the step's end ([`stored_energy`]) |
@@ -353,7 +353,12 @@ pub fn row(st: &State, scene: &Scene) -> Result<Row, String> {
     Ok(Row {
         step,
         load_factor: t,
-        time: None,
+        // A dynamic scene: time = step * dt (= load factor * duration),
+        // docs/method.md §13; quasi-static: no time.
+        time: match (scene.solver.dynamics, scene.steps.time_step()) {
+            (crate::scene::DynamicsMode::Bossak, Some(dt)) => Some(step as f64 * dt),
+            _ => None,
+        },
         bc,
         energy,
         tool_force,

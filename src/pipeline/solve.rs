@@ -1,7 +1,7 @@
 //! `solve`: one load step on the mesh (docs/method.md §4).
 
 use super::loaded::{connects_loads, set_scene, sets_of, Loaded};
-use super::report::{ContactSummary, Report, RoundoffSummary, SolveSummary, Summary};
+use super::report::{ContactSummary, DynamicsSummary, GrowthSummary, Report, RoundoffSummary, SolveSummary, Summary};
 use crate::error::{Error, Result};
 use crate::mechanics::element::ElementError;
 use crate::mechanics::newton::{FailureCause, Prescribed, SolveError, StepSolution};
@@ -129,6 +129,22 @@ pub fn run(
         max_cuts: scene.solver.max_cuts,
         // `pfem --threads N` sets the pool (default: all cores); the same results for every count.
         threads: rayon::current_num_threads(),
+        growth: scene.solver.growth,
+        min_fraction: scene.solver.min_fraction,
+        // The previous step's last sub-increment (docs/method.md §4.4).
+        first_fraction: match input.attr_f64(particles::GROUP, particles::NEXT_FRACTION) {
+            Some(f) if scene.solver.growth > 1.0 => {
+                if !(f > 0.0 && f <= 1.0) {
+                    return Err(Error::Input(format!(
+                        "{}@{} = {f} is not in (0, 1]",
+                        particles::GROUP,
+                        particles::NEXT_FRACTION
+                    )));
+                }
+                f
+            }
+            _ => 1.0,
+        },
         ..Default::default()
     };
     let problem = crate::mechanics::newton::StepProblem {
@@ -142,6 +158,7 @@ pub fn run(
         contact: None,
         previous: None,
         previous2: None,
+        dynamics: None,
     };
     // Rigid tool (docs/method.md §7, [`crate::mechanics::contact`]): from load factor (step-1)/N to step/N.
     let tool_step = scene.tool.as_ref().map(|tool| {
@@ -172,9 +189,26 @@ pub fn run(
         .map(|_| increment(particles::U_PREV2))
         .transpose()?
         .flatten();
+    // Implicit dynamics (docs/method.md §13): the velocity and acceleration
+    // the last solve left on the particles, or the scene's initial velocity
+    // (and the acceleration of the balance at the start) in the first step.
+    let motion = read_motion(input, &scene, n)?;
+    let dynamics = motion.as_ref().map(|(v, a)| crate::mechanics::dynamics::Dynamics {
+        density: scene.material.density.unwrap_or(f64::NAN),
+        dt: scene.steps.time_step().unwrap_or(f64::NAN),
+        scheme: crate::mechanics::dynamics::Bossak::from_spectral_radius(
+            scene
+                .solver
+                .spectral_radius
+                .unwrap_or(crate::scene::DEFAULT_SPECTRAL_RADIUS),
+        ),
+        v,
+        a: a.as_deref(),
+    });
     let problem = problem
         .with_contact(tool_step.as_ref())
-        .with_previous(previous.as_deref(), previous2.as_deref());
+        .with_previous(previous.as_deref(), previous2.as_deref())
+        .with_dynamics(dynamics);
     let before = reuse.stats;
     let sol = crate::mechanics::newton::solve_step(&problem, reuse).map_err(|e| {
         let ids = input
@@ -211,6 +245,7 @@ pub fn run(
         .unwrap_or(scene.alpha_shape.alpha);
     let mut out = st;
     set_scene(&mut out, &scene);
+    let dynamics_summary = write_motion(&mut out, &sol, &scene, step);
     write_solution(
         &mut out,
         &sol,
@@ -273,6 +308,13 @@ pub fn run(
                     floor: w.floor,
                     tolerance: w.tolerance,
                 }),
+            dynamics: dynamics_summary,
+            growth: sol.growth.map(|g| GrowthSummary {
+                first: g.first_fraction,
+                smallest: g.smallest,
+                next: g.next_fraction,
+                grown: g.grown,
+            }),
         }),
     };
     Ok((Loaded::output(out, scene, Stage::Solve, step), report))
@@ -474,6 +516,82 @@ impl Where<'_> {
         parts.push(advice);
         parts.join("; ")
     }
+}
+
+/// The velocity and acceleration at the step's start for a dynamic solve:
+/// `/particles/v` and `/particles/a` of the input (the last solve's), or,
+/// without them (the first step), `loads.initial_velocity` at every particle
+/// and no acceleration (the solver takes the balance at the start). `None`
+/// for a quasi-static scene.
+#[allow(clippy::type_complexity)]
+fn read_motion(input: &State, scene: &Scene, n: usize) -> Result<Option<(Vec<Point>, Option<Vec<Point>>)>> {
+    if scene.solver.dynamics != crate::scene::DynamicsMode::Bossak {
+        return Ok(None);
+    }
+    let rows = |key: crate::state::layout::Key<Point>| -> Result<Option<Vec<Point>>> {
+        if !input.has_key(key) {
+            return Ok(None);
+        }
+        let v = input.field(key, n).map_err(Error::Input)?;
+        if v.len() != n {
+            return Err(Error::Input(format!(
+                "{} has {} rows for {n} particles",
+                key.path,
+                v.len()
+            )));
+        }
+        if let Some(i) = v.iter().position(|q| !q[0].is_finite() || !q[1].is_finite()) {
+            return Err(Error::Input(format!("{} row {i} is not finite", key.path)));
+        }
+        Ok(Some(v))
+    };
+    match (rows(particles::V)?, rows(particles::A)?) {
+        (Some(v), Some(a)) => Ok(Some((v, Some(a)))),
+        (None, None) => Ok(Some((vec![scene.loads.initial_velocity; n], None))),
+        (v, _) => Err(Error::Input(format!(
+            "{} without {}: a dynamic state needs both",
+            if v.is_some() {
+                particles::V.path
+            } else {
+                particles::A.path
+            },
+            if v.is_some() {
+                particles::A.path
+            } else {
+                particles::V.path
+            },
+        ))),
+    }
+}
+
+/// The end of a dynamic step's motion (`/particles/v`, `/particles/a`,
+/// `/solution@time`, `@kinetic_energy`, `@loose_pieces`) and the next
+/// step's first sub-increment (`/particles@next_sub_increment`, with
+/// `solver.growth > 1`). Returns the summary of the dynamics.
+fn write_motion(out: &mut State, sol: &StepSolution, scene: &Scene, step: i64) -> Option<DynamicsSummary> {
+    use crate::state::layout::solution;
+    use crate::state::Attr;
+    if let Some(g) = &sol.growth {
+        out.set_attr(particles::GROUP, particles::NEXT_FRACTION, Attr::F64(g.next_fraction));
+    }
+    let m = sol.motion.as_ref()?;
+    let dt = scene.steps.time_step()?;
+    out.set_points(particles::V.path, &m.v);
+    out.set_points(particles::A.path, &m.a);
+    let time = step as f64 * dt;
+    out.set_attr(solution::GROUP, solution::TIME, Attr::F64(time));
+    out.set_attr(solution::GROUP, solution::KINETIC_ENERGY, Attr::F64(m.kinetic_energy));
+    out.set_attr(
+        solution::GROUP,
+        solution::LOOSE_PIECES,
+        Attr::I64(sol.loose_pieces.len() as i64),
+    );
+    Some(DynamicsSummary {
+        time,
+        dt,
+        kinetic_energy: m.kinetic_energy,
+        loose_pieces: sol.loose_pieces.len(),
+    })
 }
 
 /// The command-line options over the scene's `[solver]`, checked.

@@ -204,6 +204,11 @@ pub struct Material {
     /// Lame's first parameter (MPa), default 2160. Must be >= 0, the rule of
     /// the material ([`crate::mechanics::material::NeoHooke`]).
     pub lambda: f64,
+    /// Reference density (t/mm^3 in pfem's units N, mm, MPa, s; steel
+    /// 7.85e-9). Required with `solver.dynamics = "bossak"`, > 0; not
+    /// stored when absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub density: Option<f64>,
 }
 
 impl Default for Material {
@@ -212,6 +217,7 @@ impl Default for Material {
             model: MaterialModel::NeoHooke,
             mu: 925.0,
             lambda: 2160.0,
+            density: None,
         }
     }
 }
@@ -285,6 +291,23 @@ pub struct Steps {
     /// Number of load steps N (required, >= 1). Step n applies `t = n/N` of the
     /// prescribed motion.
     pub count: u32,
+    /// Time step (s) of a dynamic solve: the duration is `count * dt`. Give
+    /// this or `duration` with `solver.dynamics = "bossak"`, neither
+    /// otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+    /// Duration (s) of a dynamic solve: the time step is `duration / count`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration: Option<f64>,
+}
+
+impl Steps {
+    /// The time step of a dynamic solve (`dt`, or `duration / count`);
+    /// `None` without either. Time at the end of step `n` is `n * dt`, so
+    /// the load factor `t = n / count` is `time / duration`.
+    pub fn time_step(&self) -> Option<f64> {
+        self.dt.or(self.duration.map(|d| d / self.count as f64))
+    }
 }
 
 /// `[loads]`.
@@ -294,6 +317,15 @@ pub struct Loads {
     /// Body force `[fx, fy]` in N/mm^3 per unit current volume (eq. 11), default
     /// `[0, 0]`, applied in full at every step.
     pub body_force: Point,
+    /// Initial velocity `[vx, vy]` (mm/s) of every particle, for a dynamic
+    /// solve (`solver.dynamics = "bossak"`) only. Default `[0, 0]`, not
+    /// stored then.
+    #[serde(skip_serializing_if = "is_zero_point")]
+    pub initial_velocity: Point,
+}
+
+fn is_zero_point(p: &Point) -> bool {
+    *p == [0.0, 0.0]
 }
 
 /// `output.fields` entries.
@@ -396,6 +428,63 @@ pub struct SolverSpec {
     /// scene only when `false`.
     #[serde(skip_serializing_if = "is_true")]
     pub predictor: bool,
+    /// `"quasi-static"` (the default, not stored) or `"bossak"`: implicit
+    /// dynamics with the Bossak-Newmark scheme (docs/method.md §13).
+    #[serde(skip_serializing_if = "DynamicsMode::is_quasi_static")]
+    pub dynamics: DynamicsMode,
+    /// The Bossak scheme's spectral radius at infinite frequency, in
+    /// `[0.5, 1]`: 1 is the undamped trapezoidal rule, smaller values damp
+    /// the modes the time step does not resolve. Default (`None`)
+    /// [`DEFAULT_SPECTRAL_RADIUS`]; only with `dynamics = "bossak"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spectral_radius: Option<f64>,
+    /// Growth factor of the sub-increments after an easy one (docs/method.md
+    /// §4.4), in `[1, 10]`. Default 1 (not stored): no growth, the results
+    /// are as before the key.
+    #[serde(skip_serializing_if = "is_one")]
+    pub growth: f64,
+    /// The smallest sub-increment a cut may make (fraction of the step), in
+    /// `[0, 1)`. Default 0 (not stored): only `max_cuts` limits the cuts.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub min_fraction: f64,
+}
+
+/// `solver.spectral_radius` when the scene does not give it: mild damping
+/// of the unresolved modes (`alpha_b = -1/9`).
+pub const DEFAULT_SPECTRAL_RADIUS: f64 = 0.8;
+
+fn is_one(v: &f64) -> bool {
+    *v == 1.0
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+/// `solver.dynamics`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum DynamicsMode {
+    /// Every step is an equilibrium (no inertia, no time).
+    #[default]
+    #[serde(rename = "quasi-static")]
+    QuasiStatic,
+    /// Implicit dynamics, Bossak-Newmark ([`crate::mechanics::dynamics`]).
+    #[serde(rename = "bossak")]
+    Bossak,
+}
+
+impl DynamicsMode {
+    /// The name used in the scene file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DynamicsMode::QuasiStatic => "quasi-static",
+            DynamicsMode::Bossak => "bossak",
+        }
+    }
+
+    fn is_quasi_static(&self) -> bool {
+        *self == DynamicsMode::QuasiStatic
+    }
 }
 
 fn is_true(b: &bool) -> bool {
@@ -410,6 +499,10 @@ impl Default for SolverSpec {
             max_cuts: 8,
             transfer: Transfer::Carry,
             predictor: true,
+            dynamics: DynamicsMode::QuasiStatic,
+            spectral_radius: None,
+            growth: 1.0,
+            min_fraction: 0.0,
         }
     }
 }

@@ -70,6 +70,24 @@ pub fn max_cuts_rule(c: u32) -> Result<(), String> {
     }
 }
 
+/// The one rule of `solver.growth`: in `[1, 10]`.
+pub fn growth_rule(g: f64) -> Result<(), String> {
+    if !(1.0..=10.0).contains(&g) {
+        Err(format!("must be in [1, 10] (1: no growth), got {}", Num(g)))
+    } else {
+        Ok(())
+    }
+}
+
+/// The one rule of `solver.min_fraction`: in `[0, 1)`.
+pub fn min_fraction_rule(f: f64) -> Result<(), String> {
+    if !(0.0..1.0).contains(&f) {
+        Err(format!("must be in [0, 1) (0: no limit), got {}", Num(f)))
+    } else {
+        Ok(())
+    }
+}
+
 struct Check<'a> {
     origin: &'a str,
 }
@@ -231,6 +249,10 @@ impl Scene {
         c.rule("solver.max_iter", max_iter_rule(s.max_iter))?;
         c.rule("solver.max_cuts", max_cuts_rule(s.max_cuts))?;
 
+        self.validate_dynamics(&c)?;
+        c.rule("solver.growth", growth_rule(s.growth))?;
+        c.rule("solver.min_fraction", min_fraction_rule(s.min_fraction))?;
+
         if let Some(t) = &self.tool {
             validate_tool(&c, t)?;
         }
@@ -239,6 +261,73 @@ impl Scene {
             self.validate_bc(&c, i, bc)?;
         }
         self.validate_bc_names(&c)?;
+        Ok(())
+    }
+
+    /// The dynamics keys: `material.density`, `steps.dt` or
+    /// `steps.duration` (exactly one), `solver.spectral_radius` and
+    /// `loads.initial_velocity` with `solver.dynamics = "bossak"`; none of
+    /// the time keys without it.
+    fn validate_dynamics(&self, c: &Check) -> Result<(), SceneError> {
+        use super::DynamicsMode;
+        let dynamic = self.solver.dynamics == DynamicsMode::Bossak;
+        let only = |key: &str| {
+            c.err(
+                key,
+                "is only for a dynamic solve: set solver.dynamics = \"bossak\" (the default \"quasi-static\" has no time)",
+            )
+        };
+        if let Some(d) = self.material.density {
+            c.positive("material.density", d)?;
+        }
+        for (key, v) in [("steps.dt", self.steps.dt), ("steps.duration", self.steps.duration)] {
+            if let Some(v) = v {
+                if !dynamic {
+                    return Err(only(key));
+                }
+                c.positive(key, v)?;
+            }
+        }
+        if let Some(r) = self.solver.spectral_radius {
+            if !dynamic {
+                return Err(only("solver.spectral_radius"));
+            }
+            c.finite("solver.spectral_radius", r)?;
+            if !(0.5..=1.0).contains(&r) {
+                return Err(c.err(
+                    "solver.spectral_radius",
+                    format!(
+                        "must be in [0.5, 1] (the Bossak scheme's range; 1 = no damping), got {}",
+                        Num(r)
+                    ),
+                ));
+            }
+        }
+        c.point("loads.initial_velocity", self.loads.initial_velocity)?;
+        if self.loads.initial_velocity != [0.0, 0.0] && !dynamic {
+            return Err(only("loads.initial_velocity"));
+        }
+        if dynamic {
+            if self.material.density.is_none() {
+                return Err(c.err(
+                    "material.density",
+                    "missing (required for solver.dynamics = \"bossak\"; t/mm^3 with N, mm, MPa, s)",
+                ));
+            }
+            match (self.steps.dt, self.steps.duration) {
+                (None, None) => return Err(c.err(
+                    "steps.dt",
+                    "missing: give steps.dt (the time step, s) or steps.duration (s) for solver.dynamics = \"bossak\"",
+                )),
+                (Some(_), Some(_)) => {
+                    return Err(c.err(
+                        "steps.duration",
+                        "give steps.dt or steps.duration, not both (duration = count * dt)",
+                    ))
+                }
+                _ => {}
+            }
+        }
         Ok(())
     }
 

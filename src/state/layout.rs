@@ -150,6 +150,14 @@ pub mod particles {
     /// The increment of the step before (the input's `/particles/u_prev`),
     /// for the quadratic predicted start.
     pub const U_PREV2: Key<Point> = Key::new("/particles/u_prev2");
+    /// Velocity at the end of the last solved step (dynamic solves only,
+    /// docs/method.md §13); carried across remeshing with the particles.
+    pub const V: Key<Point> = Key::new("/particles/v");
+    /// Acceleration at the end of the last solved step (dynamic solves only).
+    pub const A: Key<Point> = Key::new("/particles/a");
+    /// Attribute of [`GROUP`]: the first sub-increment (fraction of the
+    /// step) of the next step, with `solver.growth > 1` only.
+    pub const NEXT_FRACTION: &str = "next_sub_increment";
     /// Attribute of [`GROUP`]: `h_min` of the reference set, fixed at init.
     pub const H_MIN_REFERENCE: &str = "h_min_reference";
 }
@@ -198,6 +206,13 @@ pub mod solution {
     pub const PREDICTOR_PREVIOUS_RATIO: &str = "predictor_previous_ratio";
     /// `||R_f||` at the predicted start.
     pub const PREDICTED_RESIDUAL: &str = "predicted_residual";
+    /// Attribute (dynamic solves only): time at the step's end, `step * dt`.
+    pub const TIME: &str = "time";
+    /// Attribute (dynamic solves only): kinetic energy at the step's end.
+    pub const KINETIC_ENERGY: &str = "kinetic_energy";
+    /// Attribute (dynamic solves only): pieces with no path to a support,
+    /// moving under their inertia.
+    pub const LOOSE_PIECES: &str = "loose_pieces";
 }
 
 /// `/gauss`: one row per triangle (its Gauss point).

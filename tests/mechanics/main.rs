@@ -11,6 +11,7 @@ mod closed_forms;
 mod contact_block;
 mod contact_run;
 mod convergence;
+mod dynamics;
 mod fbar;
 mod perf;
 mod plasticity;

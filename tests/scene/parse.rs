@@ -220,7 +220,10 @@ fn misspelled_keys_are_named_with_a_suggestion() {
     }
     // No close match: the allowed keys are listed.
     let m = err_of(&BASE.replace("count = 3", "count = 3\nqqqqqqq = 1"));
-    assert_eq!(m, "scene.toml: unknown key 'steps.qqqqqqq' (expected one of: count)");
+    assert_eq!(
+        m,
+        "scene.toml: unknown key 'steps.qqqqqqq' (expected one of: count, dt, duration)"
+    );
 }
 
 #[test]
