@@ -1115,6 +1115,17 @@ impl<'a> Setup<'a> {
             .options
             .tol_abs
             .unwrap_or(1e-14 * (p.material.mu + p.material.lambda) * total_area.sqrt());
+        if let (Some(dy), None) = (&p.dynamics, p.options.tol_abs) {
+            // Dynamics: a loose piece's rigid modes are held by the inertia
+            // stiffness `c m` alone, so the stiffness scale of the round-off
+            // tolerance is the smaller of `mu + lambda` and `c rho A_X`
+            // (docs/method.md §13): either way `tol_abs / stiffness` is a
+            // position error of `1e-14 sqrt(area)`.
+            let s = dy.scheme;
+            let a_x: f64 = geoms.iter().zip(p.f_old).map(|(g, f)| g.area / det(f)).sum();
+            let k_dyn = (1.0 - s.alpha_b) / (s.beta * dy.dt * dy.dt) * dy.density * a_x;
+            tol_abs = 1e-14 * (p.material.mu + p.material.lambda).min(k_dyn) * total_area.sqrt();
+        }
         if let (Some(c), None, Some(_)) = (contact, p.options.tol_abs, contact_box) {
             // Round-off floor of the penalty forces eps * g: g is a difference of
             // positions of size L = sqrt(area), so each carries ~eps * 1e-16 * L.

@@ -222,6 +222,14 @@ pub struct StepLine {
     /// ([`SolveSummary::roundoff`]); absent when the tolerance was met.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub roundoff: Option<RoundoffSummary>,
+    /// A dynamic step's time, kinetic energy and loose pieces
+    /// ([`SolveSummary::dynamics`]); absent when quasi-static.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dynamics: Option<DynamicsSummary>,
+    /// The adaptive sub-increments ([`SolveSummary::growth`]); absent
+    /// without `solver.growth > 1` and in a recovered line.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub growth: Option<GrowthSummary>,
     /// The step's row of the results table ([`super::results`]) as an object
     /// `{column: value}`, computed from the step file's state, so a line
     /// recovered from the file holds the same values; absent only when the
@@ -267,6 +275,8 @@ impl StepLine {
             skipped: Some(tagged(false)),
             recovered: None,
             roundoff: s.roundoff.clone(),
+            dynamics: s.dynamics.clone(),
+            growth: s.growth.clone(),
             results,
         }
     }
@@ -299,6 +309,21 @@ impl StepLine {
             skipped: None,
             recovered: Some(true),
             roundoff: None,
+            dynamics: match (
+                st.attr_f64(solution::GROUP, solution::TIME),
+                st.attr_f64(solution::GROUP, solution::KINETIC_ENERGY),
+                st.attr_i64(solution::GROUP, solution::LOOSE_PIECES),
+                scene.and_then(|sc| sc.steps.time_step()),
+            ) {
+                (Some(time), Some(kinetic_energy), Some(loose), Some(dt)) => Some(DynamicsSummary {
+                    time,
+                    dt,
+                    kinetic_energy,
+                    loose_pieces: loose as usize,
+                }),
+                _ => None,
+            },
+            growth: None,
             results: scene.and_then(|sc| {
                 super::results::row(st, sc)
                     .ok()

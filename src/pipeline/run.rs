@@ -373,7 +373,8 @@ fn fresh_folder(dir: &Path) -> Result<()> {
 /// non-zero component, an `affine` map other than the identity), there is
 /// no `[tool]` and no body force. The message when so.
 fn nothing_loads(s: &Scene) -> Option<String> {
-    if s.tool.is_some() || s.loads.body_force != [0.0, 0.0] {
+    // An initial velocity moves a dynamic body (docs/method.md §13).
+    if s.tool.is_some() || s.loads.body_force != [0.0, 0.0] || s.loads.initial_velocity != [0.0, 0.0] {
         return None;
     }
     let moves = s.bc.iter().any(|bc| match bc.action() {

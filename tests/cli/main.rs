@@ -13,6 +13,7 @@
 mod support;
 
 mod cli_trust;
+mod dynamics;
 mod errors;
 mod files;
 mod init_trust;
