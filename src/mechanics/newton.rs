@@ -132,8 +132,8 @@ pub struct NewtonOptions {
 }
 
 /// A sub-increment that converged in at most this many Newton iterations
-/// (after its predictor) is easy: with [`NewtonOptions::growth`] `> 1` the
-/// next one grows.
+/// (after its predictor), and in at most half of `max_iter`, is easy: with
+/// [`NewtonOptions::growth`] `> 1` the next one grows.
 pub const EASY_ITERATIONS: u32 = 4;
 
 impl Default for NewtonOptions {
@@ -1276,7 +1276,7 @@ impl<'a> Setup<'a> {
                             .iter()
                             .filter(|l| l.sub_increment == attempt && l.iteration >= 1)
                             .count() as u32;
-                        if iterations <= EASY_ITERATIONS {
+                        if iterations <= EASY_ITERATIONS.min(p.options.max_iter / 2) {
                             let next = (dt * growth).min(dt_max);
                             if next > dt {
                                 grown += 1;

@@ -13,6 +13,7 @@ mod contact_run;
 mod convergence;
 mod dynamics;
 mod fbar;
+mod growth;
 mod perf;
 mod plasticity;
 mod predictor;
