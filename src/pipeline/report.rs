@@ -121,10 +121,10 @@ pub struct SolveSummary {
     pub roundoff: Option<RoundoffSummary>,
     /// A dynamic step (docs/method.md §13); absent when quasi-static.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub dynamics: Option<DynamicsSummary>,
+    pub dynamics: Option<Box<DynamicsSummary>>,
     /// The adaptive sub-increments (`solver.growth > 1`); absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub growth: Option<GrowthSummary>,
+    pub growth: Option<Box<GrowthSummary>>,
 }
 
 /// What a dynamic step did.
@@ -275,8 +275,8 @@ impl StepLine {
             skipped: Some(tagged(false)),
             recovered: None,
             roundoff: s.roundoff.clone(),
-            dynamics: s.dynamics.clone(),
-            growth: s.growth.clone(),
+            dynamics: s.dynamics.as_deref().cloned(),
+            growth: s.growth.as_deref().cloned(),
             results,
         }
     }

@@ -308,12 +308,14 @@ pub fn run(
                     floor: w.floor,
                     tolerance: w.tolerance,
                 }),
-            dynamics: dynamics_summary,
-            growth: sol.growth.map(|g| GrowthSummary {
-                first: g.first_fraction,
-                smallest: g.smallest,
-                next: g.next_fraction,
-                grown: g.grown,
+            dynamics: dynamics_summary.map(Box::new),
+            growth: sol.growth.map(|g| {
+                Box::new(GrowthSummary {
+                    first: g.first_fraction,
+                    smallest: g.smallest,
+                    next: g.next_fraction,
+                    grown: g.grown,
+                })
             }),
         }),
     };

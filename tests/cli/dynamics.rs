@@ -301,8 +301,7 @@ fn dynamics_keys_are_checked_with_the_key_named() {
 /// 4e-10 mm after 6 steps; here `dt = 1e-5` s (`omega_max dt ~ 40`).
 #[test]
 fn a_free_body_moves_uniformly_through_the_run() {
-    let text = format!(
-        r#"name = "free"
+    let text = r#"name = "free"
 [particles]
 shape = "rectangle"
 width = 4.0
@@ -318,9 +317,8 @@ initial_velocity = [30000.0, -20000.0]
 [solver]
 dynamics = "bossak"
 spectral_radius = 0.6
-"#
-    );
-    let d = scene_dir(&text);
+"#;
+    let d = scene_dir(text);
     let p = d.path();
     pfem(p, &["run", "scene.toml", "-o", "r", "-q"]).ok();
     let steps = step_files(&p.join("r"));
