@@ -219,6 +219,7 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
     let problem = StepProblem {
         previous: None,
         previous2: None,
+        dynamics: None,
         xi: &pts,
         triangles: &tris,
         f_old: &f_old,

@@ -119,6 +119,38 @@ pub struct SolveSummary {
     /// when every sub-increment met the tolerance.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub roundoff: Option<RoundoffSummary>,
+    /// A dynamic step (docs/method.md §13); absent when quasi-static.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dynamics: Option<Box<DynamicsSummary>>,
+    /// The adaptive sub-increments (`solver.growth > 1`); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub growth: Option<Box<GrowthSummary>>,
+}
+
+/// What a dynamic step did.
+#[derive(Clone, Debug, Serialize)]
+pub struct DynamicsSummary {
+    /// Time at the step's end (s).
+    pub time: f64,
+    /// The step's time step (s).
+    pub dt: f64,
+    /// Kinetic energy at the step's end.
+    pub kinetic_energy: f64,
+    /// Pieces with no path to a support, moving under their inertia.
+    pub loose_pieces: usize,
+}
+
+/// How the sub-increments of a step grew and shrank.
+#[derive(Clone, Debug, Serialize)]
+pub struct GrowthSummary {
+    /// The first sub-increment tried (fraction of the step).
+    pub first: f64,
+    /// The smallest one that converged.
+    pub smallest: f64,
+    /// The next step's first sub-increment.
+    pub next: f64,
+    /// How many times a sub-increment grew.
+    pub grown: u32,
 }
 
 /// The sub-increments of a step that converged at round-off.
@@ -190,6 +222,14 @@ pub struct StepLine {
     /// ([`SolveSummary::roundoff`]); absent when the tolerance was met.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub roundoff: Option<RoundoffSummary>,
+    /// A dynamic step's time, kinetic energy and loose pieces
+    /// ([`SolveSummary::dynamics`]); absent when quasi-static.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dynamics: Option<DynamicsSummary>,
+    /// The adaptive sub-increments ([`SolveSummary::growth`]); absent
+    /// without `solver.growth > 1` and in a recovered line.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub growth: Option<GrowthSummary>,
     /// The step's row of the results table ([`super::results`]) as an object
     /// `{column: value}`, computed from the step file's state, so a line
     /// recovered from the file holds the same values; absent only when the
@@ -235,6 +275,8 @@ impl StepLine {
             skipped: Some(tagged(false)),
             recovered: None,
             roundoff: s.roundoff.clone(),
+            dynamics: s.dynamics.as_deref().cloned(),
+            growth: s.growth.as_deref().cloned(),
             results,
         }
     }
@@ -267,6 +309,21 @@ impl StepLine {
             skipped: None,
             recovered: Some(true),
             roundoff: None,
+            dynamics: match (
+                st.attr_f64(solution::GROUP, solution::TIME),
+                st.attr_f64(solution::GROUP, solution::KINETIC_ENERGY),
+                st.attr_i64(solution::GROUP, solution::LOOSE_PIECES),
+                scene.and_then(|sc| sc.steps.time_step()),
+            ) {
+                (Some(time), Some(kinetic_energy), Some(loose), Some(dt)) => Some(DynamicsSummary {
+                    time,
+                    dt,
+                    kinetic_energy,
+                    loose_pieces: loose as usize,
+                }),
+                _ => None,
+            },
+            growth: None,
             results: scene.and_then(|sc| {
                 super::results::row(st, sc)
                     .ok()
