@@ -542,25 +542,119 @@ pub(crate) fn new_ordered_group(parent: &hdf5::Group, name: &str) -> hdf5::Resul
         .create(name)
 }
 
-/// With compression on, datasets of at least this many elements are chunked
-/// and compressed.
+/// Datasets of fewer values are always stored contiguous: below 65,536
+/// values (512 KiB of f64) chunking costs more than it saves.
 pub(crate) const COMPRESS_ABOVE: usize = 1 << 16;
 
-/// No dataset compressed.
-pub(crate) const NEVER: usize = usize::MAX;
+/// How the datasets of one write are laid out in the file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Storage {
+    /// Every dataset contiguous, uncompressed (and the VTKHDF view's
+    /// `Points` a copy): what pfem wrote by default before the storage was
+    /// chosen per dataset; [`crate::state::State::write_contiguous`].
+    Contiguous,
+    /// The default of state files: a dataset of at least [`COMPRESS_ABOVE`]
+    /// values is chunked and compressed (shuffle + deflate 1) when
+    /// [`predicted_ratio`] says deflate stores it in at most
+    /// [`COMPRESSIBLE`] of its bytes (indices, ids, piece numbers, flags,
+    /// reactions that are zero away from the supports, lattice positions);
+    /// the rest (the float fields, which deflate shrinks by only 20-30 %
+    /// at a tenth of the speed) contiguous.
+    Adaptive,
+    /// Every dataset of at least this many values compressed (`[output]
+    /// compression = true`: [`COMPRESS_ABOVE`]; archives: 4,096).
+    Above(usize),
+}
 
-/// Write `d` as `g/name`, chunked and compressed (shuffle + deflate 1) when
-/// it has at least `compress_above` elements.
-pub(crate) fn write_data_c(
-    g: &hdf5::Group,
-    name: &str,
-    d: &Data,
-    compress_above: usize,
-) -> hdf5::Result<hdf5::Dataset> {
+/// [`Storage::Adaptive`] compresses a dataset whose predicted ratio is at
+/// most this.
+pub(crate) const COMPRESSIBLE: f64 = 0.7;
+
+/// The size deflate is expected to reach on `d` after the shuffle filter,
+/// as a fraction of its bytes: the order-0 entropy of each byte plane (the
+/// `k`-th byte of every value, which is what shuffle puts together), `H_k =
+/// -sum_b p_k(b) log2 p_k(b)` bits per byte, summed over the planes and
+/// divided by 8 bits times the value's width: `sum_k H_k / (8 w)`. Deflate's
+/// Huffman stage alone codes each plane in about `H_k` bits per byte, and
+/// its matches only do better (the punched strip's step file: triangles
+/// predicted 0.26, stored 0.031; `/particles/X0` 0.63 and 0.16; the float
+/// fields 0.75-0.88 and 0.69-0.78). Estimated on 16 evenly spaced blocks of
+/// 1,024 values (all of them for a smaller dataset), so it costs
+/// microseconds and depends on the values only: the same state gives the
+/// same file.
+pub(crate) fn predicted_ratio(d: &Data) -> f64 {
+    fn planes<const W: usize>(n: usize, at: impl Fn(usize) -> [u8; W]) -> f64 {
+        const BLOCKS: usize = 16;
+        const BLOCK: usize = 1024;
+        let mut hist = vec![[0u32; 256]; W];
+        let mut add = |i: usize| {
+            for (k, b) in at(i).into_iter().enumerate() {
+                hist[k][b as usize] += 1;
+            }
+        };
+        if n <= BLOCKS * BLOCK {
+            (0..n).for_each(&mut add);
+        } else {
+            for b in 0..BLOCKS {
+                let start = b * (n - BLOCK) / (BLOCKS - 1);
+                (start..start + BLOCK).for_each(&mut add);
+            }
+        }
+        let bits: f64 = hist
+            .iter()
+            .map(|h| {
+                let total: u32 = h.iter().sum();
+                h.iter()
+                    .filter(|&&c| c > 0)
+                    .map(|&c| {
+                        let p = c as f64 / total as f64;
+                        -p * p.log2()
+                    })
+                    .sum::<f64>()
+            })
+            .sum();
+        bits / (8 * W) as f64
+    }
+    match d {
+        Data::F64(a) if !a.is_empty() => {
+            let s = a.as_slice_memory_order().expect("state arrays are contiguous");
+            planes::<8>(s.len(), |i| s[i].to_bits().to_le_bytes())
+        }
+        Data::I64(a) if !a.is_empty() => {
+            let s = a.as_slice_memory_order().expect("state arrays are contiguous");
+            planes::<8>(s.len(), |i| s[i].to_le_bytes())
+        }
+        Data::U8(a) if !a.is_empty() => {
+            let s = a.as_slice_memory_order().expect("state arrays are contiguous");
+            planes::<1>(s.len(), |i| [s[i]])
+        }
+        _ => 1.0,
+    }
+}
+
+impl Storage {
+    /// Whether `d` is chunked and compressed.
+    pub(crate) fn compresses(self, d: &Data) -> bool {
+        let n: usize = d.shape().iter().product();
+        if n == 0 || d.shape().is_empty() {
+            return false;
+        }
+        match self {
+            Storage::Contiguous => false,
+            Storage::Adaptive => n >= COMPRESS_ABOVE && predicted_ratio(d) <= COMPRESSIBLE,
+            Storage::Above(k) => n >= k,
+        }
+    }
+}
+
+/// Write `d` as `g/name`, chunked (16,384 rows a chunk) and compressed
+/// (shuffle + deflate 1) when `storage` says so, otherwise contiguous.
+pub(crate) fn write_data_c(g: &hdf5::Group, name: &str, d: &Data, storage: Storage) -> hdf5::Result<hdf5::Dataset> {
+    let compress = storage.compresses(d);
     macro_rules! put {
         ($a:expr) => {{
             let b = g.new_dataset_builder().obj_track_times(false);
-            if $a.len() >= compress_above && $a.len() > 0 && $a.ndim() >= 1 {
+            if compress {
                 let mut chunk: Vec<usize> = $a.shape().to_vec();
                 chunk[0] = chunk[0].min(1 << 14).max(1);
                 b.chunk(chunk).shuffle().deflate(1).with_data($a).create(name)
@@ -600,13 +694,12 @@ fn write_attr(loc: &hdf5::Location, name: &str, a: &Attr) -> hdf5::Result<()> {
     Ok(())
 }
 
-/// Every dataset and attribute of `st`; datasets of at least `compress_above`
-/// elements are chunked and compressed.
-pub(crate) fn write_tree(h: &hdf5::File, st: &State, compress_above: usize) -> hdf5::Result<()> {
+/// Every dataset and attribute of `st`, each dataset stored as `storage` says.
+pub(crate) fn write_tree(h: &hdf5::File, st: &State, storage: Storage) -> hdf5::Result<()> {
     for (path, d) in &st.data {
         let (parent, name) = split_path(path);
         let g = ensure_group(h, parent)?;
-        write_data_c(&g, name, d, compress_above)?;
+        write_data_c(&g, name, d, storage)?;
     }
     for ((gpath, name), a) in &st.attrs {
         if st.data.contains_key(gpath) {
@@ -619,4 +712,99 @@ pub(crate) fn write_tree(h: &hdf5::File, st: &State, compress_above: usize) -> h
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::Rng;
+    use ndarray::{ArrayD, IxDyn};
+
+    fn f64s(v: Vec<f64>, cols: usize) -> Data {
+        let rows = v.len() / cols;
+        Data::F64(ArrayD::from_shape_vec(IxDyn(&[rows, cols]), v).unwrap())
+    }
+
+    fn i64s(v: Vec<i64>, cols: usize) -> Data {
+        let rows = v.len() / cols;
+        Data::I64(ArrayD::from_shape_vec(IxDyn(&[rows, cols]), v).unwrap())
+    }
+
+    /// Closed forms of the order-0 estimate: one value everywhere is 0 bits;
+    /// independent uniform bytes are close to 8 bits a byte; row indices of a
+    /// mesh use 2-3 of their 8 bytes; random mantissas are incompressible.
+    #[test]
+    fn predicted_ratio_closed_forms() {
+        let n = 100_000;
+        assert_eq!(predicted_ratio(&f64s(vec![0.0; n], 2)), 0.0);
+        assert_eq!(predicted_ratio(&i64s(vec![7; n], 1)), 0.0);
+        let mut rng = Rng(5);
+        let bytes: Vec<u8> = (0..n).map(|_| rng.below(256) as u8).collect();
+        let r = predicted_ratio(&Data::U8(ArrayD::from_shape_vec(IxDyn(&[n]), bytes).unwrap()));
+        // 16 blocks of 1,024 samples of 256 equally likely values: the
+        // plug-in estimate is below 8 bits by about 255 / (2 * 16384 ln 2).
+        assert!((0.98..=1.0).contains(&r), "{r}");
+        // Two equally likely byte values in one plane of eight: 1/64.
+        let two: Vec<i64> = (0..n as i64).map(|k| k % 2).collect();
+        assert!((predicted_ratio(&i64s(two, 1)) - 1.0 / 64.0).abs() < 1e-12);
+        // Triangles of a strip of n points: bytes 0 and 1 uniform-ish, byte 2
+        // of 0..=1, the rest zero.
+        let tris: Vec<i64> = (0..n as i64 - 2).flat_map(|k| [k, k + 1, k + 2]).collect();
+        let r = predicted_ratio(&i64s(tris, 3));
+        assert!(r < 0.3 && r > 0.15, "{r}");
+        let mantissas: Vec<f64> = (0..2 * n).map(|_| 1.0 + rng.f()).collect();
+        assert!(predicted_ratio(&f64s(mantissas, 2)) > 0.75);
+        // No values: nothing to gain.
+        assert_eq!(predicted_ratio(&f64s(vec![], 2)), 1.0);
+    }
+
+    /// The default storage compresses what deflate shrinks (an index table,
+    /// a mostly-zero array) and leaves the incompressible floats and the
+    /// small datasets contiguous; the file reads back the same whatever the
+    /// storage, and the same state gives the same bytes.
+    #[test]
+    fn adaptive_storage_compresses_what_pays() {
+        let n = 70_000;
+        let mut rng = Rng(9);
+        let mut st = State::new();
+        let tris: Vec<i64> = (0..n as i64).flat_map(|k| [k, k + 1, k + 2]).collect();
+        st.set("/mesh/triangles", i64s(tris, 3));
+        let mut reaction = vec![0.0; 2 * n];
+        reaction[17] = 3.5;
+        st.set("/solution/reaction", f64s(reaction, 2));
+        st.set("/gauss/F", f64s((0..4 * n).map(|_| 1.0 + 0.1 * rng.s()).collect(), 4));
+        st.set_f64("/boundary/stretch", &vec![0.0; 1000]);
+        let dir = tempfile::tempdir().unwrap();
+        let mut sizes = Vec::new();
+        let mut first_bytes = None;
+        for (k, storage) in [Storage::Adaptive, Storage::Contiguous, Storage::Above(COMPRESS_ABOVE), Storage::Adaptive]
+            .into_iter()
+            .enumerate()
+        {
+            let p = dir.path().join(format!("s{k}.h5"));
+            write_atomic(&p, |h| write_tree(h, &st, storage)).unwrap();
+            let h = hdf5::File::open(&p).unwrap();
+            let chunked = |name: &str| h.dataset(name).unwrap().is_chunked();
+            match storage {
+                Storage::Adaptive => {
+                    assert!(chunked("mesh/triangles") && chunked("solution/reaction"));
+                    assert!(!chunked("gauss/F") && !chunked("boundary/stretch"));
+                }
+                Storage::Contiguous => assert!(!chunked("mesh/triangles") && !chunked("solution/reaction")),
+                Storage::Above(_) => assert!(chunked("gauss/F") && !chunked("boundary/stretch")),
+            }
+            drop(h);
+            assert_eq!(read_tree(&p).unwrap(), st, "{storage:?}");
+            sizes.push(fs::metadata(&p).unwrap().len());
+            if storage == Storage::Adaptive {
+                let bytes = fs::read(&p).unwrap();
+                match &first_bytes {
+                    None => first_bytes = Some(bytes),
+                    Some(b) => assert!(*b == bytes, "the same state, the same bytes"),
+                }
+            }
+        }
+        // Triangles 1.68 MB and reaction 1.12 MB of the 5.05 MB are almost free.
+        assert!(sizes[0] < sizes[1] - 2_500_000, "{sizes:?}");
+    }
 }

@@ -42,16 +42,29 @@ impl State {
     }
     /// Write atomically: temporary file in the same folder, closed, fsynced,
     /// renamed over `file`, folder fsynced. The VTKHDF view is regenerated.
-    /// No dataset is compressed (see [`State::write_deflated`]).
+    /// Each dataset of 65,536 values or more that deflate shrinks to at most
+    /// 0.7 of its bytes (predicted from its values: indices, ids, flags,
+    /// mostly-zero arrays) is compressed, the rest stored contiguous
+    /// ([`h5::Storage::Adaptive`]; [`State::write_deflated`] compresses every
+    /// large dataset, [`State::write_contiguous`] none).
     pub fn write(&self, file: &Path) -> Result<(), StateError> {
         self.write_with(file, |_| Ok(()))
     }
 
-    /// Like [`State::write`] with the datasets of at least 65,536 elements
-    /// compressed (shuffle + deflate), the
-    /// VTKHDF view's too: `[output] compression = true`.
+    /// Like [`State::write`] with every dataset of at least 65,536 elements
+    /// compressed (shuffle + deflate), the VTKHDF view's too: `[output]
+    /// compression = true`.
     pub fn write_deflated(&self, file: &Path) -> Result<(), StateError> {
-        self.write_impl(file, Mode::Deflated, |_| Ok(()))
+        self.write_impl(file, h5::Storage::Above(h5::COMPRESS_ABOVE), true, |_| Ok(()))
+    }
+
+    /// Like [`State::write`] with every dataset contiguous and uncompressed
+    /// and the VTKHDF view's `Points` a copy instead of a virtual dataset:
+    /// what pfem wrote by default before (the same data, read the same; the
+    /// whole file readable by HDF5 1.8). The baseline of
+    /// `benches/state_io.rs`.
+    pub fn write_contiguous(&self, file: &Path) -> Result<(), StateError> {
+        self.write_impl(file, h5::Storage::Contiguous, true, |_| Ok(()))
     }
 
     /// [`State::write`] or [`State::write_deflated`].
@@ -70,7 +83,7 @@ impl State {
         file: &Path,
         extra: impl FnOnce(&hdf5::File) -> hdf5::Result<()>,
     ) -> Result<(), StateError> {
-        self.write_impl(file, Mode::Plain, extra)
+        self.write_impl(file, h5::Storage::Adaptive, true, extra)
     }
 
     /// Like [`State::write_with`] with every dataset of 4,096 values or more
@@ -81,40 +94,27 @@ impl State {
         file: &Path,
         extra: impl FnOnce(&hdf5::File) -> hdf5::Result<()>,
     ) -> Result<(), StateError> {
-        self.write_impl(file, Mode::Archive, extra)
+        self.write_impl(file, h5::Storage::Above(1 << 12), false, extra)
     }
 
-    /// The one writer: the tree (uncompressed; deflated: datasets of at
-    /// least `h5::COMPRESS_ABOVE` elements compressed; archive: of 4,096),
-    /// then the VTKHDF view unless an archive, then `extra`, into one
-    /// atomically written file.
+    /// The one writer: the tree, each dataset stored as `storage` says, then
+    /// the VTKHDF view when `view`, then `extra`, into one atomically
+    /// written file.
     fn write_impl(
         &self,
         file: &Path,
-        mode: Mode,
+        storage: h5::Storage,
+        view: bool,
         extra: impl FnOnce(&hdf5::File) -> hdf5::Result<()>,
     ) -> Result<(), StateError> {
         h5::write_atomic(file, |h| {
-            let above = match mode {
-                Mode::Plain => h5::NEVER,
-                Mode::Deflated => h5::COMPRESS_ABOVE,
-                Mode::Archive => 1 << 12,
-            };
-            h5::write_tree(h, self, above)?;
-            if mode != Mode::Archive {
-                vtkhdf::write_view(h, self, above)?;
+            h5::write_tree(h, self, storage)?;
+            if view {
+                vtkhdf::write_view(h, self, storage)?;
             }
             extra(h)
         })
     }
-}
-
-/// How [`State::write_impl`] lays the datasets out.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Mode {
-    Plain,
-    Deflated,
-    Archive,
 }
 
 #[cfg(test)]

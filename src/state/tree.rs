@@ -60,11 +60,33 @@ impl Data {
             h.update((d as u64).to_le_bytes());
         }
         match self {
-            Data::F64(a) => a.iter().for_each(|v| h.update(v.to_bits().to_le_bytes())),
-            Data::I64(a) => a.iter().for_each(|v| h.update(v.to_le_bytes())),
-            Data::U8(a) => a.iter().for_each(|v| h.update([*v])),
+            Data::F64(a) => hash_le(h, a.iter().map(|v| v.to_bits().to_le_bytes())),
+            Data::I64(a) => hash_le(h, a.iter().map(|v| v.to_le_bytes())),
+            Data::U8(a) => match a.as_slice() {
+                Some(s) => h.update(s),
+                None => a.iter().for_each(|v| h.update([*v])),
+            },
         }
     }
+}
+
+/// Feed the little-endian bytes of `values` to `h` in blocks of 8 KiB: the
+/// same byte stream as one `update` per value (so the same digest), without
+/// the per-call cost of hashing 8 bytes at a time (measured: the data hash
+/// of a 58 MB step file of the punched strip took MEASURE_HASH as long that way,
+/// docs/benchmarks-step.md, "The step file").
+fn hash_le(h: &mut Sha256, values: impl Iterator<Item = [u8; 8]>) {
+    let mut buf = [0u8; 8192];
+    let mut n = 0;
+    for v in values {
+        buf[n..n + 8].copy_from_slice(&v);
+        n += 8;
+        if n == buf.len() {
+            h.update(buf);
+            n = 0;
+        }
+    }
+    h.update(&buf[..n]);
 }
 
 /// One attribute of a group (or of the root).
@@ -520,4 +542,57 @@ impl State {
 
 pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::Rng;
+
+    /// The digest of the data as `data_hash` fed it before the blocks: one
+    /// `update` per value.
+    fn per_value(d: &Data) -> String {
+        let mut h = Sha256::new();
+        h.update(d.dtype().as_bytes());
+        for &k in d.shape() {
+            h.update((k as u64).to_le_bytes());
+        }
+        match d {
+            Data::F64(a) => a.iter().for_each(|v| h.update(v.to_bits().to_le_bytes())),
+            Data::I64(a) => a.iter().for_each(|v| h.update(v.to_le_bytes())),
+            Data::U8(a) => a.iter().for_each(|v| h.update([*v])),
+        }
+        hex(&h.finalize())
+    }
+
+    fn blocked(d: &Data) -> String {
+        let mut h = Sha256::new();
+        d.hash_into(&mut h);
+        hex(&h.finalize())
+    }
+
+    /// Feeding the bytes in 8 KiB blocks hashes the same byte stream: every
+    /// data hash stays what it was, around the block size too (1,024 values
+    /// fill one block exactly).
+    #[test]
+    fn blocks_hash_like_one_value_at_a_time() {
+        let mut rng = Rng(13);
+        for n in [0usize, 1, 7, 1023, 1024, 1025, 2048, 5000] {
+            let f: Vec<f64> = (0..n).map(|_| 1e3 * rng.s()).collect();
+            let i: Vec<i64> = (0..n).map(|_| rng.next_u64() as i64).collect();
+            let u: Vec<u8> = (0..n).map(|_| rng.below(256) as u8).collect();
+            for d in [
+                Data::F64(ArrayD::from_shape_vec(IxDyn(&[n]), f).unwrap()),
+                Data::I64(ArrayD::from_shape_vec(IxDyn(&[n]), i).unwrap()),
+                Data::U8(ArrayD::from_shape_vec(IxDyn(&[n]), u).unwrap()),
+            ] {
+                assert_eq!(blocked(&d), per_value(&d), "{} values of {}", n, d.dtype());
+            }
+        }
+        // A non-contiguous U8 array (a transposed view made owned keeps its order).
+        let t = ArrayD::from_shape_vec(IxDyn(&[3, 5]), (0..15u8).collect()).unwrap();
+        let tt = t.t().to_owned();
+        let d = Data::U8(tt);
+        assert_eq!(blocked(&d), per_value(&d));
+    }
 }

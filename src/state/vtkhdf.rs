@@ -46,7 +46,7 @@ use std::collections::{HashMap, HashSet};
 use hdf5::types::FixedAscii;
 use ndarray::{ArrayD, IxDyn};
 
-use super::h5::{new_group, new_ordered_group, write_data_c};
+use super::h5::{new_group, new_ordered_group, write_data_c, Storage};
 use super::layout::{boundary, contact, mesh, particles, solution};
 use super::tree::{Data, State};
 
@@ -96,6 +96,9 @@ impl Block<'_> {
 pub struct View<'a> {
     /// `N x 3`, row-major: `/particles/x` with z = 0.
     pub points: Vec<f64>,
+    /// The state dataset (`N x 2`) the points are, with z = 0: a single
+    /// state's view maps `Points` onto it instead of writing them.
+    pub points_of: Option<&'static str>,
     pub n_points: usize,
     pub body: Block<'a>,
     pub boundary: Block<'a>,
@@ -314,6 +317,7 @@ pub fn view_of(st: &State) -> Option<View<'_>> {
     let (boundary, segment_ids) = boundary_block(st, &ids);
     Some(View {
         points,
+        points_of: Some(particles::X.path),
         n_points: n,
         body,
         boundary,
@@ -336,6 +340,7 @@ impl View<'_> {
         };
         View {
             points: self.points,
+            points_of: self.points_of,
             n_points: self.n_points,
             body: own(self.body),
             boundary: own(self.boundary),
@@ -448,14 +453,33 @@ fn union<'v, 'a: 'v>(
     out
 }
 
-/// Write `/VTKHDF` for `st` into the open file `h` (datasets of at least
-/// `compress_above` elements compressed): the arrays the state holds in
-/// VTK's shape as hard links to its datasets.
-pub fn write_view(h: &hdf5::File, st: &State, compress_above: usize) -> hdf5::Result<()> {
+/// Write `/VTKHDF` for `st` into the open file `h`, its own datasets stored
+/// as `storage` says: the arrays the state holds in VTK's shape as hard
+/// links to its datasets, and (unless [`Storage::Contiguous`]) `Points` a
+/// virtual dataset on `/particles/x` ([`write_points`]).
+pub(crate) fn write_view(h: &hdf5::File, st: &State, storage: Storage) -> hdf5::Result<()> {
     match view_of(st) {
-        Some(v) => write_series(h, &[(0.0, v)], false, compress_above),
+        Some(v) => write_views(h, &[(0.0, v)], false, storage),
         None => Ok(()), // nothing to show (e.g. an archive's root)
     }
+}
+
+/// The body block's `Points` (`N x 3`) of a single view whose points are
+/// the state's `N x 2` dataset `source`: an HDF5 virtual dataset that maps
+/// columns 0 and 1 onto `source` in the same file (`"."`, so the mapping
+/// survives the rename of the atomic write and any later move) and reads
+/// its unmapped column 2 as the fill value 0. No bytes of its own (2.4 MB
+/// less at 100,316 particles); the virtual layout needs HDF5 1.10 or later
+/// to read (VTK 9.4+ and h5py bundle 1.12 or later), the state's own
+/// datasets keep the 1.8 format.
+fn write_points(g: &hdf5::Group, source: &str, n: usize) -> hdf5::Result<()> {
+    g.new_dataset::<f64>()
+        .shape([n, 3])
+        .obj_track_times(false)
+        .fill_value(0.0f64)
+        .virtual_map(".", source, [n, 2], (.., ..), [n, 3], (.., 0..2))
+        .create("Points")?;
+    Ok(())
 }
 
 /// Write `/VTKHDF` as one view (`temporal = false`: a static data set, its
@@ -470,10 +494,15 @@ pub fn write_series(
     temporal: bool,
     compress_above: usize,
 ) -> hdf5::Result<()> {
+    write_views(h, views, temporal, Storage::Above(compress_above))
+}
+
+/// [`write_series`] with the datasets stored as `storage` says.
+fn write_views(h: &hdf5::File, views: &[(f64, View<'_>)], temporal: bool, storage: Storage) -> hdf5::Result<()> {
     if views.is_empty() {
         return Ok(());
     }
-    let write = |g: &hdf5::Group, name: &str, d: &Data| write_data_c(g, name, d, compress_above).map(drop);
+    let write = |g: &hdf5::Group, name: &str, d: &Data| write_data_c(g, name, d, storage).map(drop);
     let root = new_ordered_group(h, "VTKHDF")?;
     version_attr(&root)?;
     type_attr(&root, "MultiBlockDataSet")?;
@@ -487,13 +516,20 @@ pub fn write_series(
         let pd = new_group(&g, "PointData")?;
         let pd_names = union(views, |v| &v.body.point_data);
         if k == 0 {
-            let pts: Vec<f64> = views.iter().flat_map(|(_, v)| v.points.iter().copied()).collect();
-            let rows = pts.len() / 3;
-            write(
-                &g,
-                "Points",
-                &Data::F64(ArrayD::from_shape_vec(IxDyn(&[rows, 3]), pts).unwrap()),
-            )?;
+            match views[0].1.points_of {
+                Some(src) if !temporal && storage != Storage::Contiguous && views[0].1.n_points > 0 => {
+                    write_points(&g, src, views[0].1.n_points)?
+                }
+                _ => {
+                    let pts: Vec<f64> = views.iter().flat_map(|(_, v)| v.points.iter().copied()).collect();
+                    let rows = pts.len() / 3;
+                    write(
+                        &g,
+                        "Points",
+                        &Data::F64(ArrayD::from_shape_vec(IxDyn(&[rows, 3]), pts).unwrap()),
+                    )?;
+                }
+            }
             for (name, like) in &pd_names {
                 let first = views[0].1.body.point_data.iter().find(|a| a.name == *name);
                 match first.and_then(|a| a.link.as_ref()) {
@@ -888,7 +924,8 @@ mod tests {
         s.set_f64_2d("/gauss/eig_C", &vec![1.0; 2 * t], 2);
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("big.h5");
-        s.write(&p).unwrap();
+        // Contiguous, so that the file's size is the sum of its datasets'.
+        s.write_contiguous(&p).unwrap();
         let bytes = |d: &Data| d.shape().iter().product::<usize>() * if matches!(d, Data::U8(_)) { 1 } else { 8 };
         let state: usize = s.data.values().map(bytes).sum();
         let linked: usize = ["/mesh/area", "/mesh/piece", "/gauss/F", "/gauss/F_old", "/gauss/eig_C"]
@@ -904,6 +941,44 @@ mod tests {
             "{size} vs {state} + {own} (copies: {linked})"
         );
         assert!(linked > 64 << 10, "a copy would be seen");
+    }
+
+    /// The default write maps `Points` onto `/particles/x` (a virtual
+    /// dataset with no bytes of its own, z read as the fill value 0), also
+    /// after the file is moved to another folder; the contiguous write and
+    /// the compressed one read the same.
+    #[test]
+    fn points_are_a_virtual_dataset_on_the_positions() {
+        let n = 30_000;
+        let mut s = sample(true);
+        let x: Vec<crate::Point> = (0..n).map(|k| [k as f64 * 0.25, (k % 7) as f64 - 1e-3]).collect();
+        s.set_points("/particles/x", &x);
+        s.set_i64("/particles/id", &(0..n as i64).collect::<Vec<_>>());
+        for path in ["/particles/X0", "/particles/F"] {
+            s.data.remove(path);
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let moved = tempfile::tempdir().unwrap();
+        let want: Vec<f64> = x.iter().flat_map(|p| [p[0], p[1], 0.0]).collect();
+        for (k, write) in [State::write, State::write_contiguous, State::write_deflated].iter().enumerate() {
+            let p = dir.path().join(format!("v{k}.h5"));
+            write(&s, &p).unwrap();
+            let q = moved.path().join("elsewhere.h5");
+            std::fs::rename(&p, &q).unwrap();
+            let h = hdf5::File::open(&q).unwrap();
+            let pts = h.dataset("VTKHDF/body/Points").unwrap();
+            assert_eq!(pts.shape(), vec![n, 3]);
+            assert_eq!(pts.read_raw::<f64>().unwrap(), want, "write {k}");
+            let virtual_ = pts.layout() == hdf5::plist::dataset_create::Layout::Virtual;
+            assert_eq!(virtual_, k != 1, "write {k}");
+            if virtual_ {
+                assert_eq!(pts.storage_size(), 0);
+            } else {
+                assert_eq!(pts.storage_size() as usize, 24 * n);
+            }
+            let b = h.dataset("VTKHDF/boundary/Points").unwrap();
+            assert_eq!(b.read_raw::<f64>().unwrap(), want);
+        }
     }
 
     #[test]
