@@ -37,7 +37,7 @@ def objects(path):
                 kind = "deflate" if o.compression else "chunked"
             else:
                 kind = "contiguous"
-            info[key] = (o.shape, o.dtype.str, kind, o.id.get_storage_size())
+            info[key] = (o.shape, o.dtype.str.lstrip("|"), kind, o.id.get_storage_size())
         h.visititems_links(visit)
     out = {}
     for key, ns in names.items():

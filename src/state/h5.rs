@@ -550,8 +550,9 @@ pub(crate) const COMPRESS_ABOVE: usize = 1 << 16;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Storage {
     /// Every dataset contiguous, uncompressed (and the VTKHDF view's
-    /// `Points` a copy): what pfem wrote by default before the storage was
-    /// chosen per dataset; [`crate::state::State::write_contiguous`].
+    /// `Points` and `Connectivity` copies): what pfem wrote by default
+    /// before the storage was chosen per dataset;
+    /// [`crate::state::State::write_contiguous`].
     Contiguous,
     /// The default of state files: a dataset of at least [`COMPRESS_ABOVE`]
     /// values is chunked and compressed (shuffle + deflate 1) when
@@ -777,9 +778,14 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut sizes = Vec::new();
         let mut first_bytes = None;
-        for (k, storage) in [Storage::Adaptive, Storage::Contiguous, Storage::Above(COMPRESS_ABOVE), Storage::Adaptive]
-            .into_iter()
-            .enumerate()
+        for (k, storage) in [
+            Storage::Adaptive,
+            Storage::Contiguous,
+            Storage::Above(COMPRESS_ABOVE),
+            Storage::Adaptive,
+        ]
+        .into_iter()
+        .enumerate()
         {
             let p = dir.path().join(format!("s{k}.h5"));
             write_atomic(&p, |h| write_tree(h, &st, storage)).unwrap();

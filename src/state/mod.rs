@@ -59,7 +59,8 @@ impl State {
     }
 
     /// Like [`State::write`] with every dataset contiguous and uncompressed
-    /// and the VTKHDF view's `Points` a copy instead of a virtual dataset:
+    /// and the VTKHDF view's `Points` and `Connectivity` copies instead of
+    /// virtual datasets:
     /// what pfem wrote by default before (the same data, read the same; the
     /// whole file readable by HDF5 1.8). The baseline of
     /// `benches/state_io.rs`.

@@ -26,11 +26,16 @@
 //! or cell: `n` or `n x k`; the tensors of schema v3 are `n x 4` rows for
 //! this) is an HDF5 hard link to that dataset: `/VTKHDF/body/CellData/gauss_F`
 //! *is* `/gauss/F`. The boundary block's points and point data are hard links
-//! to the body's. Only what VTK needs in another shape is written: `Points`
-//! (`N x 3`), `Connectivity` (flat), `Offsets`, `Types`, the counts, the
-//! boundary block's cells and cell data (a few rows per boundary segment), and
-//! a flattened copy of a tensor stored `n x 2 x 2` (a v1/v2 state written back
-//! by `pfem extract`).
+//! to the body's. `Points` (`N x 3`) and the body's `Connectivity` (flat)
+//! are HDF5 virtual datasets on `/particles/x` (z read as the fill value 0)
+//! and `/mesh/triangles` ([`write_points`], [`write_connectivity`]): no bytes
+//! of their own. Only what VTK needs and the state does not hold is written:
+//! `Offsets`, `Types`, the counts, the boundary block's cells and cell data
+//! (a few rows per boundary segment), and a flattened copy of a tensor stored
+//! `n x 2 x 2` (a v1/v2 state written back by `pfem extract`); `Offsets` and
+//! `Types` compress to almost nothing and are stored compressed
+//! ([`Storage::Adaptive`]). [`Storage::Contiguous`] (`State::write_contiguous`)
+//! writes `Points` and `Connectivity` as copies.
 //!
 //! VTK (9.7) reads field data of a composite data set only at its top level
 //! (`/VTKHDF/FieldData`), not of its blocks, so `step` and `load_factor` are
@@ -99,6 +104,9 @@ pub struct View<'a> {
     /// The state dataset (`N x 2`) the points are, with z = 0: a single
     /// state's view maps `Points` onto it instead of writing them.
     pub points_of: Option<&'static str>,
+    /// The state dataset (`T x 3`) whose rows are the body block's cells in
+    /// order: a single state's view maps `Connectivity` onto it.
+    pub cells_of: Option<&'static str>,
     pub n_points: usize,
     pub body: Block<'a>,
     pub boundary: Block<'a>,
@@ -318,6 +326,7 @@ pub fn view_of(st: &State) -> Option<View<'_>> {
     Some(View {
         points,
         points_of: Some(particles::X.path),
+        cells_of: tris.as_ref().filter(|t| !t.is_empty()).map(|_| mesh::TRIANGLES.path),
         n_points: n,
         body,
         boundary,
@@ -341,6 +350,7 @@ impl View<'_> {
         View {
             points: self.points,
             points_of: self.points_of,
+            cells_of: self.cells_of,
             n_points: self.n_points,
             body: own(self.body),
             boundary: own(self.boundary),
@@ -497,6 +507,20 @@ pub fn write_series(
     write_views(h, views, temporal, Storage::Above(compress_above))
 }
 
+/// The body block's `Connectivity` (`3 T`, flat) of a single view whose
+/// cells are the rows of the state's `T x 3` dataset `source`
+/// (`/mesh/triangles`): a virtual dataset that maps the whole of `source`,
+/// row after row, onto it (like [`write_points`]; HDF5 reads the `T x 3`
+/// selection into the flat one in row-major order). No bytes of its own.
+fn write_connectivity(g: &hdf5::Group, source: &str, t: usize) -> hdf5::Result<()> {
+    g.new_dataset::<i64>()
+        .shape([3 * t])
+        .obj_track_times(false)
+        .virtual_map(".", source, [t, 3], (.., ..), [3 * t], ..)
+        .create("Connectivity")?;
+    Ok(())
+}
+
 /// [`write_series`] with the datasets stored as `storage` says.
 fn write_views(h: &hdf5::File, views: &[(f64, View<'_>)], temporal: bool, storage: Storage) -> hdf5::Result<()> {
     if views.is_empty() {
@@ -560,11 +584,18 @@ fn write_views(h: &hdf5::File, views: &[(f64, View<'_>)], temporal: bool, storag
             "NumberOfConnectivityIds",
             &counts(&|v| block_of(v, k).connectivity.len()),
         )?;
-        let conn: Vec<i64> = views
-            .iter()
-            .flat_map(|(_, v)| block_of(v, k).connectivity.iter().copied())
-            .collect();
-        write(&g, "Connectivity", &i64s(conn))?;
+        match views[0].1.cells_of {
+            Some(src) if k == 0 && !temporal && storage != Storage::Contiguous => {
+                write_connectivity(&g, src, views[0].1.body.n_cells())?
+            }
+            _ => {
+                let conn: Vec<i64> = views
+                    .iter()
+                    .flat_map(|(_, v)| block_of(v, k).connectivity.iter().copied())
+                    .collect();
+                write(&g, "Connectivity", &i64s(conn))?;
+            }
+        }
         let offsets: Vec<i64> = views
             .iter()
             .flat_map(|(_, v)| block_of(v, k).offsets.iter().copied())
@@ -944,9 +975,10 @@ mod tests {
     }
 
     /// The default write maps `Points` onto `/particles/x` (a virtual
-    /// dataset with no bytes of its own, z read as the fill value 0), also
-    /// after the file is moved to another folder; the contiguous write and
-    /// the compressed one read the same.
+    /// dataset with no bytes of its own, z read as the fill value 0) and the
+    /// body's `Connectivity` onto `/mesh/triangles`, also after the file is
+    /// moved to another folder; the contiguous write (copies) and the
+    /// compressed one read the same.
     #[test]
     fn points_are_a_virtual_dataset_on_the_positions() {
         let n = 30_000;
@@ -960,7 +992,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let moved = tempfile::tempdir().unwrap();
         let want: Vec<f64> = x.iter().flat_map(|p| [p[0], p[1], 0.0]).collect();
-        for (k, write) in [State::write, State::write_contiguous, State::write_deflated].iter().enumerate() {
+        for (k, write) in [State::write, State::write_contiguous, State::write_deflated]
+            .iter()
+            .enumerate()
+        {
             let p = dir.path().join(format!("v{k}.h5"));
             write(&s, &p).unwrap();
             let q = moved.path().join("elsewhere.h5");
@@ -978,6 +1013,14 @@ mod tests {
             }
             let b = h.dataset("VTKHDF/boundary/Points").unwrap();
             assert_eq!(b.read_raw::<f64>().unwrap(), want);
+            // The body's cells: the rows of /mesh/triangles, flat.
+            let c = h.dataset("VTKHDF/body/Connectivity").unwrap();
+            assert_eq!(c.read_raw::<i64>().unwrap(), [0, 1, 2, 0, 2, 3], "write {k}");
+            assert_eq!(
+                c.layout() == hdf5::plist::dataset_create::Layout::Virtual,
+                k != 1,
+                "write {k}"
+            );
         }
     }
 
