@@ -50,7 +50,7 @@ fn per_value(st: &State) -> String {
             Data::U8(a) => a.iter().for_each(|v| h.update([*v])),
         }
     }
-    format!("{:x}", h.finalize())
+    pfem::state::hex(&h.finalize())
 }
 
 /// The same bytes in blocks of 8 KiB.
@@ -78,7 +78,7 @@ fn blocked(st: &State) -> String {
         }
     }
     h.update(&buf[..n]);
-    format!("{:x}", h.finalize())
+    pfem::state::hex(&h.finalize())
 }
 
 fn main() {

@@ -559,8 +559,8 @@ pub(crate) enum Storage {
     /// [`predicted_ratio`] says deflate stores it in at most
     /// [`COMPRESSIBLE`] of its bytes (indices, ids, piece numbers, flags,
     /// reactions that are zero away from the supports, lattice positions);
-    /// the rest (the float fields, which deflate shrinks by only 20-30 %
-    /// at a tenth of the speed) contiguous.
+    /// the rest (the float fields, which deflate shrinks by only 22-31 %,
+    /// at 3 to 30 times the time per byte) contiguous.
     Adaptive,
     /// Every dataset of at least this many values compressed (`[output]
     /// compression = true`: [`COMPRESS_ABOVE`]; archives: 4,096).
@@ -577,9 +577,10 @@ pub(crate) const COMPRESSIBLE: f64 = 0.7;
 /// -sum_b p_k(b) log2 p_k(b)` bits per byte, summed over the planes and
 /// divided by 8 bits times the value's width: `sum_k H_k / (8 w)`. Deflate's
 /// Huffman stage alone codes each plane in about `H_k` bits per byte, and
-/// its matches only do better (the punched strip's step file: triangles
-/// predicted 0.26, stored 0.031; `/particles/X0` 0.63 and 0.16; the float
-/// fields 0.75-0.88 and 0.69-0.78). Estimated on 16 evenly spaced blocks of
+/// its matches only do better (the punched strip's step file at 100,316
+/// particles: `/mesh/triangles` predicted 0.26, stored in 0.038 of its
+/// bytes; `/particles/X0` 0.63 and 0.245; the float fields predicted
+/// 0.75-0.88, zlib 1 on their shuffled bytes 0.69-0.78). Estimated on 16 evenly spaced blocks of
 /// 1,024 values (all of them for a smaller dataset), so it costs
 /// microseconds and depends on the values only: the same state gives the
 /// same file.

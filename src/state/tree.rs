@@ -72,9 +72,8 @@ impl Data {
 
 /// Feed the little-endian bytes of `values` to `h` in blocks of 8 KiB: the
 /// same byte stream as one `update` per value (so the same digest), without
-/// the per-call cost of hashing 8 bytes at a time (measured: the data hash
-/// of a 58 MB step file of the punched strip took MEASURE_HASH as long that way,
-/// docs/benchmarks-step.md, "The step file").
+/// the per-call cost of hashing 8 bytes at a time (`benches/state_io.rs`
+/// times both on a step file).
 fn hash_le(h: &mut Sha256, values: impl Iterator<Item = [u8; 8]>) {
     let mut buf = [0u8; 8192];
     let mut n = 0;
