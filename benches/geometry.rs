@@ -43,7 +43,10 @@
 //! (triangles with `R <= r`, regular and singular segments, with pfem's exact
 //! predicates) on spade's own half-edge structure, no canonical form. Its
 //! triangle and segment sets are checked equal to pfem's (`alpha_shape_of`) once,
-//! outside the timing. `--csv FILE` writes the points as `x,y` rows (shortest
+//! outside the timing. Interleaved with it, pfem's own detect without I/O as
+//! `pfem detect` runs it (the triangulation before its canonical form, `h_min`,
+//! the parallel classification), checked equal too: the line ends with its
+//! time and the ratio pfem / spade. `--csv FILE` writes the points as `x,y` rows (shortest
 //! round-trip decimals) for `pfem init` (`shape = "file"`), so `pfem detect` runs on
 //! exactly the same points (`scripts/bench_geometry.sh`, the peers' part).
 
@@ -52,8 +55,8 @@ use common::median;
 use std::io::Write;
 use std::time::Instant;
 
-use pfem::geometry::alpha_shape::alpha_shape_of;
-use pfem::geometry::delaunay::{retriangulate, triangulate, triangulate_counting};
+use pfem::geometry::alpha_shape::{alpha_shape_of, alpha_shape_unordered};
+use pfem::geometry::delaunay::{retriangulate, triangulate, triangulate_counting, triangulate_unordered};
 use pfem::geometry::predicates::{circumradius_le, edge_le_2r, strictly_in_diametral_circle};
 use pfem::geometry::topology::mesh_report;
 use pfem::testing::{self, Rng};
@@ -250,12 +253,25 @@ fn spade_detect(kind: &str, pts: &[Point]) -> (Vec<[u32; 3]>, Vec<[u32; 2]>) {
     (tris, segs)
 }
 
-/// Times [`spade_detect`] `runs` times; checks once that it found pfem's
-/// complex and segments (as sets).
+/// pfem's detect without I/O, as `pfem detect` runs it: the triangulation
+/// before its canonical form, `h_min` = its shortest edge, the alpha
+/// classification (parallel over rayon's pool).
+fn pfem_detect(kind: &str, pts: &[Point]) -> (usize, Vec<[u32; 2]>) {
+    let tri = triangulate_unordered(pts).expect("valid points");
+    let hmin = tri.shortest_edge();
+    let r = if kind == "uniform" { 1.0 } else { 1.3 * hmin };
+    let shape = alpha_shape_unordered(&tri, r).expect("valid r");
+    (shape.triangles.len(), shape.segments)
+}
+
+/// Times [`spade_detect`] `runs` times and, interleaved, [`pfem_detect`];
+/// checks once that both found pfem's complex and segments (as sets).
 fn baseline(kind: &str, n: usize, runs: usize) {
     let pts = points(kind, n);
     let (mut tw, mut tc) = (vec![], vec![]);
+    let (mut pw, mut pc) = (vec![], vec![]);
     let mut last = None;
+    let mut ours = None;
     for _ in 0..runs {
         let c0 = cpu_seconds();
         let t0 = Instant::now();
@@ -263,6 +279,12 @@ fn baseline(kind: &str, n: usize, runs: usize) {
         tw.push(t0.elapsed().as_secs_f64());
         tc.push(cpu_seconds() - c0);
         last = Some(out);
+        let c0 = cpu_seconds();
+        let t0 = Instant::now();
+        let out = pfem_detect(kind, &pts);
+        pw.push(t0.elapsed().as_secs_f64());
+        pc.push(cpu_seconds() - c0);
+        ours = Some(out);
     }
     let (mut tris, mut segs) = last.unwrap();
     let tri = triangulate(&pts).expect("valid points");
@@ -276,15 +298,23 @@ fn baseline(kind: &str, n: usize, runs: usize) {
     segs.sort_unstable();
     assert!(tris == shape.triangles, "spade baseline: triangles differ from pfem's");
     assert!(segs == shape.segments, "spade baseline: segments differ from pfem's");
+    let (n_complex, our_segs) = ours.unwrap();
+    assert!(
+        n_complex == shape.triangles.len() && our_segs == shape.segments,
+        "pfem's unordered path differs from the canonical one"
+    );
     println!(
-        "spade {:8} {:>8} runs {:2}  total {:8.4} s  cpu {:8.3} s  tri {:8} seg {:7}  (equal to pfem's)",
+        "spade {:8} {:>8} runs {:2}  total {:8.4} s  cpu {:8.3} s  tri {:8} seg {:7}  (equal to pfem's)  pfem in-process {:8.4} s  cpu {:8.3} s  ratio {:5.2}",
         kind,
         n,
         runs,
-        median(tw),
+        median(tw.clone()),
         median(tc),
         tris.len(),
-        segs.len()
+        segs.len(),
+        median(pw.clone()),
+        median(pc),
+        median(pw) / median(tw)
     );
 }
 

@@ -230,7 +230,7 @@ pub(super) fn detect(
         json!({"alpha": alpha, "h_min": h_min.map(|m| format!("{m:?}")), "method": method.map(|m| format!("{m:?}"))});
     let opts = pipeline::DetectOptions { alpha, h_min, method };
     stage_command(input, out, Stage::Detect, options, |l| {
-        pipeline::detect::run(&l, &opts, &mut pipeline::GeomCache::default())
+        pipeline::detect::run(&l, &opts, &mut pipeline::GeomCache::one_shot())
     })
 }
 

@@ -47,7 +47,11 @@
 
 use std::collections::HashMap;
 
-use crate::geometry::delaunay::{find_duplicate, triangulate, validate_points, GeometryError, Triangulation};
+use rayon::prelude::*;
+
+use crate::geometry::delaunay::{
+    find_duplicate, triangulate, triangulate_unordered, validate_points, GeometryError, Triangulation, Unordered,
+};
 use crate::geometry::predicates::{circumradius_le, edge_le_2r, orient2d, strictly_in_diametral_circle};
 use crate::geometry::{dist, NONE};
 use crate::Point;
@@ -108,7 +112,7 @@ pub fn circle_centres(a: Point, b: Point, r: f64) -> Option<[Point; 2]> {
 /// `h_min`: the smallest distance between two distinct particles, as the
 /// shortest Delaunay edge. Same validation as [`triangulate`].
 pub fn h_min(points: &[Point]) -> Result<f64, GeometryError> {
-    Ok(triangulate(points)?.shortest_edge(points))
+    Ok(triangulate_unordered(points)?.shortest_edge())
 }
 
 fn check_radius(r: f64) -> Result<(), GeometryError> {
@@ -125,7 +129,7 @@ pub fn alpha_shape(points: &[Point], r: f64, method: Method) -> Result<AlphaShap
     match method {
         Method::Delaunay => {
             let tri = triangulate(points)?;
-            Ok(classify(&tri, points, r))
+            Ok(classify(&tri.triangles, &tri.neighbors, points, None, r))
         }
         Method::Pairs => alpha_shape_pairs(points, r),
     }
@@ -135,63 +139,106 @@ pub fn alpha_shape(points: &[Point], r: f64, method: Method) -> Result<AlphaShap
 /// (e.g. to reuse it for `h_min`). `r` must be finite and > 0.
 pub fn alpha_shape_of(tri: &Triangulation, points: &[Point], r: f64) -> Result<AlphaShape, GeometryError> {
     check_radius(r)?;
-    Ok(classify(tri, points, r))
+    Ok(classify(&tri.triangles, &tri.neighbors, points, None, r))
 }
 
-/// One pass over the triangles and one over their edges (each interior edge is
-/// visited from its lower-numbered triangle).
-fn classify(tri: &Triangulation, points: &[Point], r: f64) -> AlphaShape {
+/// The Delaunay method on the [`Unordered`] triangulation of `points`
+/// (`triangulate_unordered`): the same segments and kinds as
+/// [`alpha_shape_of`] on the canonical triangulation (they depend only on the
+/// set of triangles); `triangles`, the complex, in the unordered
+/// triangulation's order (each counter-clockwise, any rotation), in input
+/// indices. `r` must be finite and > 0.
+pub fn alpha_shape_unordered(tri: &Unordered, r: f64) -> Result<AlphaShape, GeometryError> {
+    check_radius(r)?;
+    let (t, nbr, pos, idx) = tri.parts();
+    Ok(classify(t, nbr, pos, Some(idx), r))
+}
+
+/// The alpha complex of the [`Unordered`] triangulation as flags: `inside[t]`
+/// iff its triangle `t` has circumradius `R <= r` (exact), computed in
+/// parallel. With [`Unordered::into_canonical_part`] this gives the complex
+/// of [`alpha_shape_of`] on the canonical triangulation and its neighbours
+/// (`topology::complex_neighbors`). `r` must be finite and > 0.
+pub fn complex_flags(tri: &Unordered, r: f64) -> Result<Vec<bool>, GeometryError> {
+    check_radius(r)?;
+    let (t, _, pos, _) = tri.parts();
+    Ok(inside_flags(t, pos, r))
+}
+
+/// `circumradius_le(r)` of every triangle, in parallel.
+fn inside_flags(tri: &[[u32; 3]], points: &[Point], r: f64) -> Vec<bool> {
     let p = |i: u32| points[i as usize];
-    let inside: Vec<bool> = tri
-        .triangles
-        .iter()
+    tri.par_iter()
+        .with_min_len(CHUNK)
         .map(|t| circumradius_le(p(t[0]), p(t[1]), p(t[2]), r))
-        .collect();
-    let mut segs: Vec<([u32; 2], EdgeKind)> = Vec::new();
-    for (t, tr) in tri.triangles.iter().enumerate() {
-        for k in 0..3 {
-            let g = tri.neighbors[t][k];
-            if g != NONE && (g as usize) < t {
-                continue; // visited from g
-            }
-            let (a, b) = (tr[k], tr[(k + 1) % 3]);
-            let in_t = inside[t];
-            let in_g = g != NONE && inside[g as usize];
-            if in_t && !in_g {
-                segs.push(([a, b], EdgeKind::Regular));
-            } else if in_g && !in_t {
-                segs.push(([b, a], EdgeKind::Regular));
-            } else if !in_t && !in_g {
-                // singular candidate
-                if !edge_le_2r(p(a), p(b), r) {
-                    continue;
+        .collect()
+}
+
+/// Triangles per task of the parallel passes (results do not depend on it,
+/// nor on the number of threads).
+const CHUNK: usize = 1 << 14;
+
+/// One pass over the triangles and one over their edges (each interior edge is
+/// visited from its lower-numbered triangle), both in parallel; the segments
+/// are then sorted, so the result does not depend on the number of threads.
+/// `tri`/`nbr` index `points`; `rename[v]` is the input index of point `v`
+/// (`None`: `v` itself), the numbering of the result (a singular segment is
+/// `[min, max]` in it).
+fn classify(tri: &[[u32; 3]], nbr: &[[u32; 3]], points: &[Point], rename: Option<&[u32]>, r: f64) -> AlphaShape {
+    let p = |i: u32| points[i as usize];
+    let name = |v: u32| rename.map_or(v, |m| m[v as usize]);
+    let inside = &inside_flags(tri, points, r);
+    let mut segs: Vec<([u32; 2], EdgeKind)> = (0..tri.len())
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .flat_map_iter(|t| {
+            let tr = tri[t];
+            (0..3).filter_map(move |k| {
+                let g = nbr[t][k];
+                if g != NONE && (g as usize) < t {
+                    return None; // visited from g
                 }
-                let opp_t = tr[(k + 2) % 3];
-                if strictly_in_diametral_circle(p(a), p(b), p(opp_t)) {
-                    continue;
-                }
-                if g != NONE {
-                    let gt = tri.triangles[g as usize];
-                    let opp_g = gt
-                        .iter()
-                        .copied()
-                        .find(|&v| v != a && v != b)
-                        .expect("neighbour shares the edge");
-                    if strictly_in_diametral_circle(p(a), p(b), p(opp_g)) {
-                        continue;
+                let (a, b) = (tr[k], tr[(k + 1) % 3]);
+                let in_t = inside[t];
+                let in_g = g != NONE && inside[g as usize];
+                let (na, nb) = (name(a), name(b));
+                if in_t && !in_g {
+                    Some(([na, nb], EdgeKind::Regular))
+                } else if in_g && !in_t {
+                    Some(([nb, na], EdgeKind::Regular))
+                } else if !in_t && !in_g {
+                    // singular candidate
+                    if !edge_le_2r(p(a), p(b), r) {
+                        return None;
                     }
+                    let opp_t = tr[(k + 2) % 3];
+                    if strictly_in_diametral_circle(p(a), p(b), p(opp_t)) {
+                        return None;
+                    }
+                    if g != NONE {
+                        let gt = tri[g as usize];
+                        let opp_g = gt
+                            .iter()
+                            .copied()
+                            .find(|&v| v != a && v != b)
+                            .expect("neighbour shares the edge");
+                        if strictly_in_diametral_circle(p(a), p(b), p(opp_g)) {
+                            return None;
+                        }
+                    }
+                    Some(([na.min(nb), na.max(nb)], EdgeKind::Singular))
+                } else {
+                    None
                 }
-                segs.push(([a.min(b), a.max(b)], EdgeKind::Singular));
-            }
-        }
-    }
-    segs.sort_unstable();
+            })
+        })
+        .collect();
+    segs.par_sort_unstable();
     let triangles = tri
-        .triangles
         .iter()
-        .zip(&inside)
+        .zip(inside)
         .filter(|(_, &i)| i)
-        .map(|(t, _)| *t)
+        .map(|(t, _)| t.map(name))
         .collect();
     AlphaShape {
         segments: segs.iter().map(|s| s.0).collect(),

@@ -16,6 +16,8 @@
 //! Edge adjacency is built in O(T) by bucketing directed edges by their origin
 //! vertex (no hashing, no comparison sort).
 
+use rayon::prelude::*;
+
 use crate::geometry::predicates::{circumradius_le, orient2d};
 use crate::Point;
 
@@ -149,9 +151,23 @@ pub fn mesh_report_with_neighbors(
     neighbors: &[[u32; 3]],
     segments: &[[u32; 2]],
 ) -> MeshReport {
+    let figures = triangle_figures(points, triangles);
+    mesh_report_with_figures(points, triangles, neighbors, &figures, segments)
+}
+
+/// [`mesh_report_with_neighbors`] with the triangles' figures already
+/// computed ([`triangle_figures`]; the mesh stage stores the areas too).
+pub fn mesh_report_with_figures(
+    points: &[Point],
+    triangles: &[[u32; 3]],
+    neighbors: &[[u32; 3]],
+    figures: &[(f64, f64)],
+    segments: &[[u32; 2]],
+) -> MeshReport {
     assert_eq!(neighbors.len(), triangles.len(), "one neighbour triple per triangle");
+    assert_eq!(figures.len(), triangles.len(), "one figure pair per triangle");
     let n = points.len();
-    let q = quality(points, triangles);
+    let q = quality_of(figures);
     let (piece, n_pieces) = flood_pieces(triangles.len(), |t, out| {
         out.extend(neighbors[t as usize].iter().copied().filter(|&g| g != NONE));
     });
@@ -276,14 +292,29 @@ impl Quality {
 }
 
 fn quality(points: &[Point], triangles: &[[u32; 3]]) -> Quality {
+    quality_of(&triangle_figures(points, triangles))
+}
+
+/// `(area, smallest angle in degrees)` of every triangle
+/// ([`area_and_min_angle`]), computed in parallel: the same values in the same
+/// order with any number of threads.
+pub fn triangle_figures(points: &[Point], triangles: &[[u32; 3]]) -> Vec<(f64, f64)> {
+    triangles
+        .par_iter()
+        .with_min_len(1 << 14)
+        .map(|t| area_and_min_angle(points[t[0] as usize], points[t[1] as usize], points[t[2] as usize]))
+        .collect()
+}
+
+/// The quality figures from the triangles' figures, folded in the triangles'
+/// order (so the total area is the same sum whatever computed the figures).
+fn quality_of(figures: &[(f64, f64)]) -> Quality {
     let mut min_area = f64::INFINITY;
     let mut max_area: f64 = 0.0;
     let mut total_area = 0.0;
     let mut min_angle = f64::INFINITY;
     let mut n_slivers = 0;
-    for t in triangles {
-        let [a, b, c] = t.map(|i| points[i as usize]);
-        let (area, ang) = area_and_min_angle(a, b, c);
+    for &(area, ang) in figures {
         min_area = min_area.min(area);
         max_area = max_area.max(area);
         total_area += area;
@@ -292,12 +323,12 @@ fn quality(points: &[Point], triangles: &[[u32; 3]]) -> Quality {
             n_slivers += 1;
         }
     }
-    if triangles.is_empty() {
+    if figures.is_empty() {
         min_area = 0.0;
         min_angle = 0.0;
     }
     Quality {
-        n_triangles: triangles.len(),
+        n_triangles: figures.len(),
         min_area,
         max_area,
         total_area,

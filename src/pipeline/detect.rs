@@ -36,14 +36,28 @@ fn id_key(ids: &[i64], s: [u32; 2]) -> (i64, i64) {
 /// method, the alpha-complex found with it. `mesh` uses them when its input
 /// holds exactly those positions and radius (so it does not triangulate a
 /// second time); the results are the same as without the cache.
+///
+/// A [`GeomCache::one_shot`] cache keeps nothing: for a detection whose
+/// triangulation no later stage uses (`pfem detect`), which then skips the
+/// canonical form of the triangulation (the segments do not depend on it).
 #[derive(Default)]
 pub struct GeomCache {
     pub(super) positions: Vec<Point>,
     pub(super) tri: Option<delaunay::Triangulation>,
     pub(super) complex: Option<(f64, Vec<[u32; 3]>)>,
+    one_shot: bool,
 }
 
 impl GeomCache {
+    /// A cache for one detection whose geometry nobody reads afterwards: it
+    /// stays empty (see [`GeomCache`]).
+    pub fn one_shot() -> GeomCache {
+        GeomCache {
+            one_shot: true,
+            ..GeomCache::default()
+        }
+    }
+
     pub(super) fn triangulation_of(&self, x: &[Point]) -> Option<&delaunay::Triangulation> {
         self.tri.as_ref().filter(|_| self.positions.as_slice() == x)
     }
@@ -75,13 +89,27 @@ pub fn run(input: &Loaded, opts: &DetectOptions, cache: &mut GeomCache) -> Resul
     let Particles { id: ids, x0, x, f } = Particles::read(input).map_err(Error::Input)?;
     let n = x.len();
 
+    // The geometry, and on the other core meanwhile what does not depend on
+    // it: the previous boundary, the previous mesh's area, the copy of the
+    // input and the hash of the positions (rayon's pool; the same results in
+    // either order, or in one thread).
+    let (detected, prepared) = rayon::join(
+        || detect_boundary(input, &x, &x0, alpha, current, method, cache),
+        || prepare(input, &x, &scene, n),
+    );
     let Detected {
         shape,
         h_min,
         r,
         delaunay_how,
         reused,
-    } = detect_boundary(input, &x, &x0, alpha, current, method, cache)?;
+    } = detected?;
+    let Prepared {
+        prev,
+        area_before,
+        mut out,
+        x_hash,
+    } = prepared?;
 
     let segs = &shape.segments;
     let stretch_of = |s: [u32; 2]| {
@@ -101,11 +129,6 @@ pub fn run(input: &Loaded, opts: &DetectOptions, cache: &mut GeomCache) -> Resul
 
     // Lost and gained against the previous boundary (by particle id).
     let now: BTreeSet<(i64, i64)> = segs.iter().map(|&s| id_key(&ids, s)).collect();
-    let prev: Vec<[u32; 2]> = if input.has_key(boundary::SEGMENTS) {
-        input.field(boundary::SEGMENTS, n).map_err(Error::Input)?
-    } else {
-        Vec::new()
-    };
     let prev_set: BTreeSet<(i64, i64)> = prev.iter().map(|&s| id_key(&ids, s)).collect();
     let lost: Vec<(i64, i64)> = prev_set.difference(&now).copied().collect();
     let gained: Vec<(i64, i64)> = if prev.is_empty() {
@@ -128,25 +151,7 @@ pub fn run(input: &Loaded, opts: &DetectOptions, cache: &mut GeomCache) -> Resul
         let (i, j) = (row_of[&a], row_of[&b]);
         dist(x[i], x[j]) / dist(x0[i], x0[j])
     };
-    // Area of the previous mesh at the moved positions: what remeshing starts from.
-    let area_before = match input.field(mesh::TRIANGLES, n) {
-        Ok(t) => t
-            .iter()
-            .map(|t| topology::area_and_min_angle(x[t[0] as usize], x[t[1] as usize], x[t[2] as usize]).0)
-            .sum(),
-        Err(_) => f64::NAN,
-    };
 
-    // The input without what this step recomputes (its boundary, mesh and solution).
-    let mut out = input.clone_without(&[
-        boundary::GROUP,
-        mesh::GROUP,
-        layout::gauss::GROUP,
-        layout::solution::GROUP,
-        layout::contact::GROUP,
-    ]);
-    set_scene(&mut out, &scene);
-    carry_increment(input, &mut out, &scene, n)?;
     Boundary {
         segments: segs.clone(),
         kind: shape
@@ -166,7 +171,7 @@ pub fn run(input: &Loaded, opts: &DetectOptions, cache: &mut GeomCache) -> Resul
         h_min_mode: scene.alpha_shape.h_min.as_str(),
         r,
         method: scene.alpha_shape.method.as_str(),
-        x_hash: input.hash_of(&[particles::X.path]),
+        x_hash,
         previous_mesh_area: area_before,
     }
     .write(&mut out);
@@ -196,6 +201,52 @@ pub fn run(input: &Loaded, opts: &DetectOptions, cache: &mut GeomCache) -> Resul
         }),
     };
     Ok((Loaded::output(out, scene, Stage::Detect, step), report))
+}
+
+/// What `detect` takes from its input besides the geometry.
+struct Prepared {
+    /// The input's boundary segments (none after init).
+    prev: Vec<[u32; 2]>,
+    /// Area of the input's mesh at the current positions (NaN without a mesh).
+    area_before: f64,
+    /// The output so far: the input without what this step recomputes, with
+    /// the scene and the carried increments.
+    out: State,
+    /// The hash of `/particles/x` the boundary is detected on.
+    x_hash: String,
+}
+
+/// [`Prepared`] of `input` (positions `x`, `n` particles) for `scene`.
+fn prepare(input: &State, x: &[Point], scene: &Scene, n: usize) -> Result<Prepared> {
+    let prev: Vec<[u32; 2]> = if input.has_key(boundary::SEGMENTS) {
+        input.field(boundary::SEGMENTS, n).map_err(Error::Input)?
+    } else {
+        Vec::new()
+    };
+    // Area of the previous mesh at the moved positions: what remeshing starts from.
+    let area_before = match input.field(mesh::TRIANGLES, n) {
+        Ok(t) => t
+            .iter()
+            .map(|t| topology::area_and_min_angle(x[t[0] as usize], x[t[1] as usize], x[t[2] as usize]).0)
+            .sum(),
+        Err(_) => f64::NAN,
+    };
+    // The input without what this step recomputes (its boundary, mesh and solution).
+    let mut out = input.clone_without(&[
+        boundary::GROUP,
+        mesh::GROUP,
+        layout::gauss::GROUP,
+        layout::solution::GROUP,
+        layout::contact::GROUP,
+    ]);
+    set_scene(&mut out, scene);
+    carry_increment(input, &mut out, scene, n)?;
+    Ok(Prepared {
+        prev,
+        area_before,
+        out,
+        x_hash: input.hash_of(&[particles::X.path]),
+    })
 }
 
 /// The previous steps' increments for the predicted start of `solve`
@@ -269,6 +320,28 @@ fn detect_boundary(
     cache: &mut GeomCache,
 ) -> Result<Detected> {
     let n = x.len();
+    let h_min_reference = || match input.attr_f64(particles::GROUP, particles::H_MIN_REFERENCE) {
+        Some(h) => Ok(h),
+        None => alpha_shape::h_min(x0).map_err(|e| geometry_error(input, e)),
+    };
+    if cache.one_shot {
+        // Nothing is kept: the triangulation before its canonical form.
+        let tri = delaunay::triangulate_unordered(x).map_err(|e| geometry_error(input, e))?;
+        let h_min = if current { tri.shortest_edge() } else { h_min_reference()? };
+        let r = alpha * h_min;
+        let shape = match method {
+            Method::Delaunay => alpha_shape::alpha_shape_unordered(&tri, r),
+            Method::Pairs => alpha_shape::alpha_shape_pairs(x, r),
+        }
+        .map_err(|e| geometry_error(input, e))?;
+        return Ok(Detected {
+            shape,
+            h_min,
+            r,
+            delaunay_how: "fresh".to_string(),
+            reused: Vec::new(),
+        });
+    }
     // Warm start (docs/method.md §2 unchanged): the previous step's triangulation of the
     // same particles repaired by edge flips; exactly the fresh result.
     let mut reused: Vec<String> = Vec::new();
@@ -289,14 +362,7 @@ fn detect_boundary(
             "fresh".to_string(),
         ),
     };
-    let h_min = if current {
-        tri.shortest_edge(x)
-    } else {
-        match input.attr_f64(particles::GROUP, particles::H_MIN_REFERENCE) {
-            Some(h) => h,
-            None => alpha_shape::h_min(x0).map_err(|e| geometry_error(input, e))?,
-        }
-    };
+    let h_min = if current { tri.shortest_edge(x) } else { h_min_reference()? };
     let r = alpha * h_min;
     let shape = match method {
         Method::Delaunay => alpha_shape::alpha_shape_of(&tri, x, r),

@@ -23,51 +23,31 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
     let (mut out, scene) = input.into_scene()?;
     let input = &out;
     let x = input.field(particles::X, 0).map_err(Error::Input)?;
-    if input.attr_str(boundary::GROUP, "x_hash") != Some(input.hash_of(&[particles::X.path]).as_str()) {
+    // The hash of the positions (is the boundary stale?) on the other core
+    // while the complex is built; a stale boundary is reported first, as if
+    // checked before.
+    let (x_hash, built) = rayon::join(
+        || input.hash_of(&[particles::X.path]),
+        || complex(input, &x, cache),
+    );
+    if input.attr_str(boundary::GROUP, "x_hash") != Some(x_hash.as_str()) {
         return Err(Error::Input(
             "/boundary was detected on other particle positions than /particles/x (stale): run `pfem detect` again"
                 .into(),
         ));
     }
-    let r = input
-        .attr_f64(boundary::GROUP, "r")
-        .ok_or_else(|| Error::Input("/boundary@r: missing".into()))?;
-    let segs = input.field(boundary::SEGMENTS, x.len()).map_err(Error::Input)?;
-    let mut reused: Vec<&str> = Vec::new();
-    // The Delaunay triangulation (detect's, or built here) gives the complex and,
-    // through its neighbours, the complex's adjacency for the pieces.
-    let built;
-    let tri = match cache.triangulation_of(&x) {
-        Some(t) => t,
-        None => {
-            if !(r.is_finite() && r > 0.0) {
-                return Err(geometry_error(input, GeometryError::InvalidRadius { r }));
-            }
-            built = delaunay::triangulate(&x).map_err(|e| geometry_error(input, e))?;
-            &built
-        }
-    };
-    let tris = match (cache.triangulation_of(&x), &cache.complex) {
-        (Some(_), Some((rc, t))) if *rc == r => {
-            reused.push("alpha-complex of detect");
-            t.clone()
-        }
-        (cached, _) => {
-            if cached.is_some() {
-                reused.push("triangulation of detect");
-            }
-            alpha_shape::alpha_shape_of(tri, &x, r)
-                .map_err(|e| geometry_error(input, e))?
-                .triangles
-        }
-    };
-    let neighbors = topology::complex_neighbors(tri, &tris);
-    let rep = topology::mesh_report_with_neighbors(&x, &tris, &neighbors, &segs);
+    let Complex {
+        r,
+        segs,
+        tris,
+        neighbors,
+        reused,
+    } = built?;
+    let figures = topology::triangle_figures(&x, &tris);
+    let rep = topology::mesh_report_with_figures(&x, &tris, &neighbors, &figures, &segs);
     drop(neighbors);
-    let area: Vec<f64> = tris
-        .iter()
-        .map(|t| topology::area_and_min_angle(x[t[0] as usize], x[t[1] as usize], x[t[2] as usize]).0)
-        .collect();
+    let area: Vec<f64> = figures.iter().map(|f| f.0).collect();
+    drop(figures);
     let area_before = input
         .attr_f64(boundary::GROUP, "previous_mesh_area")
         .unwrap_or(f64::NAN);
@@ -121,4 +101,63 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
     let mut out = Loaded::output(out, scene, Stage::Mesh, step);
     out.connects = connects;
     Ok((out, report))
+}
+
+/// The alpha-complex of a detected state and what comes with it.
+struct Complex {
+    /// `/boundary@r`.
+    r: f64,
+    /// `/boundary/segments`.
+    segs: Vec<[u32; 2]>,
+    /// The complex's triangles, canonical, and their neighbours within it.
+    tris: Vec<[u32; 3]>,
+    neighbors: Vec<[u32; 3]>,
+    /// What was taken from detect's [`GeomCache`].
+    reused: Vec<&'static str>,
+}
+
+/// The complex of `input` (positions `x`) at its `/boundary@r` and its
+/// adjacency for the pieces, through the neighbours of the Delaunay
+/// triangulation: detect's (from the cache), or built here (then before its
+/// canonical form: only the complex's is needed).
+fn complex(input: &crate::state::State, x: &[crate::Point], cache: &GeomCache) -> Result<Complex> {
+    let r = input
+        .attr_f64(boundary::GROUP, "r")
+        .ok_or_else(|| Error::Input("/boundary@r: missing".into()))?;
+    let segs = input.field(boundary::SEGMENTS, x.len()).map_err(Error::Input)?;
+    let mut reused: Vec<&'static str> = Vec::new();
+    let (tris, neighbors) = match cache.triangulation_of(x) {
+        Some(tri) => {
+            let tris = match &cache.complex {
+                Some((rc, t)) if *rc == r => {
+                    reused.push("alpha-complex of detect");
+                    t.clone()
+                }
+                _ => {
+                    reused.push("triangulation of detect");
+                    alpha_shape::alpha_shape_of(tri, x, r)
+                        .map_err(|e| geometry_error(input, e))?
+                        .triangles
+                }
+            };
+            let neighbors = topology::complex_neighbors(tri, &tris);
+            (tris, neighbors)
+        }
+        None => {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(geometry_error(input, GeometryError::InvalidRadius { r }));
+            }
+            let u = delaunay::triangulate_unordered(x).map_err(|e| geometry_error(input, e))?;
+            let inside = alpha_shape::complex_flags(&u, r).map_err(|e| geometry_error(input, e))?;
+            let part = u.into_canonical_part(&inside);
+            (part.triangles, part.neighbors)
+        }
+    };
+    Ok(Complex {
+        r,
+        segs,
+        tris,
+        neighbors,
+        reused,
+    })
 }

@@ -48,7 +48,7 @@ pub use solve::SolveOptions;
 
 /// `detect` of a state (validated and parsed first): see [`detect::run`].
 pub fn detect(input: &State, opts: &DetectOptions) -> Result<(State, Report)> {
-    detect_with(input, opts, &mut GeomCache::default())
+    detect_with(input, opts, &mut GeomCache::one_shot())
 }
 
 /// [`detect()`] with a [`GeomCache`].

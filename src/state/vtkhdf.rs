@@ -227,8 +227,18 @@ fn boundary_block<'a>(st: &'a State, ids: &[i64]) -> (Block<'a>, Vec<(i64, i64)>
     let Ok(segs) = st.field(boundary::SEGMENTS, n) else {
         return (Block::empty(), Vec::new());
     };
-    let row_of: HashMap<i64, i64> = ids.iter().enumerate().map(|(k, &id)| (id, k as i64)).collect();
     let lost_ids = st.i64s(boundary::LOST.path).unwrap_or_default();
+    // rows of the lost segments' ids only (a map of all 1e6 ids was 7 % of `pfem detect`)
+    let wanted: HashSet<i64> = lost_ids.iter().copied().collect();
+    let row_of: HashMap<i64, i64> = if wanted.is_empty() {
+        HashMap::new()
+    } else {
+        ids.iter()
+            .enumerate()
+            .filter(|(_, id)| wanted.contains(id))
+            .map(|(k, &id)| (id, k as i64))
+            .collect()
+    };
     let lost_stretch = st.f64s(boundary::LOST_STRETCH.path).unwrap_or_default();
     let m = segs.len();
     let mut conn: Vec<i64> = segs.iter().flat_map(|s| [s[0] as i64, s[1] as i64]).collect();

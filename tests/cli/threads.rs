@@ -132,3 +132,34 @@ fn resume_set_turns_the_predictor_off() {
     pfem(p, &["resume", "run", "-q"]).ok();
     assert!(p.join("run/step-0004.h5").exists());
 }
+
+/// `pfem detect` and `pfem mesh` as stage commands on an exact grid of
+/// 151 x 151 particles (every cell a co-circular tie; 45,000 triangles,
+/// several chunks of the parallel passes): the same files for 1, 2 and 3
+/// threads. `pfem detect` classifies on the triangulation before its
+/// canonical form and `pfem mesh` builds only the complex's: their data are
+/// those of the detect and mesh of a run, which keep the canonical
+/// triangulation between the stages (`GeomCache`).
+#[test]
+fn detect_and_mesh_commands_give_the_same_files_for_every_thread_count() {
+    let scene = BLOCK.replace("width = 70.0", "width = 150.0").replace("height = 70.0", "height = 150.0");
+    let d = scene_dir(&scene);
+    let p = d.path();
+    pfem(p, &["init", "scene.toml", "-o", "s0.h5"]).ok();
+    for t in ["1", "2", "3"] {
+        pfem(p, &["--threads", t, "detect", "s0.h5", "-o", &format!("d{t}.h5")]).ok();
+        pfem(p, &["--threads", t, "mesh", &format!("d{t}.h5"), "-o", &format!("m{t}.h5")]).ok();
+    }
+    for stage in ["d", "m"] {
+        let h1 = data_hash(&p.join(format!("{stage}1.h5")));
+        for t in ["2", "3"] {
+            assert_eq!(h1, data_hash(&p.join(format!("{stage}{t}.h5"))), "{stage}, {t} threads");
+        }
+    }
+    let mut cache = pfem::pipeline::GeomCache::default();
+    let (det, _) = pfem::pipeline::detect_with(&read(&p.join("s0.h5")), &Default::default(), &mut cache).unwrap();
+    assert_eq!(det.data_hash(), data_hash(&p.join("d1.h5")), "detect with the canonical triangulation");
+    let (mesh, rep) = pfem::pipeline::mesh_with(&det, &cache).unwrap();
+    assert!(format!("{rep:?}").contains("alpha-complex of detect"), "{rep:?}");
+    assert_eq!(mesh.data_hash(), data_hash(&p.join("m1.h5")), "mesh of detect's complex");
+}

@@ -3,10 +3,15 @@
 //! (docs/method.md §2), the documented tie rule on exact ties, mesh
 //! invariants, determinism, permutation invariance and input validation.
 
-use pfem::geometry::alpha_shape::{alpha_shape, alpha_shape_of, boundary_flags, h_min, AlphaShape, EdgeKind, Method};
-use pfem::geometry::delaunay::{triangulate, GeometryError};
+use pfem::geometry::alpha_shape::{
+    alpha_shape, alpha_shape_of, alpha_shape_unordered, boundary_flags, complex_flags, h_min, AlphaShape, EdgeKind,
+    Method,
+};
+use pfem::geometry::delaunay::{triangulate, triangulate_unordered, GeometryError};
 use pfem::geometry::predicates::circumradius_le;
-use pfem::geometry::topology::{check_mesh_invariants, edge_neighbors, mesh_report, piece_of_particles, NONE};
+use pfem::geometry::topology::{
+    check_mesh_invariants, complex_neighbors, edge_neighbors, mesh_report, piece_of_particles, NONE,
+};
 use pfem::testing::{self, grid, Rng};
 use pfem::Point;
 
@@ -50,8 +55,24 @@ fn body_with_hole_and_notch(nx: usize, ny: usize) -> Vec<Point> {
 
 // ---------- helpers ----------
 
+/// The Delaunay and the pair method; checks on the way that the Delaunay
+/// method on the triangulation before its canonical form
+/// ([`alpha_shape_unordered`], what `pfem detect` uses) gives the same
+/// segments, kinds and complex.
 fn both(points: &[Point], r: f64) -> (AlphaShape, AlphaShape) {
     let d = alpha_shape(points, r, Method::Delaunay).unwrap();
+    let tu = triangulate_unordered(points).unwrap();
+    let u = alpha_shape_unordered(&tu, r).unwrap();
+    assert_eq!((&u.segments, &u.edge_kind), (&d.segments, &d.edge_kind), "unordered, r = {r}");
+    let id: Vec<u32> = (0..points.len() as u32).collect();
+    assert_eq!(canon_tris(&u.triangles, &id), d.triangles, "unordered complex, r = {r}");
+    // the canonical complex and its neighbours straight from the unordered
+    // triangulation (`pfem mesh`), as from the canonical one
+    let inside = complex_flags(&tu, r).unwrap();
+    let part = tu.into_canonical_part(&inside);
+    assert_eq!(part.triangles, d.triangles, "canonical part, r = {r}");
+    let tri = triangulate(points).unwrap();
+    assert_eq!(part.neighbors, complex_neighbors(&tri, &d.triangles), "part neighbours, r = {r}");
     let p = alpha_shape(points, r, Method::Pairs).unwrap();
     (d, p)
 }
@@ -417,6 +438,34 @@ fn repeated_runs_identical() {
     }
 }
 
+/// The triangulation (its tie-break pass tests the edges in parallel) and the
+/// classification (parallel over the triangles) are the same with one thread
+/// and with four, on a shuffled jittered grid and on an exact grid (every
+/// cell a tie), canonical and unordered.
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let (pts, _) = permute(&jittered_grid(140, 130, 0.2, 8), 3);
+    let (g, _) = permute(&grid(120, 110, 1.0), 4);
+    for (p, r) in [(&pts, 1.3 * h_min(&pts).unwrap()), (&g, 1.0), (&g, 1.3)] {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let u = triangulate_unordered(p).unwrap();
+                let su = alpha_shape_unordered(&u, r).unwrap();
+                let flips = u.tie_flips();
+                let t = u.into_canonical();
+                let s = alpha_shape_of(&t, p, r).unwrap();
+                (t, s, su, flips)
+            })
+        };
+        let (one, four) = (run(1), run(4));
+        assert_eq!(one, four, "r = {r}");
+        assert_eq!(one.0, triangulate(p).unwrap());
+        assert_eq!((&one.2.segments, &one.2.edge_kind), (&one.1.segments, &one.1.edge_kind));
+        assert!(one.1.segments.len() > 100, "r = {r}: a boundary");
+    }
+}
+
 #[test]
 fn triangulation_structure_and_reuse() {
     for seed in 0..5 {
@@ -427,6 +476,7 @@ fn triangulation_structure_and_reuse() {
         let hull = t.neighbors.iter().flatten().filter(|&&g| g == u32::MAX).count();
         assert_eq!(t.len(), 2 * pts.len() - 2 - hull);
         assert_eq!(t.shortest_edge(&pts), brute_hmin(&pts));
+        assert_eq!(triangulate_unordered(&pts).unwrap().shortest_edge(), brute_hmin(&pts));
         // neighbours from the mesh module agree with spade's
         assert_eq!(edge_neighbors(pts.len(), &t.triangles), t.neighbors);
         let r = 0.03;

@@ -1,12 +1,13 @@
 //! The fresh build: spade's bulk load with exact predicates, arbitrary at
-//! ties, converted to a [`MutTriangulation`] and then made the unique
-//! perturbed-Delaunay triangulation by a Lawson pass (only tie edges flip; see
-//! the module docs of [`crate::geometry::delaunay`]).
+//! ties, converted to a [`MutTriangulation`] in spade's vertex numbering and
+//! then made the unique perturbed-Delaunay triangulation by a Lawson pass
+//! (only tie edges flip; see the module docs of [`crate::geometry::delaunay`]),
+//! [`Unordered`]; [`triangulate`] writes its canonical form.
 
 use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation as _};
 
 use super::lawson::MutTriangulation;
-use super::{find_duplicate, validate_points, GeometryError, Triangulation};
+use super::{find_duplicate, shortest_edge_of, validate_points, GeometryError, Triangulation};
 use crate::geometry::NONE;
 use crate::Point;
 
@@ -37,6 +38,100 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, GeometryError> {
 /// spade's construction (edges of co-circular quadrilaterals whose diagonal
 /// spade chose differently from the perturbation rule).
 pub fn triangulate_counting(points: &[Point]) -> Result<(Triangulation, usize), GeometryError> {
+    let u = triangulate_unordered(points)?;
+    let flips = u.flips;
+    Ok((u.into_canonical(), flips))
+}
+
+/// The Delaunay triangulation of [`triangulate`] before its canonical form:
+/// the same triangles (so the same edges, alpha shape and `h_min`), in
+/// spade's vertex numbering and face order, which are local in space
+/// (spade inserts the points by their distance from the centre and makes its
+/// faces in that order), whatever the order of the input. What needs only the
+/// set of triangles (the alpha-shape segments of a `pfem detect` whose
+/// triangulation is not kept) works on it without the canonical form's
+/// sort, and without the cache misses of the input order (a shuffled input
+/// makes neighbouring triangles' input indices, and so their points, far apart
+/// in memory).
+#[derive(Debug, Clone)]
+pub struct Unordered {
+    /// Triangles and neighbours in spade's vertex numbering.
+    work: MutTriangulation,
+    /// `pos[v]`: the position of spade vertex `v`.
+    pos: Vec<Point>,
+    /// `idx[v]`: the input index of spade vertex `v`.
+    idx: Vec<u32>,
+    /// Tie-break flips made after spade's construction.
+    flips: usize,
+}
+
+impl Unordered {
+    /// Number of triangles.
+    pub fn len(&self) -> usize {
+        self.work.tri.len()
+    }
+
+    /// True if there are no triangles (never, for a successful build).
+    pub fn is_empty(&self) -> bool {
+        self.work.tri.is_empty()
+    }
+
+    /// Tie-break flips made after spade's construction.
+    pub fn tie_flips(&self) -> usize {
+        self.flips
+    }
+
+    /// The parts in spade's numbering: counter-clockwise triangles (any
+    /// rotation), `neighbors[t][k]` across `(triangles[t][k],
+    /// triangles[t][(k+1) % 3])` or [`NONE`], the positions `pos[v]` of the
+    /// vertices and their input indices `idx[v]`.
+    #[allow(clippy::type_complexity)]
+    pub fn parts(&self) -> (&[[u32; 3]], &[[u32; 3]], &[Point], &[u32]) {
+        (&self.work.tri, &self.work.nbr, &self.pos, &self.idx)
+    }
+
+    /// Shortest edge length (as [`Triangulation::shortest_edge`], the same value).
+    pub fn shortest_edge(&self) -> f64 {
+        shortest_edge_of(&self.work.tri, &self.pos)
+    }
+
+    /// The canonical form, in input indices: exactly [`triangulate`]'s result.
+    pub fn into_canonical(self) -> Triangulation {
+        let Unordered { mut work, idx, .. } = self;
+        for t in work.tri.iter_mut() {
+            *t = t.map(|v| idx[v as usize]);
+        }
+        work.into_canonical(idx.len())
+    }
+
+    /// The canonical form of the part of the triangulation whose triangles
+    /// `t` have `keep[t]` (in this triangulation's order; e.g. the alpha
+    /// complex), in input indices, with the neighbours within the part
+    /// ([`NONE`] across an edge to a dropped triangle): the triangles of the
+    /// part in the order of [`triangulate`]'s (a subsequence of it: the
+    /// canonical order is the lexicographic one), without the canonical form
+    /// of the whole.
+    pub fn into_canonical_part(self, keep: &[bool]) -> Triangulation {
+        let Unordered { mut work, idx, .. } = self;
+        assert_eq!(keep.len(), work.tri.len(), "one flag per triangle");
+        for t in 0..keep.len() {
+            if keep[t] {
+                work.tri[t] = work.tri[t].map(|v| idx[v as usize]);
+                work.nbr[t] = work.nbr[t].map(|g| if g != NONE && keep[g as usize] { g } else { NONE });
+            } else {
+                work.tri[t] = [NONE; 3];
+            }
+        }
+        work.into_canonical(idx.len())
+    }
+}
+
+/// [`triangulate`] without the canonical form ([`Unordered`]): spade's bulk
+/// load, then the tie-break Lawson pass in spade's numbering
+/// (`MutTriangulation::lawson_ties`: a parallel test of every edge, flips only
+/// where the rule flips; the tie rule compares the input indices, so the flips
+/// are those of the pass in input numbering). Same errors as [`triangulate`].
+pub fn triangulate_unordered(points: &[Point]) -> Result<Unordered, GeometryError> {
     validate_points(points)?;
     let n = points.len();
     let verts: Vec<Vtx> = points
@@ -56,15 +151,24 @@ pub fn triangulate_counting(points: &[Point]) -> Result<(Triangulation, usize), 
     if dt.num_inner_faces() == 0 {
         return Err(GeometryError::AllCollinear { n });
     }
-    let mut work = from_spade(&dt);
+    let mut u = from_spade(&dt);
     drop(dt);
-    let flips = work.lawson(points);
-    Ok((work.into_canonical(n), flips))
+    u.flips = u.work.lawson_ties(&u.pos, Some(&u.idx));
+    Ok(u)
 }
 
-/// Spade's DCEL -> [`MutTriangulation`] (triangles in spade's face order, neighbours as
-/// positions in that order), O(N).
-fn from_spade(dt: &DelaunayTriangulation<Vtx>) -> MutTriangulation {
+/// Spade's DCEL -> [`Unordered`] (triangles in spade's face order and vertex
+/// numbering, neighbours as positions in that order), O(N).
+fn from_spade(dt: &DelaunayTriangulation<Vtx>) -> Unordered {
+    let nv = dt.num_vertices();
+    let mut pos: Vec<Point> = Vec::with_capacity(nv);
+    let mut idx: Vec<u32> = Vec::with_capacity(nv);
+    for v in dt.vertices() {
+        debug_assert_eq!(v.fix().index(), pos.len());
+        let d = v.data();
+        pos.push([d.pos.x, d.pos.y]);
+        idx.push(d.idx);
+    }
     let nf = dt.num_inner_faces();
     // Spade's inner faces are 1..=nf (0 is the outer face); raw triangle j is
     // spade face j + 1 (checked, falling back to an explicit map).
@@ -85,7 +189,7 @@ fn from_spade(dt: &DelaunayTriangulation<Vtx>) -> MutTriangulation {
             face_pos[fi] = tri.len() as u32;
         }
         let e = f.adjacent_edges();
-        tri.push([e[0].from().data().idx, e[1].from().data().idx, e[2].from().data().idx]);
+        tri.push(e.map(|h| h.from().fix().index() as u32));
         nbr.push(e.map(|h| {
             let g = h.rev().face();
             if g.is_outer() {
@@ -102,7 +206,12 @@ fn from_spade(dt: &DelaunayTriangulation<Vtx>) -> MutTriangulation {
             }
         }
     }
-    MutTriangulation { tri, nbr }
+    Unordered {
+        work: MutTriangulation { tri, nbr },
+        pos,
+        idx,
+        flips: 0,
+    }
 }
 
 #[cfg(test)]
@@ -264,6 +373,54 @@ mod tests {
         renamed.sort_unstable();
         assert_eq!(renamed, a.triangles);
         b.check(&shuffled).unwrap();
+    }
+
+    /// The tie-break pass of the fresh build (a parallel test of every edge,
+    /// then flips from the edges it found, in spade's numbering with the
+    /// input indices as ranks) makes exactly the flips of the full sweep in
+    /// input numbering, and reaches the same triangulation, on shuffled exact
+    /// grids (every cell a tie, about half of spade's diagonals flipped).
+    #[test]
+    fn tie_pass_makes_the_flips_of_the_full_sweep() {
+        for (nx, ny, seed) in [(30usize, 20usize, 5u64), (17, 23, 6), (6, 5, 7)] {
+            let n = nx * ny;
+            let mut lab: Vec<usize> = (0..n).collect();
+            let mut rng = Rng(seed);
+            for i in (1..n).rev() {
+                lab.swap(i, rng.below(i + 1));
+            }
+            let mut p = vec![[0.0; 2]; n];
+            for j in 0..ny {
+                for i in 0..nx {
+                    p[lab[j * nx + i]] = [i as f64, j as f64];
+                }
+            }
+            let verts: Vec<Vtx> = p
+                .iter()
+                .enumerate()
+                .map(|(i, q)| Vtx {
+                    pos: Point2::new(q[0], q[1]),
+                    idx: i as u32,
+                })
+                .collect();
+            let dt: DelaunayTriangulation<Vtx> = DelaunayTriangulation::bulk_load(verts).unwrap();
+            let u = from_spade(&dt);
+            let mut sweep = u.work.clone();
+            for t in sweep.tri.iter_mut() {
+                *t = t.map(|v| u.idx[v as usize]);
+            }
+            let f_sweep = sweep.lawson(&p);
+            let mut ties = u.clone();
+            let f_ties = ties.work.lawson_ties(&ties.pos, Some(&ties.idx));
+            assert_eq!(f_ties, f_sweep, "{nx}x{ny}");
+            assert!(f_sweep > 0, "{nx}x{ny}: spade's diagonals are not all the rule's");
+            let t = ties.into_canonical();
+            assert_eq!(t, sweep.into_canonical(n), "{nx}x{ny}");
+            assert_eq!(t, triangulate(&p).unwrap());
+            if n <= 30 {
+                assert_eq!(t.triangles, brute_delaunay(&p));
+            }
+        }
     }
 
     #[test]

@@ -41,7 +41,9 @@
 //!
 //! * fresh ([`crate::geometry::delaunay::triangulate`]): spade's bulk load (Delaunay with
 //!   exact predicates, arbitrary at ties) followed by a Lawson pass over all
-//!   edges; only tie edges flip;
+//!   edges; only tie edges flip, so the pass tests every edge in parallel and
+//!   flips from the tie edges only (`MutTriangulation::lawson_ties`, the same
+//!   flips as the sweep);
 //! * warm ([`crate::geometry::delaunay::retriangulate`]): the previous step's triangulation, made valid at
 //!   the new positions, followed by the same Lawson pass.
 //!
@@ -58,6 +60,8 @@
 //! [`crate::geometry::delaunay`] for examples). Without co-circular quadruples this
 //! always holds.
 
+use rayon::prelude::*;
+
 use super::Triangulation;
 use crate::geometry::predicates::incircle_fast;
 use crate::geometry::NONE;
@@ -70,6 +74,17 @@ use crate::Point;
 /// to the smallest index is flipped away (module docs).
 #[inline]
 pub fn perturbed_flip(points: &[Point], a: u32, b: u32, c: u32, d: u32) -> bool {
+    ranked_flip(points, None, a, b, c, d)
+}
+
+/// [`perturbed_flip`] on points in another numbering: `a, b, c, d` index
+/// `points`, and at a tie the rule compares `rank[a], ..`, the points' indices
+/// in the caller's input (`None`: the indices themselves). The fresh build
+/// runs its Lawson pass in spade's vertex order (whose neighbours are close
+/// in memory) with `rank` = the input index, so that it makes exactly the
+/// flips of the pass in input numbering.
+#[inline]
+pub(super) fn ranked_flip(points: &[Point], rank: Option<&[u32]>, a: u32, b: u32, c: u32, d: u32) -> bool {
     let s = incircle_fast(
         points[a as usize],
         points[b as usize],
@@ -81,7 +96,8 @@ pub fn perturbed_flip(points: &[Point], a: u32, b: u32, c: u32, d: u32) -> bool 
     } else if s < 0.0 {
         false
     } else {
-        a.min(b) < c.min(d)
+        let r = |v: u32| rank.map_or(v, |r| r[v as usize]);
+        r(a).min(r(b)) < r(c).min(r(d))
     }
 }
 
@@ -112,7 +128,14 @@ impl MutTriangulation {
     /// Flips edge `k` of `t` if [`perturbed_flip`] says so; pushes the four
     /// outer edges of the new quadrilateral. Returns whether it flipped.
     #[inline]
-    fn try_flip(&mut self, points: &[Point], t: u32, k: usize, stack: &mut Vec<(u32, u8)>) -> bool {
+    fn try_flip(
+        &mut self,
+        points: &[Point],
+        rank: Option<&[u32]>,
+        t: u32,
+        k: usize,
+        stack: &mut Vec<(u32, u8)>,
+    ) -> bool {
         let g = self.nbr[t as usize][k];
         if g == NONE {
             return false;
@@ -129,7 +152,7 @@ impl MutTriangulation {
         };
         debug_assert_eq!(y[(m + 1) % 3], a);
         let d = y[(m + 2) % 3];
-        if !perturbed_flip(points, a, b, c, d) {
+        if !ranked_flip(points, rank, a, b, c, d) {
             return false;
         }
         let n_bc = self.nbr[t as usize][(k + 1) % 3];
@@ -174,29 +197,92 @@ impl MutTriangulation {
                 continue;
             }
             for k in 0..3 {
-                let g = self.nbr[t as usize][k];
-                if g == NONE || g < t {
-                    continue;
-                }
-                if self.try_flip(points, t, k, &mut stack) {
-                    flips += 1;
-                    while let Some((u, s)) = stack.pop() {
-                        if self.try_flip(points, u, s as usize, &mut stack) {
-                            flips += 1;
-                        }
-                    }
-                }
+                flips += self.sweep_at(points, None, t, k, &mut stack);
             }
         }
         flips
     }
 
+    /// One position `(t, k)` of the sweep of [`MutTriangulation::lawson`]:
+    /// the edge there, if `t` is its lower-numbered triangle, and the flips it
+    /// starts. Returns the number of flips.
+    #[inline]
+    fn sweep_at(&mut self, points: &[Point], rank: Option<&[u32]>, t: u32, k: usize, stack: &mut Vec<(u32, u8)>) -> usize {
+        let g = self.nbr[t as usize][k];
+        if g == NONE || g < t || !self.try_flip(points, rank, t, k, stack) {
+            return 0;
+        }
+        let mut flips = 1;
+        while let Some((u, s)) = stack.pop() {
+            if self.try_flip(points, rank, u, s as usize, stack) {
+                flips += 1;
+            }
+        }
+        flips
+    }
+
+    /// [`MutTriangulation::lawson`] on a Delaunay triangulation that is
+    /// arbitrary only at ties (spade's), with the tie rule of [`ranked_flip`],
+    /// making the same flips as the sweep. A first pass, in parallel and
+    /// read-only, tests every interior edge and keeps the positions `(t, k)`
+    /// of those the rule flips (in exact Delaunay input: only co-circular
+    /// quadrilaterals whose diagonal the rule does not pick; none at all in
+    /// general position). The sweep then visits only these positions, in the
+    /// same order: at any other position it would find a locally
+    /// perturbed-Delaunay edge, since the edge there is either untouched (its
+    /// test unchanged, false) or was changed by a flip, and every edge a flip
+    /// changes is on the stack, which is empty again before the sweep moves on.
+    /// So the flips, their order and the result are those of the sweep.
+    /// Requires no removed triangle. Returns the number of flips.
+    pub(super) fn lawson_ties(&mut self, points: &[Point], rank: Option<&[u32]>) -> usize {
+        let m = self.tri.len();
+        let (tri, nbr) = (&self.tri, &self.nbr);
+        let seeds: Vec<(u32, u8)> = (0..m as u32)
+            .into_par_iter()
+            .with_min_len(1 << 14)
+            .flat_map_iter(|t| {
+                (0..3u8).filter(move |&k| {
+                    let g = nbr[t as usize][k as usize];
+                    if g == NONE || g < t {
+                        return false;
+                    }
+                    let x = tri[t as usize];
+                    let k = k as usize;
+                    let (a, b, c) = (x[k], x[(k + 1) % 3], x[(k + 2) % 3]);
+                    let y = tri[g as usize];
+                    let d = if y[0] != a && y[0] != b {
+                        y[0]
+                    } else if y[1] != a && y[1] != b {
+                        y[1]
+                    } else {
+                        y[2]
+                    };
+                    ranked_flip(points, rank, a, b, c, d)
+                })
+                .map(move |k| (t, k))
+            })
+            .collect();
+        let mut flips = 0usize;
+        let mut stack: Vec<(u32, u8)> = Vec::new();
+        for (t, k) in seeds {
+            flips += self.sweep_at(points, rank, t, k as usize, &mut stack);
+        }
+        flips
+    }
+
     /// Canonical form for `n` points, O(N): each live triangle rotated to start
-    /// at its smallest index, counting sort by that index, each bucket (a few
-    /// triangles) sorted by the rest; neighbours renumbered.
+    /// at its smallest index `a`; a counting sort by `a` that moves only the
+    /// key `(b, t)` (second vertex, raw index) into `a`'s bucket; each bucket
+    /// (a few triangles) sorted by `b`, which decides, since two
+    /// counter-clockwise triangles of one triangulation never share the
+    /// directed edge `a -> b`; then every triangle written once at its new
+    /// position, with its neighbours renumbered. The passes read the raw
+    /// triangles in their order and scatter what they write, so that a raw
+    /// order that is local in space (spade's) keeps the reads in cache.
     pub(super) fn into_canonical(mut self, n: usize) -> Triangulation {
         let m = self.tri.len();
-        let mut start = vec![0u32; n + 1];
+        // end[a] counts, then (prefix) starts, then (after the scatter) ends of a's bucket
+        let mut end = vec![0u32; n];
         let mut live = 0usize;
         for t in 0..m {
             if self.is_removed(t) {
@@ -216,41 +302,47 @@ impl MutTriangulation {
                 self.tri[t] = [v[k], v[(k + 1) % 3], v[(k + 2) % 3]];
                 self.nbr[t] = [nb[k], nb[(k + 1) % 3], nb[(k + 2) % 3]];
             }
-            start[self.tri[t][0] as usize + 1] += 1;
+            end[self.tri[t][0] as usize] += 1;
         }
-        for i in 0..n {
-            start[i + 1] += start[i];
+        let mut sum = 0u32;
+        for e in end.iter_mut() {
+            let c = *e;
+            *e = sum;
+            sum += c;
         }
-        // order[pos] = raw index
-        let mut order = vec![0u32; live];
-        {
-            let mut fill = start.clone();
-            for t in 0..m {
-                if self.is_removed(t) {
-                    continue;
-                }
-                let s = &mut fill[self.tri[t][0] as usize];
-                order[*s as usize] = t as u32;
-                *s += 1;
+        let mut keys = vec![0u64; live];
+        for t in 0..m {
+            if self.is_removed(t) {
+                continue;
             }
+            let [a, b, _] = self.tri[t];
+            let s = &mut end[a as usize];
+            keys[*s as usize] = (u64::from(b) << 32) | t as u64;
+            *s += 1;
         }
-        for v in 0..n {
-            let (a, b) = (start[v] as usize, start[v + 1] as usize);
-            if b - a > 1 {
-                let tri = &self.tri;
-                order[a..b].sort_unstable_by_key(|&t| tri[t as usize]);
+        let mut lo = 0usize;
+        for &hi in &end {
+            let hi = hi as usize;
+            if hi - lo > 1 {
+                keys[lo..hi].sort_unstable();
             }
+            lo = hi;
         }
-        drop(start);
-        let mut newpos = vec![0u32; m];
-        for (p, &t) in order.iter().enumerate() {
-            newpos[t as usize] = p as u32;
+        drop(end);
+        let mut newpos = vec![NONE; m];
+        for (p, &k) in keys.iter().enumerate() {
+            newpos[k as u32 as usize] = p as u32;
         }
-        let mut triangles = Vec::with_capacity(live);
-        let mut neighbors = Vec::with_capacity(live);
-        for &t in &order {
-            triangles.push(self.tri[t as usize]);
-            neighbors.push(self.nbr[t as usize].map(|g| if g == NONE { NONE } else { newpos[g as usize] }));
+        drop(keys);
+        let mut triangles = vec![[0u32; 3]; live];
+        let mut neighbors = vec![[0u32; 3]; live];
+        for t in 0..m {
+            let p = newpos[t];
+            if p == NONE {
+                continue;
+            }
+            triangles[p as usize] = self.tri[t];
+            neighbors[p as usize] = self.nbr[t].map(|g| if g == NONE { NONE } else { newpos[g as usize] });
         }
         Triangulation { triangles, neighbors }
     }

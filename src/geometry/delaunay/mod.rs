@@ -46,7 +46,8 @@
 //! * `lawson.rs`: the mutable triangulation both paths work on, the tie-broken
 //!   flip ([`perturbed_flip`]), Lawson's algorithm and the canonical form, with
 //!   the proof that the answer is unique;
-//! * `fresh.rs`: [`triangulate`] (spade's bulk load, then the Lawson pass);
+//! * `fresh.rs`: [`triangulate`] (spade's bulk load, then the Lawson pass),
+//!   and [`triangulate_unordered`], the same triangles before the canonical form;
 //! * `warm.rs`: [`retriangulate`], the repair of the previous step's
 //!   triangulation, its steps and why they give the fresh result.
 
@@ -60,7 +61,7 @@ mod fresh;
 mod lawson;
 mod warm;
 
-pub use fresh::{triangulate, triangulate_counting};
+pub use fresh::{triangulate, triangulate_counting, triangulate_unordered, Unordered};
 pub use lawson::perturbed_flip;
 pub use warm::{retriangulate, Fallback, WarmReport};
 
@@ -178,6 +179,21 @@ pub fn find_duplicate(points: &[Point]) -> Option<GeometryError> {
     })
 }
 
+/// The length of the shortest edge of the triangles `tri` of `points`.
+fn shortest_edge_of(tri: &[[u32; 3]], points: &[Point]) -> f64 {
+    let mut best2 = f64::INFINITY;
+    for t in tri {
+        for k in 0..3 {
+            let (a, b) = (points[t[k] as usize], points[t[(k + 1) % 3] as usize]);
+            let d2 = (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+            if d2 < best2 {
+                best2 = d2;
+            }
+        }
+    }
+    best2.sqrt()
+}
+
 impl Triangulation {
     /// Number of triangles.
     pub fn len(&self) -> usize {
@@ -192,17 +208,7 @@ impl Triangulation {
     /// Shortest edge length: equals the smallest distance between two distinct
     /// points (the nearest-neighbour graph is a subgraph of the Delaunay graph).
     pub fn shortest_edge(&self, points: &[Point]) -> f64 {
-        let mut best2 = f64::INFINITY;
-        for t in &self.triangles {
-            for k in 0..3 {
-                let (a, b) = (points[t[k] as usize], points[t[(k + 1) % 3] as usize]);
-                let d2 = (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
-                if d2 < best2 {
-                    best2 = d2;
-                }
-            }
-        }
-        best2.sqrt()
+        shortest_edge_of(&self.triangles, points)
     }
 
     /// Structural self-check: ccw triangles (exact), neighbour symmetry, every
