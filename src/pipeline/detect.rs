@@ -327,7 +327,11 @@ fn detect_boundary(
     if cache.one_shot {
         // Nothing is kept: the triangulation before its canonical form.
         let tri = delaunay::triangulate_unordered(x).map_err(|e| geometry_error(input, e))?;
-        let h_min = if current { tri.shortest_edge() } else { h_min_reference()? };
+        let h_min = if current {
+            tri.shortest_edge()
+        } else {
+            h_min_reference()?
+        };
         let r = alpha * h_min;
         let shape = match method {
             Method::Delaunay => alpha_shape::alpha_shape_unordered(&tri, r),
@@ -362,7 +366,11 @@ fn detect_boundary(
             "fresh".to_string(),
         ),
     };
-    let h_min = if current { tri.shortest_edge(x) } else { h_min_reference()? };
+    let h_min = if current {
+        tri.shortest_edge(x)
+    } else {
+        h_min_reference()?
+    };
     let r = alpha * h_min;
     let shape = match method {
         Method::Delaunay => alpha_shape::alpha_shape_of(&tri, x, r),

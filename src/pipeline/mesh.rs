@@ -26,10 +26,7 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
     // The hash of the positions (is the boundary stale?) on the other core
     // while the complex is built; a stale boundary is reported first, as if
     // checked before.
-    let (x_hash, built) = rayon::join(
-        || input.hash_of(&[particles::X.path]),
-        || complex(input, &x, cache),
-    );
+    let (x_hash, built) = rayon::join(|| input.hash_of(&[particles::X.path]), || complex(input, &x, cache));
     if input.attr_str(boundary::GROUP, "x_hash") != Some(x_hash.as_str()) {
         return Err(Error::Input(
             "/boundary was detected on other particle positions than /particles/x (stale): run `pfem detect` again"

@@ -142,13 +142,19 @@ fn resume_set_turns_the_predictor_off() {
 /// triangulation between the stages (`GeomCache`).
 #[test]
 fn detect_and_mesh_commands_give_the_same_files_for_every_thread_count() {
-    let scene = BLOCK.replace("width = 70.0", "width = 150.0").replace("height = 70.0", "height = 150.0");
+    let scene = BLOCK
+        .replace("width = 70.0", "width = 150.0")
+        .replace("height = 70.0", "height = 150.0");
     let d = scene_dir(&scene);
     let p = d.path();
     pfem(p, &["init", "scene.toml", "-o", "s0.h5"]).ok();
     for t in ["1", "2", "3"] {
         pfem(p, &["--threads", t, "detect", "s0.h5", "-o", &format!("d{t}.h5")]).ok();
-        pfem(p, &["--threads", t, "mesh", &format!("d{t}.h5"), "-o", &format!("m{t}.h5")]).ok();
+        pfem(
+            p,
+            &["--threads", t, "mesh", &format!("d{t}.h5"), "-o", &format!("m{t}.h5")],
+        )
+        .ok();
     }
     for stage in ["d", "m"] {
         let h1 = data_hash(&p.join(format!("{stage}1.h5")));
@@ -158,8 +164,16 @@ fn detect_and_mesh_commands_give_the_same_files_for_every_thread_count() {
     }
     let mut cache = pfem::pipeline::GeomCache::default();
     let (det, _) = pfem::pipeline::detect_with(&read(&p.join("s0.h5")), &Default::default(), &mut cache).unwrap();
-    assert_eq!(det.data_hash(), data_hash(&p.join("d1.h5")), "detect with the canonical triangulation");
+    assert_eq!(
+        det.data_hash(),
+        data_hash(&p.join("d1.h5")),
+        "detect with the canonical triangulation"
+    );
     let (mesh, rep) = pfem::pipeline::mesh_with(&det, &cache).unwrap();
     assert!(format!("{rep:?}").contains("alpha-complex of detect"), "{rep:?}");
-    assert_eq!(mesh.data_hash(), data_hash(&p.join("m1.h5")), "mesh of detect's complex");
+    assert_eq!(
+        mesh.data_hash(),
+        data_hash(&p.join("m1.h5")),
+        "mesh of detect's complex"
+    );
 }

@@ -63,7 +63,11 @@ fn both(points: &[Point], r: f64) -> (AlphaShape, AlphaShape) {
     let d = alpha_shape(points, r, Method::Delaunay).unwrap();
     let tu = triangulate_unordered(points).unwrap();
     let u = alpha_shape_unordered(&tu, r).unwrap();
-    assert_eq!((&u.segments, &u.edge_kind), (&d.segments, &d.edge_kind), "unordered, r = {r}");
+    assert_eq!(
+        (&u.segments, &u.edge_kind),
+        (&d.segments, &d.edge_kind),
+        "unordered, r = {r}"
+    );
     let id: Vec<u32> = (0..points.len() as u32).collect();
     assert_eq!(canon_tris(&u.triangles, &id), d.triangles, "unordered complex, r = {r}");
     // the canonical complex and its neighbours straight from the unordered
@@ -72,7 +76,11 @@ fn both(points: &[Point], r: f64) -> (AlphaShape, AlphaShape) {
     let part = tu.into_canonical_part(&inside);
     assert_eq!(part.triangles, d.triangles, "canonical part, r = {r}");
     let tri = triangulate(points).unwrap();
-    assert_eq!(part.neighbors, complex_neighbors(&tri, &d.triangles), "part neighbours, r = {r}");
+    assert_eq!(
+        part.neighbors,
+        complex_neighbors(&tri, &d.triangles),
+        "part neighbours, r = {r}"
+    );
     let p = alpha_shape(points, r, Method::Pairs).unwrap();
     (d, p)
 }

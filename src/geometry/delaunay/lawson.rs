@@ -207,7 +207,14 @@ impl MutTriangulation {
     /// the edge there, if `t` is its lower-numbered triangle, and the flips it
     /// starts. Returns the number of flips.
     #[inline]
-    fn sweep_at(&mut self, points: &[Point], rank: Option<&[u32]>, t: u32, k: usize, stack: &mut Vec<(u32, u8)>) -> usize {
+    fn sweep_at(
+        &mut self,
+        points: &[Point],
+        rank: Option<&[u32]>,
+        t: u32,
+        k: usize,
+        stack: &mut Vec<(u32, u8)>,
+    ) -> usize {
         let g = self.nbr[t as usize][k];
         if g == NONE || g < t || !self.try_flip(points, rank, t, k, stack) {
             return 0;
@@ -241,25 +248,26 @@ impl MutTriangulation {
             .into_par_iter()
             .with_min_len(1 << 14)
             .flat_map_iter(|t| {
-                (0..3u8).filter(move |&k| {
-                    let g = nbr[t as usize][k as usize];
-                    if g == NONE || g < t {
-                        return false;
-                    }
-                    let x = tri[t as usize];
-                    let k = k as usize;
-                    let (a, b, c) = (x[k], x[(k + 1) % 3], x[(k + 2) % 3]);
-                    let y = tri[g as usize];
-                    let d = if y[0] != a && y[0] != b {
-                        y[0]
-                    } else if y[1] != a && y[1] != b {
-                        y[1]
-                    } else {
-                        y[2]
-                    };
-                    ranked_flip(points, rank, a, b, c, d)
-                })
-                .map(move |k| (t, k))
+                (0..3u8)
+                    .filter(move |&k| {
+                        let g = nbr[t as usize][k as usize];
+                        if g == NONE || g < t {
+                            return false;
+                        }
+                        let x = tri[t as usize];
+                        let k = k as usize;
+                        let (a, b, c) = (x[k], x[(k + 1) % 3], x[(k + 2) % 3]);
+                        let y = tri[g as usize];
+                        let d = if y[0] != a && y[0] != b {
+                            y[0]
+                        } else if y[1] != a && y[1] != b {
+                            y[1]
+                        } else {
+                            y[2]
+                        };
+                        ranked_flip(points, rank, a, b, c, d)
+                    })
+                    .map(move |k| (t, k))
             })
             .collect();
         let mut flips = 0usize;
