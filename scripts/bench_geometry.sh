@@ -19,7 +19,10 @@
 # (scripts/bench_geometry_kratos.py, nodal h = pfem's h_min, alpha 1.3), its
 # triangles and boundary edges checked equal to pfem's in round 1. ROUNDS
 # (default 5) rounds; prints medians, b/a, (b+c)/d and the log-log slopes of
-# detect and mesh between the sizes.
+# detect and mesh between the sizes, and the CPU times (user + sys) of (b)
+# and (c) next to the baseline's (in-proc: pfem's own detect without I/O,
+# timed by the baseline's process). PFEM_BIN and BENCH_BIN name prebuilt
+# binaries of pfem and of the geometry bench (default: built here).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ "${1:-}" = peers ]; then
@@ -28,26 +31,37 @@ if [ "${1:-}" = peers ]; then
   ROUNDS=${ROUNDS:-5}
   PY=${PYTHON:-.venv/bin/python}
   [ -x "$PY" ] || PY=python3
-  cargo build --release --bin pfem 2>/dev/null
-  PFEM=target/release/pfem
-  BIN=$(cargo bench --bench geometry --no-run 2>&1 | sed -n 's/.*Executable.*(\(.*\)).*/\1/p' | tail -1)
+  # PFEM_BIN / BENCH_BIN: binaries built before (e.g. while the tree is being edited)
+  if [ -n "${PFEM_BIN:-}" ]; then PFEM=$PFEM_BIN; else
+    cargo build --release --bin pfem 2>/dev/null
+    PFEM=target/release/pfem
+  fi
+  BIN=${BENCH_BIN:-$(cargo bench --bench geometry --no-run 2>&1 | sed -n 's/.*Executable.*(\(.*\)).*/\1/p' | tail -1)}
   TMP=$(mktemp -d)
   trap 'rm -rf "$TMP"' EXIT
   med() { sort -g | awk '{v[NR]=$1} END{ if (NR%2) print v[(NR+1)/2]; else print (v[NR/2]+v[NR/2+1])/2 }'; }
-  wall() { local t0 t1; t0=$(date +%s.%N); "$@" >/dev/null 2>&1 || { echo "failed: $*" >&2; exit 1; }; t1=$(date +%s.%N); echo "$t1 - $t0" | bc -l; }
+  # timed FILE CMD...: the wall time of CMD to FILE, its CPU time (user + sys) to FILE.cpu
+  timed() {
+    local f=$1; shift
+    /usr/bin/time -f "%e %U %S" -o "$TMP/time" "$@" >/dev/null 2>&1 || { echo "failed: $*" >&2; exit 1; }
+    awk -v f="$f" '{ print $1 >>f; print $2 + $3 >>(f ".cpu") }' "$TMP/time"
+  }
   echo "# $(date -u +%FT%TZ) $(nproc) cores, load average: $(cut -d' ' -f1-3 /proc/loadavg); $ROUNDS rounds, medians (s)"
-  printf '%8s | %9s %9s %9s %9s | %6s %9s\n' n spade_a detect_b mesh_c kratos_d 'b/a' '(b+c)/d'
+  printf '%8s | %9s %9s %9s %9s | %6s %9s | %7s %7s %7s %6s | %9s\n' n spade_a detect_b mesh_c kratos_d 'b/a' '(b+c)/d' cpu_a cpu_b cpu_c 'b/a' in-proc
   : >"$TMP/table"
   for n in $SIZES; do
     d="$TMP/$n"; mkdir -p "$d"
     "$BIN" --kind shuffled --n "$n" --csv "$d/points.csv"
     printf '[particles]\nshape = "file"\nfile = "points.csv"\n[alpha_shape]\nalpha = 1.3\n[steps]\ncount = 1\n' >"$d/scene.toml"
     "$PFEM" init "$d/scene.toml" -o "$d/s0.h5" 2>/dev/null
-    : >"$d/a"; : >"$d/b"; : >"$d/c"; : >"$d/d"
+    : >"$d/a"; : >"$d/a.cpu"; : >"$d/p"; : >"$d/b"; : >"$d/b.cpu"; : >"$d/c"; : >"$d/c.cpu"; : >"$d/d"
     for r in $(seq "$ROUNDS"); do
-      "$BIN" --baseline --kind shuffled --n "$n" --runs 1 | sed -n 's/.* total *\([0-9.]*\) s.*/\1/p' >>"$d/a"
-      wall "$PFEM" detect "$d/s0.h5" -o "$d/d1.h5" --force >>"$d/b"
-      wall "$PFEM" mesh "$d/d1.h5" -o "$d/m1.h5" --force >>"$d/c"
+      l=$("$BIN" --baseline --kind shuffled --n "$n" --runs 1)
+      sed -n 's/.* total *\([0-9.]*\) s.*/\1/p' <<<"$l" >>"$d/a"
+      sed -n 's/.* total *[0-9.]* s  cpu *\([0-9.]*\) s.*/\1/p' <<<"$l" >>"$d/a.cpu"
+      sed -n 's/.*pfem in-process *\([0-9.]*\) s.*/\1/p' <<<"$l" >>"$d/p"
+      timed "$d/b" "$PFEM" detect "$d/s0.h5" -o "$d/d1.h5" --force
+      timed "$d/c" "$PFEM" mesh "$d/d1.h5" -o "$d/m1.h5" --force
       if [ "$r" = 1 ]; then
         h=$("$PY" -c 'import h5py,sys; print(repr(float(h5py.File(sys.argv[1])["boundary"].attrs["h_min"])))' "$d/d1.h5")
         k=$("$PY" scripts/bench_geometry_kratos.py "$d/points.csv" "$h" 1.3 "$d/m1.h5" "$d/d1.h5" 2>/dev/null) || { echo "$k" >&2; exit 1; }
@@ -58,8 +72,9 @@ if [ "${1:-}" = peers ]; then
       sed -n 's/.* remesh *\([0-9.]*\) s.*/\1/p' <<<"$k" >>"$d/d"
     done
     a=$(med <"$d/a"); b=$(med <"$d/b"); c=$(med <"$d/c"); k=$(med <"$d/d")
+    ca=$(med <"$d/a.cpu"); cb=$(med <"$d/b.cpu"); cc=$(med <"$d/c.cpu"); p=$(med <"$d/p")
     echo "$n $b $c" >>"$TMP/table"
-    awk -v n="$n" -v a="$a" -v b="$b" -v c="$c" -v k="$k" 'BEGIN{ printf "%8d | %9.3f %9.3f %9.3f %9.3f | %6.2f %9.2f\n", n, a, b, c, k, b/a, (b+c)/k }'
+    awk -v n="$n" -v a="$a" -v b="$b" -v c="$c" -v k="$k" -v ca="$ca" -v cb="$cb" -v cc="$cc" -v p="$p" 'BEGIN{ printf "%8d | %9.3f %9.3f %9.3f %9.3f | %6.2f %9.2f | %7.3f %7.3f %7.3f %6.2f | %9.3f\n", n, a, b, c, k, b/a, (b+c)/k, ca, cb, cc, cb/ca, p }'
     rm -rf "$d"
   done
   awk 'NR>1{ printf "# slope %d -> %d: detect %.3f, mesh %.3f\n", n0, $1, log($2/b0)/log($1/n0), log($3/c0)/log($1/n0) } {n0=$1; b0=$2; c0=$3}' "$TMP/table"

@@ -162,18 +162,25 @@ fn detect_and_mesh_commands_give_the_same_files_for_every_thread_count() {
             assert_eq!(h1, data_hash(&p.join(format!("{stage}{t}.h5"))), "{stage}, {t} threads");
         }
     }
+    // the root attributes (stage, step) are the stamp's: compare the groups
+    let same = |a: &pfem::state::State, file: &str, group: &str| {
+        assert_ne!(
+            a.subtree(group).data_hash(),
+            pfem::state::State::default().data_hash(),
+            "{group} holds data"
+        );
+        assert_eq!(
+            a.subtree(group).data_hash(),
+            read(&p.join(file)).subtree(group).data_hash(),
+            "{file}: {group}"
+        );
+    };
     let mut cache = pfem::pipeline::GeomCache::default();
     let (det, _) = pfem::pipeline::detect_with(&read(&p.join("s0.h5")), &Default::default(), &mut cache).unwrap();
-    assert_eq!(
-        det.data_hash(),
-        data_hash(&p.join("d1.h5")),
-        "detect with the canonical triangulation"
-    );
+    same(&det, "d1.h5", "/boundary");
+    same(&det, "d1.h5", "/particles");
     let (mesh, rep) = pfem::pipeline::mesh_with(&det, &cache).unwrap();
     assert!(format!("{rep:?}").contains("alpha-complex of detect"), "{rep:?}");
-    assert_eq!(
-        mesh.data_hash(),
-        data_hash(&p.join("m1.h5")),
-        "mesh of detect's complex"
-    );
+    same(&mesh, "m1.h5", "/mesh");
+    same(&mesh, "m1.h5", "/boundary");
 }
