@@ -132,3 +132,52 @@ fn resume_set_turns_the_predictor_off() {
     pfem(p, &["resume", "run", "-q"]).ok();
     assert!(p.join("run/step-0004.h5").exists());
 }
+
+/// `pfem detect` and `pfem mesh` as stage commands on an exact grid of
+/// 151 x 151 particles (every cell a co-circular tie; 45,000 triangles,
+/// several chunks of the parallel passes): the same files for 1, 2 and 3
+/// threads. `pfem detect` classifies on the triangulation before its
+/// canonical form: its boundary is that of the detect of a run, which keeps
+/// the canonical triangulation for mesh (`GeomCache`). (`pfem mesh`'s
+/// complex built from the triangulation before its canonical form is tested
+/// against the canonical one in `tests/geometry/alpha.rs`.)
+#[test]
+fn detect_and_mesh_commands_give_the_same_files_for_every_thread_count() {
+    let scene = BLOCK
+        .replace("width = 70.0", "width = 150.0")
+        .replace("height = 70.0", "height = 150.0");
+    let d = scene_dir(&scene);
+    let p = d.path();
+    pfem(p, &["init", "scene.toml", "-o", "s0.h5"]).ok();
+    for t in ["1", "2", "3"] {
+        pfem(p, &["--threads", t, "detect", "s0.h5", "-o", &format!("d{t}.h5")]).ok();
+        pfem(
+            p,
+            &["--threads", t, "mesh", &format!("d{t}.h5"), "-o", &format!("m{t}.h5")],
+        )
+        .ok();
+    }
+    for stage in ["d", "m"] {
+        let h1 = data_hash(&p.join(format!("{stage}1.h5")));
+        for t in ["2", "3"] {
+            assert_eq!(h1, data_hash(&p.join(format!("{stage}{t}.h5"))), "{stage}, {t} threads");
+        }
+    }
+    // the root attributes (stage, step) are the stamp's: compare the groups
+    let same = |a: &pfem::state::State, file: &str, group: &str| {
+        assert_ne!(
+            a.subtree(group).data_hash(),
+            pfem::state::State::default().data_hash(),
+            "{group} holds data"
+        );
+        assert_eq!(
+            a.subtree(group).data_hash(),
+            read(&p.join(file)).subtree(group).data_hash(),
+            "{file}: {group}"
+        );
+    };
+    let mut cache = pfem::pipeline::GeomCache::default();
+    let (det, _) = pfem::pipeline::detect_with(&read(&p.join("s0.h5")), &Default::default(), &mut cache).unwrap();
+    same(&det, "d1.h5", "/boundary");
+    same(&det, "d1.h5", "/particles");
+}
