@@ -408,8 +408,27 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
         let p2 = solve_with(par);
         let xmax = seq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let diff = seq.iter().zip(&p1).fold(0.0f64, |a, (s, p)| a.max((s - p).abs())) / xmax;
+        // Where the dense work is: what faer's parallel kernels can split.
+        let sp = time_factorization(&tris, &eq, &pat, &kvals, FillOrdering::Amd, 1)
+            .expect("factorisation")
+            .supernodes;
+        let prof = sp.map_or(String::from("simplicial"), |p| {
+            format!(
+                "supernodes={} largest={} median_cols={} p99_cols={} updates={} parallel_updates={} update_flops={:.3e} \
+                 parallel_update_flops={:.3e} diagonal_flops={:.3e}",
+                p.count,
+                p.largest,
+                p.median_cols,
+                p.p99_cols,
+                p.updates,
+                p.parallel_updates,
+                p.update_flops,
+                p.parallel_update_flops,
+                p.diagonal_flops
+            )
+        });
         println!(
-            "threads nodes={} threads={} par_vs_seq={:.3e} par_repeat_identical={}",
+            "threads nodes={} threads={} par_vs_seq={:.3e} par_repeat_identical={} {prof}",
             n,
             threads,
             diff,

@@ -1,9 +1,21 @@
 //! Benchmark of a warm load step of the punched strip, stage by stage, with
 //! the fresh path measured beside it in the same process on the same input.
 //!
-//! `cargo bench --bench step -- [--scene PATH] [--spacing H] [--steps K] [--count N] [--set KEY=VALUE ...]`
+//! `cargo bench --bench step -- [--scene PATH] [--spacing H] [--steps K] [--count N] [--set KEY=VALUE ...]
+//! [--no-fresh] [--threads T]`
 //! (defaults: pipelines/punched-strip/scene.toml, spacing 0.04255319149 mm (235 cells across)
-//! particles, K = 5 measured steps of N = 40 in the scene). Step 1 starts cold; every later step is warm: detect
+//! particles, K = 5 measured steps of N = 40 in the scene, the fresh path run, all cores).
+//! `--no-fresh` skips the fresh path (the 1e6 case of the scaling table);
+//! `--threads T` sizes the thread pool as `pfem --threads T` does.
+//!
+//! After each warm step it also times one numeric factorisation of that
+//! step's last matrix ([`Reuse::keep_matrix`], [`Reuse::time_last_factorization`]:
+//! the same pattern, AMD ordering and thread count as the solve), and prints
+//! the step file's size, the Newton iterations and the ratio
+//! `step / ((iterations + 1) x factorisation)`. The last line,
+//! `scaling particles=... detect=...`, holds the medians over the warm steps
+//! for `scripts/bench_step.sh`'s scaling table (log-log slopes over 1e4, 1e5,
+//! 1e6 particles). Step 1 starts cold; every later step is warm: detect
 //! repairs the previous step's Delaunay triangulation ([`GeomCache`]), mesh
 //! takes detect's alpha-complex, solve keeps the assembly pattern and the
 //! symbolic factorisation while the mesh is unchanged ([`Reuse`]). For each
@@ -17,6 +29,7 @@ use common::median;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use pfem::mechanics::linear_solver::FactorTiming;
 use pfem::mechanics::newton::Reuse;
 use pfem::pipeline::{self, detect, mesh, project, solve, GeomCache, Loaded, Report};
 use pfem::state::State;
@@ -52,6 +65,14 @@ fn stamp(st: &mut State, rep: &Report, input: &State) -> f64 {
 }
 
 fn main() {
+    if let Some(t) = arg("--threads") {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t.parse().expect("--threads T"))
+            .build_global()
+            .expect("thread pool");
+    }
+    let threads = rayon::current_num_threads();
+    let fresh = !std::env::args().any(|a| a == "--no-fresh");
     let spacing = arg("--spacing").unwrap_or_else(|| "0.04255319149".into());
     let steps: u32 = arg("--steps").and_then(|s| s.parse().ok()).unwrap_or(5);
     let count = arg("--count").unwrap_or_else(|| "40".into());
@@ -63,18 +84,22 @@ fn main() {
     let (mut st, rep, _) = pipeline::init(&scene, &sets).expect("init");
     let empty = State::new();
     stamp(&mut st, &rep, &empty);
+    let particles = rep.summary_value()["particles"].as_u64().unwrap_or(0);
     println!(
-        "{scene_rel} {sets:?}, spacing {spacing} mm: {} particles, {count} steps in the scene, {steps} measured",
-        rep.summary_value()["particles"]
+        "{scene_rel} {sets:?}, spacing {spacing} mm: {particles} particles, {count} steps in the scene, {steps} measured, {threads} threads{}",
+        if fresh { "" } else { ", fresh path not run" }
     );
     let dir = tempfile::tempdir().unwrap();
     let mut geom = GeomCache::default();
     let mut reuse = Reuse::default();
+    reuse.keep_matrix(true);
     // columns: detect, mesh, solve, project, hash, write (warm) | detect, mesh, solve (fresh)
     let mut rows: Vec<[f64; 9]> = Vec::new();
+    // per warm step: file bytes, Newton iterations, factorisation (s), its fill
+    let mut extra: Vec<(u64, u64, f64, FactorTiming)> = Vec::new();
     println!(
-        "{:>4} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | mesh same, symbolic reused, delaunay",
-        "step", "detect", "mesh", "solve", "project", "hash", "write", "detect0", "mesh0", "solve0"
+        "{:>4} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>8} {:>4} {:>8} {:>6} | mesh same, symbolic reused, delaunay",
+        "step", "detect", "mesh", "solve", "project", "hash", "write", "detect0", "mesh0", "solve0", "MB", "its", "fact", "ratio"
     );
     let mut st = Loaded::new(st).expect("a valid state");
     for step in 1..=steps {
@@ -92,37 +117,60 @@ fn main() {
         let ((mut p, rp), t_proj) = time(|| project::run(s).expect("project"));
         t_hash += stamp(&mut p.state, &rp, &s_state);
         let file = dir.path().join(format!("step-{step:04}.h5"));
-        let (_, t_write) = time(|| p.state.write(&file).expect("write"));
+        let (_, t_write) = time(|| p.state.write_as(&file, p.compression()).expect("write"));
+        let bytes = std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0);
+        let iterations = rs.summary_value()["iterations"].as_u64().unwrap_or(0);
+        // One numeric factorisation of the step's last matrix, as the solve did it.
+        let ft = if step > 1 {
+            Some(
+                reuse
+                    .time_last_factorization(threads)
+                    .expect("a kept matrix")
+                    .expect("factorisation"),
+            )
+        } else {
+            None
+        };
+        let step_s = t_det + t_mesh + t_solve + t_proj + t_hash + t_write;
         // The fresh path on the same input: new caches, same results.
-        let ((mut d0, rd0), t_det0) =
-            time(|| detect::run(&st, &Default::default(), &mut GeomCache::default()).expect("detect"));
-        stamp(&mut d0.state, &rd0, &st.state);
-        let d0_hash = d0.state.data_hash();
-        let ((mut m0, rm0), t_mesh0) = time(|| mesh::run(d0, &GeomCache::default()).expect("mesh"));
-        stamp(&mut m0.state, &rm0, &d_in.state);
-        for (a, b, what) in [
-            (d_in.state.data_hash(), d0_hash, "detect"),
-            (m_in.state.data_hash(), m0.state.data_hash(), "mesh"),
-        ] {
-            assert_eq!(a, b, "step {step}: the warm path changed {what}");
-        }
-        let ((mut s0, rs0), t_solve0) =
-            time(|| solve::run(m_in.clone(), &Default::default(), &mut Reuse::default()).expect("solve"));
-        stamp(&mut s0.state, &rs0, &m_in.state);
-        assert!(
-            s0.state.data_hash() == s_state.data_hash(),
-            "step {step}: reusing the factorisation changed the solution"
-        );
+        let (t_det0, t_mesh0, t_solve0) = if fresh {
+            let ((mut d0, rd0), t_det0) =
+                time(|| detect::run(&st, &Default::default(), &mut GeomCache::default()).expect("detect"));
+            stamp(&mut d0.state, &rd0, &st.state);
+            let d0_hash = d0.state.data_hash();
+            let ((mut m0, rm0), t_mesh0) = time(|| mesh::run(d0, &GeomCache::default()).expect("mesh"));
+            stamp(&mut m0.state, &rm0, &d_in.state);
+            for (a, b, what) in [
+                (d_in.state.data_hash(), d0_hash, "detect"),
+                (m_in.state.data_hash(), m0.state.data_hash(), "mesh"),
+            ] {
+                assert_eq!(a, b, "step {step}: the warm path changed {what}");
+            }
+            let ((mut s0, rs0), t_solve0) =
+                time(|| solve::run(m_in.clone(), &Default::default(), &mut Reuse::default()).expect("solve"));
+            stamp(&mut s0.state, &rs0, &m_in.state);
+            assert!(
+                s0.state.data_hash() == s_state.data_hash(),
+                "step {step}: reusing the factorisation changed the solution"
+            );
+            (t_det0, t_mesh0, t_solve0)
+        } else {
+            (f64::NAN, f64::NAN, f64::NAN)
+        };
         let same_mesh = st.state.get("/mesh/triangles").is_some()
             && st.state.get("/mesh/triangles") == m_in.state.get("/mesh/triangles");
+        let fact = ft.map_or(f64::NAN, |f| f.numeric);
         println!(
-            "{step:>4} | {t_det:8.4} {t_mesh:8.4} {t_solve:8.3} {t_proj:8.4} {t_hash:8.4} {t_write:8.4} | {t_det0:8.4} {t_mesh0:8.4} {t_solve0:8.3} | {same_mesh}, {}, {}",
+            "{step:>4} | {t_det:8.4} {t_mesh:8.4} {t_solve:8.3} {t_proj:8.4} {t_hash:8.4} {t_write:8.4} | {t_det0:8.4} {t_mesh0:8.4} {t_solve0:8.3} | {:>8.2} {iterations:>4} {fact:>8.3} {:>6.2} | {same_mesh}, {}, {}",
+            bytes as f64 / 1e6,
+            step_s / ((iterations + 1) as f64 * fact),
             rs.summary_value()["symbolic_reused"], rd.summary_value().get("delaunay").cloned().unwrap_or_default()
         );
-        if step > 1 {
+        if let Some(ft) = ft {
             rows.push([
                 t_det, t_mesh, t_solve, t_proj, t_hash, t_write, t_det0, t_mesh0, t_solve0,
             ]);
+            extra.push((bytes, iterations, fact, ft));
         }
         st = p;
     }
@@ -139,15 +187,74 @@ fn main() {
         col(4),
         col(5)
     );
-    println!("  fresh: detect {:.4}  mesh {:.4}  solve {:.3}", col(6), col(7), col(8));
+    if fresh {
+        println!("  fresh: detect {:.4}  mesh {:.4}  solve {:.3}", col(6), col(7), col(8));
+        println!(
+            "  detect + mesh: warm {warm_geo:.4}, fresh {fresh_geo:.4}, ratio warm/fresh {:.3}",
+            warm_geo / fresh_geo
+        );
+        println!(
+            "  solve: reused {:.3}, fresh {:.3}, ratio {:.3}",
+            col(2),
+            col(8),
+            col(2) / col(8)
+        );
+    }
+    let step_s = median(rows.iter().map(|r| r[..6].iter().sum()).collect());
+    let step_nowrite = median(rows.iter().map(|r| r[..5].iter().sum()).collect());
+    let its = median(extra.iter().map(|e| e.1 as f64).collect());
+    let fact = median(extra.iter().map(|e| e.2).collect());
+    let bytes = median(extra.iter().map(|e| e.0 as f64).collect());
+    let ratios: Vec<f64> = rows
+        .iter()
+        .zip(&extra)
+        .map(|(r, e)| r[..6].iter().sum::<f64>() / ((e.1 + 1) as f64 * e.2))
+        .collect();
+    let ratio = median(ratios.clone());
+    let ft = extra.last().map(|e| e.3).expect("a warm step (--steps of at least 2)");
     println!(
-        "  detect + mesh: warm {warm_geo:.4}, fresh {fresh_geo:.4}, ratio warm/fresh {:.3}",
-        warm_geo / fresh_geo
+        "  step (all stages, write included) {step_s:.3} s, without the write {step_nowrite:.3} s; Newton iterations {its}; \
+         one numeric factorisation {fact:.3} s ({threads} threads); step / ((iterations + 1) x factorisation) = {ratio:.2} \
+         (per step {ratios:.2?}); file {:.2} MB",
+        bytes / 1e6
     );
     println!(
-        "  solve: reused {:.3}, fresh {:.3}, ratio {:.3}",
+        "  fill: nnz(L) {} exact, {} stored by faer's symbolic factorisation (x{:.3}), nnz(A) {}, {:.3e} flops",
+        ft.nnz_l,
+        ft.stored,
+        ft.stored as f64 / ft.nnz_l as f64,
+        ft.nnz_a,
+        ft.flops
+    );
+    if let Some(p) = ft.supernodes {
+        println!(
+            "  supernodes: {} (columns: largest {}, median {}, 99th percentile {}); {} dense updates, {} above faer's \
+             parallel threshold with {:.1} % of the update flops; updates {:.3e}, diagonal blocks + solves {:.3e} flops",
+            p.count,
+            p.largest,
+            p.median_cols,
+            p.p99_cols,
+            p.updates,
+            p.parallel_updates,
+            100.0 * p.parallel_update_flops / p.update_flops,
+            p.update_flops,
+            p.diagonal_flops
+        );
+    }
+    println!(
+        "scaling particles={particles} threads={threads} detect={:.6} mesh={:.6} solve={:.6} project={:.6} hash={:.6} write={:.6} \
+         step={step_s:.6} step_nowrite={step_nowrite:.6} fact={fact:.6} iterations={its} ratio={ratio:.4} bytes={bytes} \
+         nnz_l={} stored={} nnz_a={} flops={:.6e} equations={}",
+        col(0),
+        col(1),
         col(2),
-        col(8),
-        col(2) / col(8)
+        col(3),
+        col(4),
+        col(5),
+        ft.nnz_l,
+        ft.stored,
+        ft.nnz_a,
+        ft.flops,
+        reuse.last_matrix().map_or(0, |(p, _)| p.n_eq())
     );
 }

@@ -42,7 +42,9 @@ pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
     /// Threads for the numerics (element loops, the sparse factorisation);
-    /// default: all cores. Every thread count gives the same results.
+    /// default: all cores. One count always gives the same results; above
+    /// about 1e4 particles different counts differ by round-off (faer's
+    /// parallel factorisation), within the Newton tolerance.
     #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
     pub threads: Option<u16>,
 }

@@ -3,9 +3,33 @@
 //! across iterations, sub-increments and — through [`Reuse`] — steps); when
 //! it fails (not positive definite) LDL^T, and when that fails or its
 //! solution is inaccurate (`||K x - b|| > 1e-8 ||b||`), LU with partial
-//! pivoting. The one used is reported ([`Factorization`]). Everything runs
-//! sequentially (`Par::Seq`) unless threads are asked for, so results are
-//! bit-for-bit reproducible.
+//! pivoting. The one used is reported ([`Factorization`]).
+//!
+//! **Threads.** The numeric factorisations and triangular solves run on
+//! faer's `Par::Seq` for one thread and `Par::rayon(n)` for `n > 1`
+//! ([`LinearSolver::set_threads`]; `pfem --threads N`, default all cores).
+//! faer 0.24's supernodal LL^T walks the supernodes in one fixed order on
+//! every thread count; only its dense kernels (the update products above
+//! `32^3` multiply-adds, the diagonal blocks' Cholesky, the triangular
+//! solves) split their work across the `n` threads, and how they split it
+//! depends on `n`, so the sums inside those kernels are added in another
+//! order. What that gives (tests/mechanics/threads.rs,
+//! docs/benchmarks-solve.md "Threads in the factorisation"):
+//! * one thread count run twice: the same bits (the split is fixed by `n`
+//!   and the sizes, not by which thread is free first);
+//! * matrices whose supernodes are all below the kernels' thresholds (up to
+//!   about 1e4 nodes of a 2D mesh): the same bits for every count;
+//! * larger ones: each count its own bits, every one backward stable to
+//!   round-off (`||K x - b|| = 1.0e-16 ||K|| ||x||` for 1-4 threads at
+//!   64,978 equations), so two counts differ by at most
+//!   `||K^-1|| (||r_1|| + ||r_2||)` (measured `7e-16`-`1.2e-15` of `||x||`);
+//!   a Newton step then ends anywhere in its tolerance ball, and its
+//!   displacements differ by at most `||K^-1|| (||R_1|| + ||R_2||)` with the
+//!   final residuals (measured `1.3e-14` of an increment of 0.1).
+//!
+//! There is no cheap way to keep the order fixed: it would mean
+//! sequential dense kernels (the parallel speed-up is all in them), or a
+//! reduction order made independent of `n` inside faer.
 //!
 //! The fill-reducing ordering of LL^T and LDL^T ([`FillOrdering`]) is faer's
 //! approximate minimum degree (the default) or the nested dissection of
@@ -143,6 +167,53 @@ impl Reuse {
     pub(crate) fn parts(&mut self) -> (&Pattern, &mut LinearSolver, &mut ReuseStats) {
         (self.pattern.as_ref().unwrap(), &mut self.solver, &mut self.stats)
     }
+
+    /// Keep (`true`) a copy of the values of every matrix the solver
+    /// factors, overwritten at each solve, for
+    /// [`Reuse::time_last_factorization`]; off by default (it costs a copy
+    /// of the matrix per solve and its memory). For benchmarks.
+    pub fn keep_matrix(&mut self, on: bool) {
+        self.solver.keep = on;
+        if !on {
+            self.solver.last_values = Vec::new();
+        }
+    }
+
+    /// The pattern and the values of the last matrix the solver factored
+    /// (kept by [`Reuse::keep_matrix`]); `None` when none was kept since the
+    /// last new pattern.
+    pub fn last_matrix(&self) -> Option<(&Pattern, &[f64])> {
+        let p = self.pattern.as_ref()?;
+        let v = &self.solver.last_values;
+        (!v.is_empty() && v.len() == p.nnz()).then_some((p, v.as_slice()))
+    }
+
+    /// [`time_factorization`] of the last matrix the solver factored (kept
+    /// by [`Reuse::keep_matrix`]) with this cache's pattern and ordering, on
+    /// `threads` threads: `None` when no matrix was kept since the last new
+    /// pattern.
+    pub fn time_last_factorization(&self, threads: usize) -> Option<Result<FactorTiming, String>> {
+        let (p, v) = self.last_matrix()?;
+        Some(time_factorization(
+            &self.key_triangles,
+            &self.key_eq,
+            p,
+            v,
+            self.ordering,
+            threads,
+        ))
+    }
+}
+
+/// Solves `K x = rhs` in place with the solver of the Newton iteration
+/// (LL^T, then LDL^T, then LU; AMD ordering) on `threads` threads (faer's
+/// `Par::Seq` for 1, `Par::rayon(threads)` otherwise: see the module doc
+/// for which counts give the same bits); returns the factorisation used.
+/// `values` are the entries of `K` on the pattern `p`.
+pub fn solve_once(p: &Pattern, values: &[f64], rhs: &mut [f64], threads: usize) -> Result<Factorization, String> {
+    let mut s = LinearSolver::default();
+    s.set_threads(threads);
+    s.solve(p, values, rhs, &mut ReuseStats::default())
 }
 
 /// LL^T -> LDL^T -> LU on one pattern, with the symbolic factorisations and
@@ -160,6 +231,10 @@ pub(crate) struct LinearSolver {
     par: Par,
     /// The fill-reducing permutation (`perm[new] = old`); `None`: AMD.
     perm: Option<Vec<usize>>,
+    /// Keep a copy of the last matrix solved ([`Reuse::keep_matrix`]).
+    keep: bool,
+    /// The values of the last matrix solved, when `keep` is on.
+    last_values: Vec<f64>,
 }
 
 impl Default for LinearSolver {
@@ -176,16 +251,25 @@ impl Default for LinearSolver {
             symbolic_time: 0.0,
             par: Par::Seq,
             perm: None,
+            keep: false,
+            last_values: Vec::new(),
         }
     }
 }
 
 impl LinearSolver {
+    /// Drops the factorisations and buffers; keeps the thread count and
+    /// whether the last matrix is kept.
     fn reset(&mut self) {
+        let (par, keep) = (self.par, self.keep);
         *self = LinearSolver::default();
+        self.par = par;
+        self.keep = keep;
     }
 
-    /// Sequential for `threads <= 1`, else a rayon pool of `threads`.
+    /// Sequential for `threads <= 1`, else faer's `Par::rayon(threads)` on
+    /// the current rayon pool (the module doc says which counts give the
+    /// same bits).
     pub(crate) fn set_threads(&mut self, threads: usize) {
         let par = if threads <= 1 { Par::Seq } else { Par::rayon(threads) };
         if par != self.par {
@@ -209,6 +293,10 @@ impl LinearSolver {
             return Ok(Factorization::Cholesky);
         }
         let par = self.par;
+        if self.keep {
+            self.last_values.clear();
+            self.last_values.extend_from_slice(values);
+        }
         let a = p.matrix(values);
         if self.chol.is_none() {
             self.symbolic_cholesky(p, stats)?;
@@ -381,6 +469,106 @@ pub struct FactorTiming {
     pub flops: f64,
     /// Entries of the lower triangle of the matrix.
     pub nnz_a: usize,
+    /// The supernodes' dense work (`None`: faer chose its simplicial
+    /// factorisation).
+    pub supernodes: Option<SupernodeProfile>,
+}
+
+/// Where the dense work of faer's supernodal LL^T goes
+/// ([`supernode_profile`]): what its parallel kernels can split.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SupernodeProfile {
+    /// Supernodes.
+    pub count: usize,
+    /// Columns of the largest supernode.
+    pub largest: usize,
+    /// Columns of the supernodes at the 50th and 99th percentile by columns.
+    pub median_cols: usize,
+    /// 99th percentile of the supernodes' columns.
+    pub p99_cols: usize,
+    /// Dense update calls (`L_s -= L_d L_d'^T` of a descendant `d` into a
+    /// supernode `s`), one per pair.
+    pub updates: usize,
+    /// Of those, the calls above faer's threshold for a parallel product
+    /// (`rows x cols x depth > 32^3`, faer 0.24 `spicy_matmul`).
+    pub parallel_updates: usize,
+    /// Multiply-adds in all updates.
+    pub update_flops: f64,
+    /// Multiply-adds in the updates above the threshold.
+    pub parallel_update_flops: f64,
+    /// Multiply-adds of the diagonal blocks' dense Cholesky (`c^3 / 6`
+    /// each) and the triangular solves below them (`r c^2 / 2`).
+    pub diagonal_flops: f64,
+}
+
+/// The dense work of the supernodal symbolic factorisation `s`
+/// ([`SupernodeProfile`]): for each supernode `d` (columns `c_d`, rows
+/// below its diagonal block `r_d`) and each later supernode `s` its rows
+/// reach (`k` of them in `s`'s columns, `m` from there down), one update of
+/// `m x k x c_d` multiply-adds (the `k x k` top triangular: `k (k+1)/2 c_d`
+/// of them counted for it); and per supernode `c^3/6 + r c^2/2` for its
+/// diagonal block and the triangular solve below it. `None` for a
+/// simplicial factorisation.
+pub fn supernode_profile(s: &SymbolicCholesky<usize>) -> Option<SupernodeProfile> {
+    use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
+    let SymbolicCholeskyRaw::Supernodal(sn) = s.raw() else {
+        return None;
+    };
+    let ns = sn.n_supernodes();
+    let begin = sn.supernode_begin();
+    let ptr = sn.col_ptr_for_row_idx();
+    let rows = sn.row_idx();
+    let mut of_col = vec![0usize; sn.nrows()];
+    let mut cols: Vec<usize> = Vec::with_capacity(ns);
+    for k in 0..ns {
+        for c in &mut of_col[begin[k]..begin[k + 1]] {
+            *c = k;
+        }
+        cols.push(begin[k + 1] - begin[k]);
+    }
+    let (mut updates, mut par_updates) = (0usize, 0usize);
+    let (mut upd, mut par_upd, mut diag) = (0.0f64, 0.0f64, 0.0f64);
+    for d in 0..ns {
+        let c = cols[d] as f64;
+        let pat = &rows[ptr[d]..ptr[d + 1]];
+        diag += c * c * c / 6.0 + pat.len() as f64 * c * c / 2.0;
+        let mut i = 0;
+        while i < pat.len() {
+            let target = of_col[pat[i]];
+            let mut j = i;
+            while j < pat.len() && of_col[pat[j]] == target {
+                j += 1;
+            }
+            let (k, m) = ((j - i) as f64, (pat.len() - i) as f64);
+            let flops = (k * (k + 1.0) / 2.0 + (m - k) * k) * c;
+            updates += 1;
+            upd += flops;
+            if (pat.len() - i) * (j - i) * cols[d] > 32 * 32 * 32 {
+                par_updates += 1;
+                par_upd += flops;
+            }
+            i = j;
+        }
+    }
+    let mut sorted = cols.clone();
+    sorted.sort_unstable();
+    let pick = |q: f64| {
+        sorted
+            .get(((sorted.len() as f64 - 1.0) * q) as usize)
+            .copied()
+            .unwrap_or(0)
+    };
+    Some(SupernodeProfile {
+        count: ns,
+        largest: sorted.last().copied().unwrap_or(0),
+        median_cols: pick(0.5),
+        p99_cols: pick(0.99),
+        updates,
+        parallel_updates: par_updates,
+        update_flops: upd,
+        parallel_update_flops: par_upd,
+        diagonal_flops: diag,
+    })
 }
 
 /// Times one numeric sparse LL^T factorisation of the matrix `values` on
@@ -425,6 +613,7 @@ pub fn time_factorization(
         stored: s.len_val(),
         flops,
         nnz_a: (p.nnz() + n) / 2,
+        supernodes: supernode_profile(&s),
     })
 }
 

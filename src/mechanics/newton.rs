@@ -25,10 +25,11 @@
 //! * **Linear solver**: sparse Cholesky, then LDL^T, then LU
 //!   ([`crate::mechanics::linear_solver`]); the symbolic factorisation is
 //!   reused across iterations, sub-increments and — through [`Reuse`] —
-//!   steps. The one used is reported. The factorisation runs sequentially
-//!   (`Par::Seq`) unless [`NewtonOptions::factor_threads`] asks otherwise;
-//!   the element loops run on [`NewtonOptions::threads`] threads and add in
-//!   element order, so results are bit for bit the same for every count.
+//!   steps. The one used is reported. The factorisation runs on
+//!   [`NewtonOptions::factor_threads`] threads (the same bits for one count,
+//!   round-off between counts: [`crate::mechanics::linear_solver`]); the
+//!   element loops run on [`NewtonOptions::threads`] threads and add in
+//!   element order, so they give the same bits for every count.
 //! * **Line search**: trial states with `J <= 0`, `J_act <= 0` or NaN are
 //!   rejected by halving the step (always); with `line_search` on, a step
 //!   that increases `||R||` is halved too (up to 10 times, then the best
@@ -107,10 +108,10 @@ pub struct NewtonOptions {
     /// every count.
     pub threads: usize,
     /// Threads for faer's numeric factorisation (1 = sequential, the
-    /// default). Not bit-identical between counts: at 100,316 particles of
-    /// the punched strip, 2 threads moved the Gauss-point `F` by up to 1e-9
-    /// from 1 thread (faer's parallel supernodal kernels sum in another
-    /// order), so `pfem` keeps it at 1.
+    /// default here; `pfem` uses its `--threads`). Not bit-identical between
+    /// counts above about 1e4 nodes: faer's parallel dense kernels sum in
+    /// another order; the same count gives the same bits and the difference
+    /// is bounded by round-off ([`crate::mechanics::linear_solver`]).
     pub factor_threads: usize,
     /// Growth of the sub-increment after an easy one (docs/method.md §4.4,
     /// [`EASY_ITERATIONS`]): `1` (the default) never grows, so a cut

@@ -127,8 +127,13 @@ pub fn run(
         tol_rel: scene.solver.tol,
         max_iter: scene.solver.max_iter,
         max_cuts: scene.solver.max_cuts,
-        // `pfem --threads N` sets the pool (default: all cores); the same results for every count.
+        // `pfem --threads N` sets the pool (default: all cores). The element
+        // loops give the same bits for every count; faer's factorisation
+        // runs on the same threads and gives the same bits up to about 1e4
+        // particles, above that one count run twice gives the same bits and
+        // different counts agree to round-off (mechanics::linear_solver).
         threads: rayon::current_num_threads(),
+        factor_threads: rayon::current_num_threads(),
         growth: scene.solver.growth,
         min_fraction: scene.solver.min_fraction,
         // The previous step's last sub-increment (docs/method.md §4.4).

@@ -22,3 +22,4 @@ mod perf;
 mod plasticity;
 mod predictor;
 mod robust;
+mod threads;
