@@ -12,7 +12,8 @@
 #   step's matrix and the ratio step / ((iterations + 1) x factorisation);
 #   then the scaling table with the log-log slopes (least squares over the
 #   sizes) of every stage, and of the factorisation next to nested
-#   dissection's N^1.5. SIZES="74 235" for a quicker run (cells across the
+#   dissection's N^1.5. FRESH_BELOW (default 500): sizes from this many cells
+#   across up skip the fresh path. SIZES="74 235" for a quicker run (cells across the
 #   10 mm width); THREADS (default: all cores) as pfem --threads.
 # warm: the earlier warm-against-fresh cases at about 1e5 particles:
 #   1. the punched strip at 100,316 particles: detect + mesh warm (previous
@@ -51,7 +52,7 @@ trap 'rm -f "$LOG"' EXIT
 echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
 for c in $SIZES; do
   spacing=$(python3 -c "print(repr(10 / $c))")
-  if [ "$c" -ge 500 ]; then
+  if [ "$c" -ge "${FRESH_BELOW:-500}" ]; then
     "$BIN" --spacing "$spacing" --steps "$STEPS_1E6" --no-fresh "${THR[@]}" | tee -a "$LOG"
   else
     "$BIN" --spacing "$spacing" --steps "$STEPS" "${THR[@]}" | tee -a "$LOG"
