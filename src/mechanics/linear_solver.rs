@@ -7,7 +7,7 @@
 //!
 //! **Threads.** The numeric factorisations and triangular solves run on
 //! faer's `Par::Seq` for one thread and `Par::rayon(n)` for `n > 1`
-//! ([`LinearSolver::set_threads`]; `pfem --threads N`, default all cores).
+//! (`LinearSolver::set_threads`; `pfem --threads N`, default all cores).
 //! faer 0.24's supernodal LL^T walks the supernodes in one fixed order on
 //! every thread count; only its dense kernels (the update products above
 //! `32^3` multiply-adds, the diagonal blocks' Cholesky, the triangular
@@ -515,22 +515,20 @@ pub fn supernode_profile(s: &SymbolicCholesky<usize>) -> Option<SupernodeProfile
         return None;
     };
     let ns = sn.n_supernodes();
-    let begin = sn.supernode_begin();
-    let ptr = sn.col_ptr_for_row_idx();
-    let rows = sn.row_idx();
+    let (begin, end) = (sn.supernode_begin(), sn.supernode_end());
     let mut of_col = vec![0usize; sn.nrows()];
     let mut cols: Vec<usize> = Vec::with_capacity(ns);
     for k in 0..ns {
-        for c in &mut of_col[begin[k]..begin[k + 1]] {
+        for c in &mut of_col[begin[k]..end[k]] {
             *c = k;
         }
-        cols.push(begin[k + 1] - begin[k]);
+        cols.push(end[k] - begin[k]);
     }
     let (mut updates, mut par_updates) = (0usize, 0usize);
     let (mut upd, mut par_upd, mut diag) = (0.0f64, 0.0f64, 0.0f64);
     for d in 0..ns {
         let c = cols[d] as f64;
-        let pat = &rows[ptr[d]..ptr[d + 1]];
+        let pat = sn.supernode(d).pattern();
         diag += c * c * c / 6.0 + pat.len() as f64 * c * c / 2.0;
         let mut i = 0;
         while i < pat.len() {
