@@ -17,8 +17,10 @@
 //! docs/benchmarks-solve.md "Threads in the factorisation"):
 //! * one thread count run twice: the same bits (the split is fixed by `n`
 //!   and the sizes, not by which thread is free first);
-//! * matrices whose supernodes are all below the kernels' thresholds (up to
-//!   about 1e4 nodes of a 2D mesh): the same bits for every count;
+//! * up to about 1e4 nodes of a 2D mesh: the same bits for every count
+//!   (measured at 10,000 nodes, although 76 % of the update flops there are
+//!   in products faer runs in parallel: their split leaves the sums in
+//!   order; which kernel reorders them at larger sizes is not traced);
 //! * larger ones: each count its own bits, every one backward stable to
 //!   round-off (`||K x - b|| = 1.0e-16 ||K|| ||x||` for 1-4 threads at
 //!   64,978 equations), so two counts differ by at most
