@@ -5,9 +5,11 @@
 //! * [`predicates`]: every exact predicate, and the only user of the `robust` crate;
 //! * [`delaunay`]: the canonical Delaunay triangulation, fresh and warm-started;
 //! * [`alpha_shape`]: boundary detection on it;
-//! * [`topology`]: the mesh's neighbours, pieces and quality figures.
+//! * [`topology`]: the mesh's neighbours, pieces and quality figures;
+//! * [`cut`]: the triangles a tool polygon overlaps (the tool's cut of the mesh).
 
 pub mod alpha_shape;
+pub mod cut;
 pub mod delaunay;
 pub mod predicates;
 pub mod topology;

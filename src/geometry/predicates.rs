@@ -3,6 +3,8 @@
 //! * [`orient2d`] and [`incircle`] are Shewchuk's adaptive exact predicates
 //!   (the `robust` crate; this file is its only user). [`incircle_fast`] is
 //!   the sign of [`incircle`], faster at the ties of axis-aligned lattices.
+//! * [`convex_interiors_overlap`] and [`strictly_in_triangle`] (the tool's cut of the
+//!   mesh, docs/method.md §3) use the signs of [`orient2d`] only.
 //! * [`circumradius_le`], [`strictly_in_diametral_circle`] and [`edge_le_2r`] are
 //!   the alpha-shape tests of docs/method.md §2. Each evaluates a polynomial sign in `f64`
 //!   with a forward error bound (a "floating-point filter"); when the bound cannot
@@ -275,6 +277,50 @@ pub fn edge_le_2r(a: Point, b: Point, r: f64) -> bool {
     let l = &dx * &dx + &dy * &dy;
     let rhs = BigInt::from(4) * &rr * &rr;
     l.cmp(&rhs) != Ordering::Greater
+}
+
+/// Exact test: do the open interiors of two convex polygons `p` and `q`
+/// (counter-clockwise, vertices listed once) intersect, i.e. is their
+/// intersection of positive area (docs/method.md §3, the tool's cut)?
+///
+/// Separating-axis theorem for convex polygons: two closed convex polygons
+/// have disjoint interiors if and only if a line through one of their edges
+/// has the other polygon in its closed outer half-plane. For the edge
+/// `a -> b` of a counter-clockwise polygon the inside is `orient2d(a, b, v) > 0`,
+/// so the polygons are separated by that edge when
+/// `orient2d(a, b, v) <= 0` for every vertex `v` of the other. Only signs of
+/// [`orient2d`] are used, so the answer is exact for the given `f64` inputs;
+/// touching (a shared edge, a vertex on an edge, a vertex on a vertex) is not
+/// an overlap. A polygon with fewer than three vertices, or with no vertex
+/// turning left (zero area), has an empty interior: `false`. Collinear
+/// vertices along an edge are allowed.
+pub fn convex_interiors_overlap(p: &[Point], q: &[Point]) -> bool {
+    let has_area = |poly: &[Point]| {
+        let n = poly.len();
+        n >= 3 && (0..n).any(|i| orient2d(poly[i], poly[(i + 1) % n], poly[(i + 2) % n]) > 0.0)
+    };
+    if !has_area(p) || !has_area(q) {
+        return false;
+    }
+    let separated_by_an_edge_of = |a: &[Point], b: &[Point]| {
+        (0..a.len()).any(|i| {
+            let (s, t) = (a[i], a[(i + 1) % a.len()]);
+            s != t && b.iter().all(|&v| orient2d(s, t, v) <= 0.0)
+        })
+    };
+    !(separated_by_an_edge_of(p, q) || separated_by_an_edge_of(q, p))
+}
+
+/// Exact test: is `p` strictly inside the triangle `a, b, c` (either
+/// orientation; never for a degenerate triangle)? The three [`orient2d`]
+/// signs of `p` against the edges are all that of the triangle.
+pub fn strictly_in_triangle(a: Point, b: Point, c: Point, p: Point) -> bool {
+    let s = orient2d(a, b, c);
+    if s == 0.0 {
+        return false;
+    }
+    let same = |o: f64| (o > 0.0) == (s > 0.0) && o != 0.0;
+    same(orient2d(a, b, p)) && same(orient2d(b, c, p)) && same(orient2d(c, a, p))
 }
 
 /// `(signed mantissa, exponent)` with `x = m * 2^e` exactly (finite `x`).

@@ -5,14 +5,19 @@ use super::loaded::{connects_loads, geometry_error, sets_of, Loaded};
 use super::report::{MeshSummary, Report, Summary};
 use crate::error::{Error, Result};
 use crate::geometry::alpha_shape;
+use crate::geometry::cut;
 use crate::geometry::delaunay::{self, GeometryError};
 use crate::geometry::topology;
+use crate::scene::Scene;
 use crate::state::layout::Stage;
 use crate::state::layout::{boundary, particles, MeshView};
+use crate::Point;
 
 /// `mesh`: the alpha-complex of the detected boundary (docs/method.md §3): Delaunay
 /// triangles with circumradius `<= r`, counter-clockwise, with quality figures,
-/// connected pieces, free particles and dangling segments.
+/// connected pieces, free particles and dangling segments. With a `[tool]`,
+/// the triangles that overlap the tool polygon at the step's start are not
+/// part of the mesh ([`tool_cut`]).
 ///
 /// Uses what `detect` left in a [`GeomCache`] when it belongs to the input's
 /// positions and radius. The output knows whether its mesh still joins the
@@ -61,6 +66,7 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
                 .triangles
         }
     };
+    let (tris, cut_off) = tool_cut(&scene, step as u32, &x, tris)?;
     let neighbors = topology::complex_neighbors(tri, &tris);
     let rep = topology::mesh_report_with_neighbors(&x, &tris, &neighbors, &segs);
     drop(neighbors);
@@ -97,6 +103,7 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
             ("area_total", rep.total_area),
             ("area_before", area_before),
         ],
+        tool_cut: cut_off.clone(),
     }
     .write(&mut out);
     let report = Report {
@@ -116,9 +123,49 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
             area_before,
             reused: reused.into_iter().map(String::from).collect(),
             skipped: Vec::new(),
+            tool_cut: cut_off.as_ref().map(Vec::len),
         }),
     };
     let mut out = Loaded::output(out, scene, Stage::Mesh, step);
     out.connects = connects;
     Ok((out, report))
+}
+
+/// The kept triangles and, with a tool, the removed ones ([`tool_cut`]).
+type Cut = (Vec<[u32; 3]>, Option<Vec<[u32; 3]>>);
+
+/// The tool's cut of the mesh (docs/method.md §3): with a `[tool]`, the
+/// triangles of the alpha-complex that the tool polygon at the start of load
+/// step `step` occupies (the pose of load factor `(step - 1) / count`,
+/// [`super::tool::start_polygon`]; the particles are at the step's start,
+/// `x`) are removed: those holding a tool corner strictly inside and those
+/// whose interior meets the tool eroded by `delta = `[`super::tool::CUT_TOLERANCE`]` h`
+/// (`h` the spacing, or the median edge length), the contact's tolerance
+/// on penetration ([`cut`]). So the mesh the step solves on is outside the
+/// tool, every tool corner lies on or outside its boundary, and the edges of
+/// the removed triangles that no kept triangle shares are boundary edges of
+/// the mesh (the contact's segments, docs/method.md §7). The tests are exact
+/// ([`cut::overlapping`]). Returns the kept triangles (in their order) and
+/// the removed ones; without a tool `tris` as they are and `None` (the mesh
+/// is then the alpha-complex, bit for bit).
+fn tool_cut(scene: &Scene, step: u32, x: &[Point], tris: Vec<[u32; 3]>) -> Result<Cut> {
+    let Some(tool) = &scene.tool else {
+        return Ok((tris, None));
+    };
+    let poly = super::tool::start_polygon(tool, step, scene.steps.count);
+    let h = scene
+        .particles
+        .spacing
+        .unwrap_or_else(|| crate::mechanics::contact::median_edge_length(x, &tris));
+    let shape = cut::CutShape::new(&poly, super::tool::CUT_TOLERANCE * h).ok_or_else(|| {
+        Error::Input(format!(
+            "tool.polygon at the start of step {step} is not a simple counter-clockwise polygon (no ear to split it into convex pieces)"
+        ))
+    })?;
+    let over = cut::overlapping(x, &tris, &shape);
+    let (removed, kept): (Vec<_>, Vec<_>) = tris.into_iter().zip(over).partition(|(_, o)| *o);
+    Ok((
+        kept.into_iter().map(|(t, _)| t).collect(),
+        Some(removed.into_iter().map(|(t, _)| t).collect()),
+    ))
 }

@@ -92,6 +92,10 @@ pub struct MeshSummary {
     pub area_before: f64,
     pub reused: Vec<String>,
     pub skipped: Vec<String>,
+    /// Triangles of the alpha-complex removed because they overlap the
+    /// tool at the step's start (docs/method.md §3); absent without a tool.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tool_cut: Option<usize>,
 }
 
 #[derive(Clone, Debug, Serialize)]

@@ -4,6 +4,7 @@
 
 use crate::mechanics::contact::{Keyframe, StepContact, ToolPath};
 use crate::scene;
+use crate::Point;
 
 /// The tool's path over the run: the scene's polygon moved by `translate`
 /// and `rotate_deg` about `about`, or through its `[[tool.keyframe]]`s.
@@ -28,15 +29,32 @@ pub fn tool_path(tool: &scene::Tool) -> ToolPath {
     ToolPath::keyframed(tool.polygon.clone(), tool.about, keys)
 }
 
+/// The tolerance of the tool's cut of the mesh as a fraction of the spacing
+/// (docs/method.md §3, [`crate::geometry::cut`]): triangles inside the tool
+/// by less than this (particles in penalty contact) are kept. The contact's
+/// target on the largest penetration, 1 % of the spacing.
+pub const CUT_TOLERANCE: f64 = 0.01;
+
+/// Run load factor at the start of load step `step` of `count`:
+/// `(step - 1) / count` (the end of the step before; 0 for step 1).
+pub fn step_start(step: u32, count: u32) -> f64 {
+    (step.max(1) - 1) as f64 / count.max(1) as f64
+}
+
+/// The tool polygon at the start of load step `step` of `count`, where the
+/// step's mesh is made (docs/method.md §3, the tool's cut).
+pub fn start_polygon(tool: &scene::Tool, step: u32, count: u32) -> Vec<Point> {
+    tool_path(tool).polygon_at(step_start(step, count))
+}
+
 /// The tool of load step `step` of `count` (docs/method.md §7): the scene's
 /// path ([`tool_path`]) from load factor `(step-1)/count` to `step/count`;
 /// the scene's penalty `kappa` (MPa/mm) or the default, on the material
 /// `(mu, lambda)` with particle spacing `h`; the scene's friction
 /// coefficient (none: frictionless) and its `corners` switch.
 pub fn step_contact(tool: &scene::Tool, step: u32, count: u32, mu: f64, lambda: f64, h: f64) -> StepContact {
-    let count = count.max(1) as f64;
-    let t1 = step as f64 / count;
-    let t0 = (step.max(1) - 1) as f64 / count;
+    let t1 = step as f64 / count.max(1) as f64;
+    let t0 = step_start(step, count);
     StepContact::new(tool_path(tool), t0, t1, tool.penalty, mu, lambda, h)
         .with_friction(tool.friction.unwrap_or(0.0))
         .with_corners(tool.corners)

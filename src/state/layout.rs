@@ -186,6 +186,11 @@ pub mod mesh {
     pub const AREA: Key<f64> = Key::new("/mesh/area");
     pub const FREE: Key<i64> = Key::new("/mesh/free");
     pub const DANGLING: Key<Rows<2>> = Key::new("/mesh/dangling");
+    /// Scenes with a `[tool]` only: the alpha-complex triangles removed
+    /// because they overlap the tool at the step's start (docs/method.md §3).
+    pub const TOOL_CUT: Key<Rows<3>> = Key::new("/mesh/tool_cut");
+    /// Attribute of [`GROUP`] with a `[tool]`: the rows of [`TOOL_CUT`].
+    pub const N_TOOL_CUT: &str = "n_tool_cut";
 }
 
 /// `/solution`: the load step's solve.
@@ -353,6 +358,9 @@ pub struct MeshView {
     pub counts: [(&'static str, usize); 5],
     /// `min_area`, `max_area`, `min_angle_deg`, `area_total`, `area_before`.
     pub figures: [(&'static str, f64); 5],
+    /// With a `[tool]`: the triangles the tool cut off (`/mesh/tool_cut`,
+    /// `@n_tool_cut`); `None` writes neither.
+    pub tool_cut: Option<Vec<[u32; 3]>>,
 }
 
 impl MeshView {
@@ -367,6 +375,10 @@ impl MeshView {
         }
         for (k, v) in self.figures {
             st.set_attr(mesh::GROUP, k, Attr::F64(v));
+        }
+        if let Some(cut) = &self.tool_cut {
+            st.set_index_rows(mesh::TOOL_CUT.path, cut);
+            st.set_attr(mesh::GROUP, mesh::N_TOOL_CUT, Attr::I64(cut.len() as i64));
         }
     }
 }
