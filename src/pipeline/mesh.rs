@@ -15,8 +15,8 @@ use crate::Point;
 
 /// `mesh`: the alpha-complex of the detected boundary (docs/method.md §3): Delaunay
 /// triangles with circumradius `<= r`, counter-clockwise, with quality figures,
-/// connected pieces, free particles and dangling segments. With a `[tool]`,
-/// the triangles that overlap the tool polygon at the step's start are not
+/// connected pieces, free particles and dangling segments. With a `[tool]`
+/// and `tool.cut = true`, the triangles that overlap the tool polygon at the step's start are not
 /// part of the mesh ([`tool_cut`]).
 ///
 /// Uses what `detect` left in a [`GeomCache`] when it belongs to the input's
@@ -134,7 +134,8 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
 /// The kept triangles and, with a tool, the removed ones ([`tool_cut`]).
 type Cut = (Vec<[u32; 3]>, Option<Vec<[u32; 3]>>);
 
-/// The tool's cut of the mesh (docs/method.md §3): with a `[tool]`, the
+/// The tool's cut of the mesh (docs/method.md §3): with a `[tool]` and
+/// `tool.cut = true`, the
 /// triangles of the alpha-complex that the tool polygon at the start of load
 /// step `step` occupies (the pose of load factor `(step - 1) / count`,
 /// [`super::tool::start_polygon`]; the particles are at the step's start,
@@ -146,10 +147,10 @@ type Cut = (Vec<[u32; 3]>, Option<Vec<[u32; 3]>>);
 /// the removed triangles that no kept triangle shares are boundary edges of
 /// the mesh (the contact's segments, docs/method.md §7). The tests are exact
 /// ([`cut::overlapping`]). Returns the kept triangles (in their order) and
-/// the removed ones; without a tool `tris` as they are and `None` (the mesh
-/// is then the alpha-complex, bit for bit).
+/// the removed ones; without a tool or the switch `tris` as they are and
+/// `None` (the mesh is then the alpha-complex, bit for bit).
 fn tool_cut(scene: &Scene, step: u32, x: &[Point], tris: Vec<[u32; 3]>) -> Result<Cut> {
-    let Some(tool) = &scene.tool else {
+    let Some(tool) = scene.tool.as_ref().filter(|t| t.cut) else {
         return Ok((tris, None));
     };
     let poly = super::tool::start_polygon(tool, step, scene.steps.count);

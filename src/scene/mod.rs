@@ -533,6 +533,10 @@ pub struct Tool {
     /// (docs/method.md §7.4). Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub corners: bool,
+    /// The mesh stage removes the triangles the tool occupies at the step's
+    /// start (docs/method.md §3, the tool's cut). Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub cut: bool,
     /// `[[tool.keyframe]]`: a piecewise linear path instead of `translate` /
     /// `rotate_deg` (times increasing in `(0, 1]`, after the implicit start
     /// `t = 0` with no motion; held after the last).

@@ -9,7 +9,7 @@
 //! (`separation`), what state files and archives can be trusted for
 //! (`state_trust`), the results table of `pfem results` and summary.jsonl
 //! (`results`), the per-step progress line (`progress`) and the XDMF
-//! sidecars (`xdmf`). Helpers in `support`.
+//! sidecars (`xdmf`), the tool's cut of the mesh (`tool_cut`). Helpers in `support`.
 
 mod support;
 
@@ -27,4 +27,5 @@ mod separation;
 mod skip;
 mod state_trust;
 mod threads;
+mod tool_cut;
 mod xdmf;
