@@ -57,7 +57,9 @@ fn no_tool_corner_inside_a_triangle_of_a_cut_mesh() {
         let poly = if k == 1 {
             vec![[12.0, 6.05], [13.5, 6.8], [13.5, 10.0], [12.0, 10.0]]
         } else {
-            read(&p.join(format!("cut/step-{:04}.h5", k - 1))).points("/contact/polygon").unwrap()
+            read(&p.join(format!("cut/step-{:04}.h5", k - 1)))
+                .points("/contact/polygon")
+                .unwrap()
         };
         let m = poly.len();
         for i in 0..m {
