@@ -290,8 +290,7 @@ mod tests {
                 continue;
             }
             let oracle: f64 = pieces.iter().map(|q| clipped_area(&p, q)).sum();
-            let x = p.clone();
-            let got = overlapping(&x, &[[0, 1, 2]], &CutShape::new(&l, 0.0).unwrap())[0];
+            let got = overlapping(&p, &[[0, 1, 2]], &CutShape::new(&l, 0.0).unwrap())[0];
             if oracle > 1e-9 {
                 assert!(got, "triangle {p:?} overlaps by {oracle}");
                 hits += 1;
@@ -343,7 +342,7 @@ mod tests {
             let x: Vec<Point> = vec![[0.0, -1.0], [1.0, -1.0], [2.0, -1.0], [0.5, g], [1.5, g]];
             let tris = [[0u32, 1, 3], [1, 4, 3], [1, 2, 4]];
             let over = overlapping(&x, &tris, &shape);
-            assert_eq!(over, vec![cut; 3], "penetration {g}");
+            assert_eq!(over, [cut; 3], "penetration {g}");
         }
         // a sharp corner 1e-9 inside a triangle: cut, even with delta
         let x: Vec<Point> = vec![[0.0, 0.0], [1.0, 0.0], [0.5, -1.0]];
