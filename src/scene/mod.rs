@@ -191,13 +191,27 @@ pub enum MaterialModel {
     #[default]
     #[serde(rename = "neo-hooke")]
     NeoHooke,
+    /// Finite-strain J2 plasticity (Simo 1992), docs/method.md §12: needs
+    /// `material.yield_stress`.
+    #[serde(rename = "j2")]
+    J2,
+}
+
+impl MaterialModel {
+    /// The name used in the scene file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            MaterialModel::NeoHooke => "neo-hooke",
+            MaterialModel::J2 => "j2",
+        }
+    }
 }
 
 /// `[material]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Material {
-    /// Default `"neo-hooke"` (the only model).
+    /// Default `"neo-hooke"`; `"j2"`: J2 plasticity with the keys below.
     pub model: MaterialModel,
     /// Shear modulus (MPa), default 925. Must be > 0.
     pub mu: f64,
@@ -209,6 +223,50 @@ pub struct Material {
     /// stored when absent.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub density: Option<f64>,
+    /// J2 only (required there): the initial yield stress (MPa), > 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub yield_stress: Option<f64>,
+    /// J2 only: the linear hardening modulus (MPa), >= 0; absent: 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hardening: Option<f64>,
+    /// J2 only: the saturation stress of the exponential hardening (MPa),
+    /// >= `yield_stress`; absent: `yield_stress` (no saturation term).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub saturation_stress: Option<f64>,
+    /// J2 only: the exponent of the saturation term, >= 0; absent: 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub saturation_exponent: Option<f64>,
+}
+
+impl Material {
+    /// The J2 keys given (`yield_stress`, `hardening`, `saturation_stress`,
+    /// `saturation_exponent`), by name.
+    pub fn j2_keys(&self) -> [(&'static str, Option<f64>); 4] {
+        [
+            ("yield_stress", self.yield_stress),
+            ("hardening", self.hardening),
+            ("saturation_stress", self.saturation_stress),
+            ("saturation_exponent", self.saturation_exponent),
+        ]
+    }
+
+    /// The J2 parameters with their defaults resolved (`hardening` 0,
+    /// `saturation_stress = yield_stress`, `saturation_exponent` 0), in the
+    /// order `yield_stress, hardening, saturation_stress, saturation_exponent`;
+    /// `None` for `model = "neo-hooke"` (or a J2 scene without its yield
+    /// stress, which validation refuses).
+    pub fn j2_parameters(&self) -> Option<[f64; 4]> {
+        if self.model != MaterialModel::J2 {
+            return None;
+        }
+        let y = self.yield_stress?;
+        Some([
+            y,
+            self.hardening.unwrap_or(0.0),
+            self.saturation_stress.unwrap_or(y),
+            self.saturation_exponent.unwrap_or(0.0),
+        ])
+    }
 }
 
 impl Default for Material {
@@ -218,6 +276,10 @@ impl Default for Material {
             mu: 925.0,
             lambda: 2160.0,
             density: None,
+            yield_stress: None,
+            hardening: None,
+            saturation_stress: None,
+            saturation_exponent: None,
         }
     }
 }
@@ -409,6 +471,32 @@ impl Transfer {
     }
 }
 
+/// `solver.element`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ElementChoice {
+    /// The linear triangle, one Gauss point (docs/method.md §4.1).
+    #[default]
+    Linear,
+    /// F-bar over nodal patches (docs/method.md §12.3): no volumetric
+    /// locking under isochoric (plastic or nearly incompressible) flow.
+    Fbar,
+}
+
+impl ElementChoice {
+    /// The name used in the scene file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ElementChoice::Linear => "linear",
+            ElementChoice::Fbar => "fbar",
+        }
+    }
+
+    fn is_linear(&self) -> bool {
+        *self == ElementChoice::Linear
+    }
+}
+
 /// `[solver]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -423,6 +511,10 @@ pub struct SolverSpec {
     pub max_cuts: u32,
     /// Default `carry`.
     pub transfer: Transfer,
+    /// The element: `"linear"` (the default, not stored) or `"fbar"` (the
+    /// anti-locking F-bar triangle over nodal patches, docs/method.md §12.3).
+    #[serde(skip_serializing_if = "ElementChoice::is_linear")]
+    pub element: ElementChoice,
     /// Start each load step from the previous step's increment (the
     /// predicted start, docs/method.md §4.6). Default `true`. Stored in the
     /// scene only when `false`.
@@ -498,6 +590,7 @@ impl Default for SolverSpec {
             max_iter: 25,
             max_cuts: 8,
             transfer: Transfer::Carry,
+            element: ElementChoice::Linear,
             predictor: true,
             dynamics: DynamicsMode::QuasiStatic,
             spectral_radius: None,

@@ -223,6 +223,8 @@ impl Scene {
             ));
         }
 
+        self.validate_j2(&c)?;
+
         c.rule("alpha_shape.alpha", alpha_rule(self.alpha_shape.alpha))?;
 
         if self.steps.count < 1 {
@@ -261,6 +263,64 @@ impl Scene {
             self.validate_bc(&c, i, bc)?;
         }
         self.validate_bc_names(&c)?;
+        Ok(())
+    }
+
+    /// The J2 keys of `[material]` (docs/method.md §12): only with
+    /// `model = "j2"`, which requires `yield_stress > 0`; `hardening >= 0`,
+    /// `saturation_stress >= yield_stress` (no softening: the consistency
+    /// equation would lose its unique root), `saturation_exponent >= 0`, all
+    /// finite (the rules of `mechanics::plasticity::J2::validate`).
+    fn validate_j2(&self, c: &Check) -> Result<(), SceneError> {
+        use super::MaterialModel;
+        let m = &self.material;
+        if m.model != MaterialModel::J2 {
+            if let Some((name, _)) = m.j2_keys().into_iter().find(|(_, v)| v.is_some()) {
+                return Err(c.err(
+                    format!("material.{name}"),
+                    format!(
+                        "is a key of the J2 model: set material.model = \"j2\" (the model \"{}\" has no yield stress)",
+                        m.model.as_str()
+                    ),
+                ));
+            }
+            return Ok(());
+        }
+        let Some(y) = m.yield_stress else {
+            return Err(c.err(
+                "material.yield_stress",
+                "missing (required for material.model = \"j2\"; the initial yield stress, MPa)",
+            ));
+        };
+        c.positive("material.yield_stress", y)?;
+        if let Some(h) = m.hardening {
+            c.finite("material.hardening", h)?;
+            if h < 0.0 {
+                return Err(c.err(
+                    "material.hardening",
+                    format!("must be >= 0 (no softening), got {}", Num(h)),
+                ));
+            }
+        }
+        if let Some(s) = m.saturation_stress {
+            c.finite("material.saturation_stress", s)?;
+            if s < y {
+                return Err(c.err(
+                    "material.saturation_stress",
+                    format!(
+                        "must be >= material.yield_stress = {} (no softening), got {}",
+                        Num(y),
+                        Num(s)
+                    ),
+                ));
+            }
+        }
+        if let Some(e) = m.saturation_exponent {
+            c.finite("material.saturation_exponent", e)?;
+            if e < 0.0 {
+                return Err(c.err("material.saturation_exponent", format!("must be >= 0, got {}", Num(e))));
+            }
+        }
         Ok(())
     }
 

@@ -1,5 +1,5 @@
 //! The fixed names of the state file (docs/state-layout.md,
-//! `schemas/pfem-state-v3.json`) as typed keys, and typed views of the groups
+//! `schemas/pfem-state-v4.json`) as typed keys, and typed views of the groups
 //! the stages read. A path literal of the layout is written here once; the
 //! stages read and write through these names. The [`State`] tree stays the
 //! serialisation layer (hash, diff, validate, archive, VTKHDF view): datasets
@@ -63,6 +63,28 @@ impl Read for f64 {
     type Out = Vec<f64>;
     fn read(st: &State, path: &str, _: usize) -> Result<Vec<f64>, String> {
         st.f64s(path)
+    }
+}
+/// Rows of 4 values (a symmetric plane-strain tensor `xx, xy, yy, zz`:
+/// `/gauss/be`, `/particles/log_be`).
+impl Read for [f64; 4] {
+    type Out = Vec<[f64; 4]>;
+    fn read(st: &State, path: &str, _: usize) -> Result<Vec<[f64; 4]>, String> {
+        match st.get(path) {
+            Some(Data::F64(a)) if a.ndim() == 2 && a.shape()[1] == 4 => Ok(a
+                .iter()
+                .copied()
+                .collect::<Vec<f64>>()
+                .chunks_exact(4)
+                .map(|c| [c[0], c[1], c[2], c[3]])
+                .collect()),
+            Some(d) => Err(format!(
+                "{path}: expected N x 4 f64, found {:?} {}",
+                d.shape(),
+                d.dtype()
+            )),
+            None => Err(format!("{path}: missing")),
+        }
     }
 }
 impl<const W: usize> Read for Rows<W> {
@@ -155,6 +177,12 @@ pub mod particles {
     pub const V: Key<Point> = Key::new("/particles/v");
     /// Acceleration at the end of the last solved step (dynamic solves only).
     pub const A: Key<Point> = Key::new("/particles/a");
+    /// J2 only (docs/method.md §12.5): `log b_e` projected from the Gauss
+    /// points (rows `xx, xy, yy, zz`), the source of the new triangles'
+    /// `b_e` in the next step (`b_e = exp` of its interpolation).
+    pub const LOG_BE: Key<[f64; 4]> = Key::new("/particles/log_be");
+    /// J2 only: the equivalent plastic strain projected from the Gauss points.
+    pub const EPS_P: Key<f64> = Key::new("/particles/eps_p");
     /// Attribute of [`GROUP`]: the first sub-increment (fraction of the
     /// step) of the next step, with `solver.growth > 1` only.
     pub const NEXT_FRACTION: &str = "next_sub_increment";
@@ -224,6 +252,10 @@ pub mod gauss {
     pub const EIG_C: Key<f64> = Key::new("/gauss/eig_C");
     pub const EIG_VEC: Key<f64> = Key::new("/gauss/eig_vec");
     pub const STRESS: Key<Mat2> = Key::new("/gauss/stress");
+    /// J2 only (docs/method.md §12.5): `b_e` at the step's end, rows `xx, xy, yy, zz`.
+    pub const BE: Key<[f64; 4]> = Key::new("/gauss/be");
+    /// J2 only: the equivalent plastic strain at the step's end.
+    pub const EPS_P: Key<f64> = Key::new("/gauss/eps_p");
 }
 
 /// `/transfer`: the previous mesh and its Gauss-point `F`, for the carry-over.
@@ -232,6 +264,10 @@ pub mod transfer {
     pub const GROUP: &str = "/transfer";
     pub const TRIANGLES: Key<Rows<3>> = Key::new("/transfer/triangles");
     pub const GAUSS_F: Key<Mat2> = Key::new("/transfer/gauss_F");
+    /// J2 only: `/gauss/be` on those triangles, carried exactly like `gauss_F`.
+    pub const BE: Key<[f64; 4]> = Key::new("/transfer/be");
+    /// J2 only: `/gauss/eps_p` on those triangles.
+    pub const EPS_P: Key<f64> = Key::new("/transfer/eps_p");
 }
 
 /// `/contact`: the rigid tool of the step.
@@ -426,6 +462,9 @@ pub struct GaussView<'a> {
     pub eig_vec: Option<Vec<f64>>,
     /// Cauchy stress.
     pub stress: Option<&'a [Mat2]>,
+    /// J2 only: `b_e` (rows `xx, xy, yy, zz`) and the equivalent plastic
+    /// strain at the step's end.
+    pub history: Option<(&'a [[f64; 4]], &'a [f64])>,
 }
 
 impl GaussView<'_> {
@@ -438,6 +477,10 @@ impl GaussView<'_> {
         }
         if let Some(s) = self.stress {
             st.set_tensors(gauss::STRESS.path, s);
+        }
+        if let Some((be, eps_p)) = self.history {
+            st.set_f64_2d(gauss::BE.path, &be.concat(), 4);
+            st.set_f64(gauss::EPS_P.path, eps_p);
         }
     }
 }
