@@ -21,6 +21,7 @@
 //! | `pieces` | - | distinct values of `/mesh/piece` |
 //! | `free` | - | rows of `/mesh/free`: particles in no triangle |
 //! | `newton_iterations` | - | rows of `/solution/newton` with iteration >= 1: the Newton iterations of every sub-increment, failed attempts included, without the predictor rows (iteration 0) |
+//! | `max_eps_p` | - | J2 scenes only (`material.model = "j2"`; the column is absent otherwise): `max_e /gauss/eps_p[e]`, the largest equivalent plastic strain at a Gauss point (0 at step 0) |
 //!
 //! with one group of four `P.*` columns per `[[bc]]` entry `k` in scene
 //! order, `P` its `name` or `bc<k>` (0-based). A value that does not exist is
@@ -131,6 +132,8 @@ pub struct Row {
     pub pieces: Option<usize>,
     pub free: Option<usize>,
     pub newton_iterations: Option<usize>,
+    /// J2 only (`None` for neo-Hooke: no column): the largest `/gauss/eps_p`.
+    pub max_eps_p: Option<Option<f64>>,
 }
 
 /// The column names of a scene's table, in order (see the module docs).
@@ -154,6 +157,9 @@ pub fn columns(scene: &Scene) -> Vec<String> {
         ]
         .map(String::from),
     );
+    if scene.material.model == crate::scene::MaterialModel::J2 {
+        c.push("max_eps_p".into());
+    }
     c
 }
 
@@ -173,6 +179,9 @@ impl Row {
         c.push(Cell::float(self.tool_force.map(|f| f[1])));
         c.push(Cell::float(self.max_penetration));
         c.extend([self.lost, self.gained, self.pieces, self.free, self.newton_iterations].map(Cell::count));
+        if let Some(m) = self.max_eps_p {
+            c.push(Cell::float(m));
+        }
         c
     }
 
@@ -244,6 +253,49 @@ pub fn stored_energy(
     Ok(e)
 }
 
+/// Stored elastic energy of a J2 body at the step's end (N mm per mm):
+///
+/// `E = sum_e A_X,e W_e(b_e,e)`, `A_X,e = A_xi,e / det F_old,e` as in
+/// [`stored_energy`], with the elastic energy of docs/method.md §12.1 in the
+/// logarithm `L = log b_e` (`/gauss/be`, rows `xx, xy, yy, zz`):
+/// `W_e = mu sum_A eps_A^2 + lambda/4 (J_e^2 - 1) - lambda/2 ln J_e`,
+/// `eps_A = l_A / 2` the principal log stretches, so
+/// `sum_A eps_A^2 = (L_xx^2 + 2 L_xy^2 + L_yy^2 + L_zz^2)/4` and
+/// `ln J_e = tr L / 2`. Plastic flow is isochoric, so the reference area of
+/// the material is the one of the neo-Hooke case. This is what the solver
+/// reports as `/solution@energy` for J2 (the dissipated work is not in it).
+pub fn stored_elastic_energy_j2(
+    mu: f64,
+    lambda: f64,
+    xi: &[Point],
+    tris: &[[u32; 3]],
+    be: &[[f64; 4]],
+    f_old: &[Mat2],
+) -> Result<f64, String> {
+    if be.len() != tris.len() || f_old.len() != tris.len() {
+        return Err(format!(
+            "/gauss/be has {} rows and /gauss/F_old {}, but /mesh/triangles has {}",
+            be.len(),
+            f_old.len(),
+            tris.len()
+        ));
+    }
+    let mut e = 0.0;
+    for (k, t) in tris.iter().enumerate() {
+        let [a, b, c] = t.map(|v| xi[v as usize]);
+        let area_xi = 0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]));
+        let l = crate::mechanics::projection::sym_log(&be[k]);
+        if !l.iter().all(|v| v.is_finite()) {
+            return Err(format!("/gauss/be: triangle {k}: not symmetric positive definite"));
+        }
+        let sq = 0.25 * (l[0] * l[0] + 2.0 * l[1] * l[1] + l[2] * l[2] + l[3] * l[3]);
+        let ln_j = 0.5 * (l[0] + l[2] + l[3]);
+        let w = mu * sq + 0.25 * lambda * (2.0 * ln_j).exp_m1() - 0.5 * lambda * ln_j;
+        e += area_xi / f_old[k].determinant() * w;
+    }
+    Ok(e)
+}
+
 /// Whether every tensor is exactly the identity.
 fn all_identity(f: &[Mat2]) -> bool {
     f.iter().all(|m| *m == Mat2::identity())
@@ -278,6 +330,7 @@ pub fn row(st: &State, scene: &Scene) -> Result<Row, String> {
         lambda: scene.material.lambda,
     };
     let nb = scene.bc.len();
+    let j2 = scene.material.model == crate::scene::MaterialModel::J2;
     let (reactions, energy) = if solved {
         let r = st.field(solution::BC_REACTION, 0)?;
         if r.len() != 2 * nb {
@@ -294,7 +347,12 @@ pub fn row(st: &State, scene: &Scene) -> Result<Row, String> {
         let tris = st.field(mesh::TRIANGLES, n)?;
         let f = st.field(gauss::F, 0)?;
         let f_old = st.field(gauss::F_OLD, 0)?;
-        let e = stored_energy(material, &xi, &tris, &f, &f_old)?;
+        let e = if j2 {
+            let be = st.field(gauss::BE, 0)?;
+            stored_elastic_energy_j2(scene.material.mu, scene.material.lambda, &xi, &tris, &be, &f_old)?
+        } else {
+            stored_energy(material, &xi, &tris, &f, &f_old)?
+        };
         (r.chunks(2).map(|c| [Some(c[0]), Some(c[1])]).collect(), Some(e))
     } else {
         let rest = all_identity(&st.field(particles::F, 0)?) && st.field(particles::X, 0)? == x0;
@@ -368,6 +426,14 @@ pub fn row(st: &State, scene: &Scene) -> Result<Row, String> {
         pieces,
         free,
         newton_iterations,
+        max_eps_p: match (j2, solved) {
+            (false, _) => None,
+            (true, false) => Some(Some(0.0)),
+            (true, true) => {
+                let e = st.field(gauss::EPS_P, 0)?;
+                Some(e.iter().copied().reduce(f64::max))
+            }
+        },
     })
 }
 

@@ -736,6 +736,7 @@ fn write_solution(out: &mut State, sol: &StepSolution, w: &Written) {
             .has(OutputField::EigVec)
             .then(|| eig.iter().flat_map(|e| e.v1).collect()),
         stress: scene.output.has(OutputField::Stress).then_some(&sol.cauchy[..]),
+        history: None,
     }
     .write(out);
     if let Some(pr) = &sol.prediction {

@@ -213,7 +213,7 @@ fn info_json_has_step_stage_sizes_and_history() {
     let last = chain(p, 1);
     let j = json(&pfem(p, &["info", "--json", last.to_str().unwrap()]).ok());
     assert_eq!(j["schema"], "pfem-state");
-    assert_eq!(j["schema_version"], 3);
+    assert_eq!(j["schema_version"], pfem::state::SCHEMA_VERSION);
     assert_eq!(j["stage"], "project");
     assert_eq!(j["step"], 1);
     assert_eq!(j["scene"], "small");

@@ -1,8 +1,9 @@
 //! What a state file, a run folder and an archive can be trusted for:
 //! provenance that does not grow with the run (schema v2) and the history
 //! rebuilt from the input hashes (`pfem info RUN`, `pfem info ARCHIVE`);
-//! files of schemas v1 and v2 still read, validate, resume and archive
-//! (`tests/fixtures/v1-run`, `tests/fixtures/v2-run`), a v2 and a v3 file of
+//! files of schemas v1, v2 and v3 still read, validate, resume and archive
+//! (`tests/fixtures/v1-run`, `tests/fixtures/v2-run`, `tests/fixtures/v3-run`:
+//! a neo-Hooke run of v4 has the v3 fixture's values exactly), a v2 and a v3 file of
 //! the same state diff equal; `extract` checks the step it writes; temporary
 //! files of live writers are never removed; FIFOs and archives given as
 //! states are refused at once; a non-UTF-8 argument does not panic.
@@ -19,6 +20,8 @@ use pfem::state::provenance;
 use serde_json::Value;
 
 const BAD_INPUT: i32 = 2;
+/// The schema version this pfem writes.
+const CURRENT: i64 = pfem::state::SCHEMA_VERSION;
 
 fn json(r: &Run) -> Value {
     serde_json::from_str(&r.stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}):\n{}", r.stdout))
@@ -89,7 +92,7 @@ fn v1_run_folder_reads_validates_resumes_and_archives() {
     no_debug_text(&r);
     for k in 3..=4 {
         let st = read(&step(k));
-        assert_eq!(st.attr_i64("/", "schema_version"), Some(3));
+        assert_eq!(st.attr_i64("/", "schema_version"), Some(CURRENT));
         assert_eq!(provenance::history(&st).len(), 4, "step {k}: its own records only");
         assert_eq!(provenance::step_input_hash(&st).unwrap(), data_hash(&step(k - 1)));
         pfem(p, &["validate", step(k).to_str().unwrap()]).ok();
@@ -106,7 +109,7 @@ fn v1_run_folder_reads_validates_resumes_and_archives() {
     // The archive holds both versions; both extract, valid and intact.
     pfem(p, &["archive", "run", "-o", "a.h5"]).ok();
     pfem(p, &["validate", "a.h5"]).ok();
-    for (k, v) in [(1, 1), (4, 3)] {
+    for (k, v) in [(1, 1), (4, CURRENT)] {
         let out = format!("x{k}.h5");
         pfem(p, &["extract", "a.h5", "--step", &k.to_string(), "-o", &out]).ok();
         assert_eq!(read(&p.join(&out)).attr_i64("/", "schema_version"), Some(v));
@@ -192,11 +195,15 @@ fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
         let (f, g) = (step(k), fresh(k));
         let st = read(&f);
         assert_eq!(st.attr_i64("/", "schema_version"), Some(2), "the fixture is of v2");
-        assert_eq!(read(&g).attr_i64("/", "schema_version"), Some(3));
+        assert_eq!(read(&g).attr_i64("/", "schema_version"), Some(CURRENT));
         let r = pfem(p, &["validate", f.to_str().unwrap()]).ok();
         assert!(r.stderr.contains("valid pfem-state v2"), "{}", r.stderr);
         let r = pfem(p, &["validate", g.to_str().unwrap()]).ok();
-        assert!(r.stderr.contains("valid pfem-state v3"), "{}", r.stderr);
+        assert!(
+            r.stderr.contains(&format!("valid pfem-state v{CURRENT}")),
+            "{}",
+            r.stderr
+        );
         for t in tensors.iter().filter(|t| st.has(t)) {
             let n = shape(&f, t)[0];
             assert_eq!(shape(&f, t), [n, 2, 2], "{t} in v2");
@@ -249,7 +256,7 @@ fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
     pfem(p, &["resume", "run", "-q"]).ok();
     for k in 3..=4 {
         let st = read(&step(k));
-        assert_eq!(st.attr_i64("/", "schema_version"), Some(3));
+        assert_eq!(st.attr_i64("/", "schema_version"), Some(CURRENT));
         assert_eq!(shape(&step(k), "/gauss/F"), [32, 4]);
         assert_eq!(provenance::step_input_hash(&st).unwrap(), data_hash(&step(k - 1)));
         assert_close_motion(&st, &read(&fresh(k)), &format!("resumed step {k}"));
@@ -261,7 +268,7 @@ fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
     // of an extracted v2 step shows F as N x 4 (a flattened copy).
     pfem(p, &["archive", "run", "-o", "a.h5"]).ok();
     pfem(p, &["validate", "a.h5"]).ok();
-    for (k, v) in [(2, 2), (4, 3)] {
+    for (k, v) in [(2, 2), (4, CURRENT)] {
         let out = p.join(format!("x{k}.h5"));
         pfem(
             p,
@@ -275,6 +282,80 @@ fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
             h.dataset("VTKHDF/body/PointData/F").unwrap().shape()
         });
         assert_eq!(view, [25, 4], "step {k}");
+    }
+}
+
+// ------------------------------------------------------------ schema v3
+
+/// The v3 fixture (before the J2 datasets of v4) reads and validates
+/// against v3, and a neo-Hooke run of this pfem (v4) has exactly its values:
+/// `pfem diff` at zero tolerance, both ways, for every step file (the data
+/// hashes differ by `/@schema_version` only). Resumed, it continues into
+/// v4 files equal at zero tolerance to the uninterrupted v4 run, and the
+/// archive keeps both versions.
+#[test]
+fn v3_run_folder_reads_validates_and_equals_a_v4_run() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    copy_dir(&repo("tests/fixtures/v3-run"), &p.join("run"));
+    fs::copy(repo("tests/fixtures/small.toml"), p.join("small.toml")).unwrap();
+    pfem(p, &["run", "small.toml", "-o", "fresh", "-q"]).ok();
+    let step = |k: u32| p.join(format!("run/step-{k:04}.h5"));
+    let fresh = |k: u32| p.join(format!("fresh/step-{k:04}.h5"));
+    let same = |a: &Path, b: &Path, what: &str| {
+        for (x, y) in [(a, b), (b, a)] {
+            let r = pfem(
+                p,
+                &[
+                    "diff",
+                    "--atol",
+                    "0",
+                    "--rtol",
+                    "0",
+                    x.to_str().unwrap(),
+                    y.to_str().unwrap(),
+                ],
+            );
+            assert_eq!(r.code, 0, "{what}:\n{}{}", r.stdout, r.stderr);
+        }
+    };
+    for k in 0..=2 {
+        let (f, g) = (step(k), fresh(k));
+        assert_eq!(
+            read(&f).attr_i64("/", "schema_version"),
+            Some(3),
+            "the fixture is of v3"
+        );
+        assert_eq!(read(&g).attr_i64("/", "schema_version"), Some(CURRENT));
+        let r = pfem(p, &["validate", f.to_str().unwrap()]).ok();
+        assert!(r.stderr.contains("valid pfem-state v3"), "{}", r.stderr);
+        assert!(
+            !read(&g).has("/gauss/be") && !read(&g).has("/particles/log_be"),
+            "neo-Hooke: no J2 data"
+        );
+        same(&f, &g, &format!("step {k}"));
+        assert_ne!(data_hash(&f), data_hash(&g), "/@schema_version is hashed");
+    }
+    pfem(p, &["resume", "run", "-q"]).ok();
+    for k in 3..=4 {
+        let st = read(&step(k));
+        assert_eq!(st.attr_i64("/", "schema_version"), Some(CURRENT));
+        assert_eq!(provenance::step_input_hash(&st).unwrap(), data_hash(&step(k - 1)));
+        same(&step(k), &fresh(k), &format!("resumed step {k}"));
+    }
+    let j = json(&pfem(p, &["info", "--json", "run"]).ok());
+    assert_eq!(j["chain_complete"], true, "{j}");
+    pfem(p, &["archive", "run", "-o", "a.h5"]).ok();
+    pfem(p, &["validate", "a.h5"]).ok();
+    for (k, v) in [(2, 3), (4, CURRENT)] {
+        let out = p.join(format!("x{k}.h5"));
+        pfem(
+            p,
+            &["extract", "a.h5", "--step", &k.to_string(), "-o", out.to_str().unwrap()],
+        )
+        .ok();
+        assert_eq!(read(&out).attr_i64("/", "schema_version"), Some(v));
+        assert_eq!(data_hash(&out), data_hash(&step(k)));
     }
 }
 
