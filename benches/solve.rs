@@ -223,7 +223,9 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
         xi: &pts,
         triangles: &tris,
         f_old: &f_old,
-        material: MAT,
+        material: MAT.into(),
+        history: None,
+        element: Default::default(),
         prescribed: &bc,
         body_force: [0.0, 0.0],
         options: NewtonOptions {

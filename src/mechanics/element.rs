@@ -32,9 +32,34 @@
 #![allow(clippy::needless_range_loop)] // index loops follow the indices of the equations
 
 use crate::mechanics::material::{MaterialError, NeoHooke};
+use crate::mechanics::plasticity::{History, J2State, PlasticityError, VoigtTangent, J2};
 use crate::mechanics::tensor::{det, inverse};
 use crate::{Mat2, Point};
 use thiserror::Error;
+
+/// Which triangle a load step uses ([`crate::mechanics::newton::StepProblem::element`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum ElementKind {
+    /// The linear triangle of this file (one Gauss point; locks under
+    /// isochoric flow, docs/method.md §12.3).
+    #[default]
+    Linear,
+    /// The F-bar triangle over nodal patches ([`crate::mechanics::fbar`],
+    /// docs/method.md §12.3): the volume change of each triangle is the mean
+    /// of its nodes' patch volume ratios. Its stiffness couples a node with
+    /// its second ring ([`crate::mechanics::assembly::Pattern::with_patches`]).
+    FBar,
+}
+
+impl ElementKind {
+    /// The lower-case name (`linear`, `fbar`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ElementKind::Linear => "linear",
+            ElementKind::FBar => "fbar",
+        }
+    }
+}
 
 /// Why an element could not be evaluated.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
@@ -51,6 +76,23 @@ pub enum ElementError {
     /// NaN or infinity in the positions or in F_old.
     #[error("element {element}: non-finite positions or F_old")]
     NonFinite { element: usize },
+    /// The J2 material point failed (a history that is not a stretch
+    /// tensor, a return map without convergence).
+    #[error("element {element}: {source}")]
+    Plasticity { element: usize, source: PlasticityError },
+}
+
+impl ElementError {
+    /// The element the error is about.
+    pub fn element(&self) -> usize {
+        match *self {
+            ElementError::BadReference { element, .. }
+            | ElementError::InvertedActual { element, .. }
+            | ElementError::InvertedTotal { element, .. }
+            | ElementError::NonFinite { element }
+            | ElementError::Plasticity { element, .. } => element,
+        }
+    }
 }
 
 /// Step-start geometry of a triangle (fixed during a load step).
@@ -110,6 +152,9 @@ pub struct ElementState {
     pub c_a: f64,
     /// Tangent coefficients (see module doc).
     pub c_b: f64,
+    /// A general (anisotropic) Cauchy-based spatial tangent, which replaces
+    /// `c_a`, `c_b` when present (J2, [`evaluate_j2`]); `None` for neo-Hooke.
+    pub general: Option<VoigtTangent>,
     /// Element energy `A_X W(F)`.
     pub energy: f64,
     /// Internal nodal forces `(f_1x, f_1y, f_2x, ...)`.
@@ -180,15 +225,135 @@ pub fn evaluate(
         grad,
         c_a: s.tangent.a,
         c_b: s.tangent.b,
+        general: None,
         energy: area_ref * s.energy,
         f_int,
     })
+}
+
+/// `F = F_act F_old` at the current nodes `x` (no material, no checks
+/// beyond finiteness and `J_act > 0`).
+pub fn deformation_gradient(element: usize, geom: &RefGeometry, x: [Point; 3], f_old: &Mat2) -> Result<Mat2, ElementError> {
+    let mut f_act = Mat2::zeros();
+    for a in 0..3 {
+        for i in 0..2 {
+            for k in 0..2 {
+                f_act[(i, k)] += x[a][i] * geom.grad[a][k];
+            }
+        }
+    }
+    if !f_act.iter().all(|v| v.is_finite()) {
+        return Err(ElementError::NonFinite { element });
+    }
+    let j_act = det(&f_act);
+    if !(j_act > 0.0) {
+        return Err(ElementError::InvertedActual { element, j_act });
+    }
+    Ok(f_act * f_old)
+}
+
+/// The linear triangle with J2 plasticity (docs/method.md §12.4) at the
+/// current nodes `x`, from the history `hist` of the last converged state
+/// pulled back to the step start (the `C_p^{-1}` argument of
+/// [`J2::evaluate`] with the relative gradient `F_act`: at the step start it
+/// is `b_e,n` itself, [`crate::mechanics::plasticity::GaussHistory::to_history`]).
+///
+/// * trial `b_e^tr = F_act hist F_act^T`, Kirchhoff stress `tau`, its
+///   tangent `c_tau` ([`J2::evaluate`] at `F_act`; `tau` and `c_tau` are
+///   spatial, so the same for any gradient with this `b_e^tr`);
+/// * `J = det(F_act F_old)`, Cauchy `sigma = tau / J`, `c = c_tau / J`;
+/// * `f_a = a sigma grad_x N_a = A_X tau grad_x N_a` (`a = J_act A_xi`,
+///   `A_X = A_xi / det F_old`): the gradient of `A_X W_inc`, the element's
+///   incremental energy (returned as `energy`);
+/// * the stiffness of [`stiffness`] with the general `c`.
+///
+/// Returns the element state and the material point's state (the updated
+/// history, pulled back to the step start, and `b_e`).
+pub fn evaluate_j2(
+    element: usize,
+    geom: &RefGeometry,
+    x: [Point; 3],
+    f_old: &Mat2,
+    model: &J2,
+    hist: &History,
+) -> Result<(ElementState, J2State), ElementError> {
+    let mut f_act = Mat2::zeros();
+    for a in 0..3 {
+        for i in 0..2 {
+            for k in 0..2 {
+                f_act[(i, k)] += x[a][i] * geom.grad[a][k];
+            }
+        }
+    }
+    if !f_act.iter().all(|v| v.is_finite()) || !f_old.iter().all(|v| v.is_finite()) {
+        return Err(ElementError::NonFinite { element });
+    }
+    let j_act = det(&f_act);
+    if !(j_act > 0.0) {
+        return Err(ElementError::InvertedActual { element, j_act });
+    }
+    let f = f_act * f_old;
+    let j = det(&f);
+    let j_old = det(f_old);
+    if !(j > 0.0) || !(j_old > 0.0) {
+        return Err(ElementError::InvertedTotal { element, j });
+    }
+    let s = match model.evaluate(&f_act, hist) {
+        Ok(s) => s,
+        Err(PlasticityError::NonPositiveJ { j }) => return Err(ElementError::InvertedActual { element, j_act: j }),
+        Err(PlasticityError::NonFinite) => return Err(ElementError::NonFinite { element }),
+        Err(source) => return Err(ElementError::Plasticity { element, source }),
+    };
+    let finv_t = inverse(&f_act)
+        .ok_or(ElementError::InvertedActual { element, j_act })?
+        .transpose();
+    let mut grad = [[0.0; 2]; 3];
+    for a in 0..3 {
+        let g = geom.grad[a];
+        grad[a] = [
+            finv_t[(0, 0)] * g[0] + finv_t[(0, 1)] * g[1],
+            finv_t[(1, 0)] * g[0] + finv_t[(1, 1)] * g[1],
+        ];
+    }
+    let area = j_act * geom.area;
+    let area_ref = geom.area / j_old;
+    let sigma = s.tau / j;
+    let mut f_int = [0.0; 6];
+    for a in 0..3 {
+        let g = grad[a];
+        f_int[2 * a] = area * (sigma[(0, 0)] * g[0] + sigma[(0, 1)] * g[1]);
+        f_int[2 * a + 1] = area * (sigma[(1, 0)] * g[0] + sigma[(1, 1)] * g[1]);
+    }
+    // s.tangent is c_tau / J_act (J2::evaluate's J is det F_act).
+    let general = VoigtTangent(s.tangent.0 * (s.j / j));
+    Ok((
+        ElementState {
+            f_act,
+            j_act,
+            f,
+            j,
+            area,
+            area_ref,
+            sigma,
+            sigma33: s.tau33 / j,
+            grad,
+            c_a: 0.0,
+            c_b: 0.0,
+            general: Some(general),
+            energy: area_ref * s.energy,
+            f_int,
+        },
+        s,
+    ))
 }
 
 /// Consistent element tangent (material + geometric), 6x6 symmetric, dof
 /// order `(1x, 1y, 2x, 2y, 3x, 3y)`. See the module doc for the formula.
 #[inline]
 pub fn stiffness(st: &ElementState) -> [[f64; 6]; 6] {
+    if let Some(c) = &st.general {
+        return stiffness_general(st, c);
+    }
     let mut k = [[0.0; 6]; 6];
     let (ca, cb, ar) = (st.c_a, st.c_b, st.area);
     let s = &st.sigma;
@@ -203,6 +368,34 @@ pub fn stiffness(st: &ElementState) -> [[f64; 6]; 6] {
                     let dij = if i == j { 1.0 } else { 0.0 };
                     k[2 * a + i][2 * b + j] =
                         ar * (ca * ga[i] * gb[j] + 0.5 * cb * (dij * gg + ga[j] * gb[i]) + dij * geo);
+                }
+            }
+        }
+    }
+    k
+}
+
+/// The stiffness with a general tangent `c` (Cauchy based):
+/// `K_ab,ij = a [ (grad_x N_a)_k c_ikjl (grad_x N_b)_l + d_ij grad_x N_a · sigma grad_x N_b ]`.
+fn stiffness_general(st: &ElementState, c: &VoigtTangent) -> [[f64; 6]; 6] {
+    let mut k = [[0.0; 6]; 6];
+    let ar = st.area;
+    let s = &st.sigma;
+    for a in 0..3 {
+        let ga = st.grad[a];
+        for b in 0..3 {
+            let gb = st.grad[b];
+            let geo = ga[0] * (s[(0, 0)] * gb[0] + s[(0, 1)] * gb[1]) + ga[1] * (s[(1, 0)] * gb[0] + s[(1, 1)] * gb[1]);
+            for i in 0..2 {
+                for j in 0..2 {
+                    let dij = if i == j { 1.0 } else { 0.0 };
+                    let mut m = 0.0;
+                    for kk in 0..2 {
+                        for l in 0..2 {
+                            m += ga[kk] * c.component(i, kk, j, l) * gb[l];
+                        }
+                    }
+                    k[2 * a + i][2 * b + j] = ar * (m + dij * geo);
                 }
             }
         }

@@ -1,4 +1,5 @@
-//! Plane-strain compressible neo-Hooke material (paper eqs. 9–10, docs/method.md §4).
+//! Plane-strain compressible neo-Hooke material (paper eqs. 9–10, docs/method.md §4),
+//! and [`Material`], the choice of a load step between it and J2 plasticity.
 //!
 //! With `F` the in-plane 2x2 deformation gradient and `F33 = 1` (plane strain):
 //!
@@ -20,9 +21,64 @@
 
 #![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` deliberately rejects NaN too
 
+use crate::mechanics::plasticity::{PlasticityError, J2};
 use crate::mechanics::tensor::{det, inverse, is_finite};
 use crate::Mat2;
 use thiserror::Error;
+
+/// The material of a load step ([`crate::mechanics::newton::StepProblem::material`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Material {
+    /// The paper's compressible neo-Hooke model (this file, docs/method.md §4.2):
+    /// hyperelastic, no history.
+    NeoHooke(NeoHooke),
+    /// Finite-strain J2 plasticity ([`crate::mechanics::plasticity`],
+    /// docs/method.md §12): needs the plastic history of each Gauss point.
+    J2(J2),
+}
+
+impl From<NeoHooke> for Material {
+    fn from(m: NeoHooke) -> Material {
+        Material::NeoHooke(m)
+    }
+}
+
+impl From<J2> for Material {
+    fn from(m: J2) -> Material {
+        Material::J2(m)
+    }
+}
+
+impl Material {
+    /// Shear modulus `mu`.
+    pub fn mu(&self) -> f64 {
+        match self {
+            Material::NeoHooke(m) => m.mu,
+            Material::J2(m) => m.mu,
+        }
+    }
+
+    /// Lamé constant `lambda`.
+    pub fn lambda(&self) -> f64 {
+        match self {
+            Material::NeoHooke(m) => m.lambda,
+            Material::J2(m) => m.lambda,
+        }
+    }
+
+    /// Whether the model carries a plastic history per Gauss point.
+    pub fn has_history(&self) -> bool {
+        matches!(self, Material::J2(_))
+    }
+
+    /// The parameters' checks of the model.
+    pub fn validate(&self) -> Result<(), MaterialError> {
+        match self {
+            Material::NeoHooke(m) => m.validate(),
+            Material::J2(m) => m.validate().map_err(MaterialError::from),
+        }
+    }
+}
 
 /// Errors of a material evaluation.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
@@ -36,6 +92,9 @@ pub enum MaterialError {
     /// Material parameters out of range.
     #[error("invalid neo-Hooke parameters mu = {mu}, lambda = {lambda} (need mu > 0, lambda >= 0, finite)")]
     InvalidParameters { mu: f64, lambda: f64 },
+    /// A failure of the J2 model (parameters, history, return map).
+    #[error(transparent)]
+    Plasticity(#[from] PlasticityError),
 }
 
 /// Isotropic spatial tangent `c = a I⊗I + b II` (Cauchy based, i.e. already

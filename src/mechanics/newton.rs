@@ -63,15 +63,19 @@ use crate::mechanics::contact::{ContactReport, ContactTerm, StepContact};
 use crate::mechanics::dynamics::{self, Dynamics, Inertia};
 use crate::mechanics::element::{self, ElementError, ElementState, RefGeometry};
 use crate::mechanics::linear_solver::LinearSolver;
-use crate::mechanics::material::NeoHooke;
+use crate::mechanics::plasticity::{History, J2State};
 use crate::mechanics::tensor::det;
 use crate::{Mat2, Point};
 use rayon::prelude::*;
 use std::cell::RefCell;
+use std::sync::RwLock;
 use std::time::Instant;
 use thiserror::Error;
 
+pub use crate::mechanics::element::ElementKind;
 pub use crate::mechanics::linear_solver::{Factorization, Reuse, ReuseStats};
+pub use crate::mechanics::material::Material;
+pub use crate::mechanics::plasticity::GaussHistory;
 pub use crate::mechanics::pieces::{find_held_pieces, HeldPiece, HoldReason};
 
 /// A prescribed displacement increment of this step.
@@ -163,8 +167,17 @@ pub struct StepProblem<'a> {
     pub triangles: &'a [[u32; 3]],
     /// `F_old` per triangle (Gauss point), eq. 19.
     pub f_old: &'a [Mat2],
-    /// Material.
-    pub material: NeoHooke,
+    /// Material: neo-Hooke (no history) or J2 plasticity (docs/method.md §12),
+    /// which needs [`StepProblem::history`].
+    pub material: Material,
+    /// With [`Material::J2`]: the plastic state of each triangle (the rows of
+    /// `triangles`) at the step's start ([`GaussHistory`]: `b_e` of the
+    /// step-start configuration and the equivalent plastic strain); required
+    /// for J2, ignored for neo-Hooke.
+    pub history: Option<&'a [GaussHistory]>,
+    /// The triangle: linear (the default) or F-bar over nodal patches
+    /// (docs/method.md §12.3).
+    pub element: ElementKind,
     /// Prescribed displacement increments of this step.
     pub prescribed: &'a [Prescribed],
     /// Body force per current volume (dead over the step, see [`crate::mechanics::element`]).
@@ -194,19 +207,23 @@ pub struct StepProblem<'a> {
 }
 
 impl<'a> StepProblem<'a> {
-    /// A step without body force and tool, with the default options.
+    /// A step without body force and tool, with the default options, the
+    /// linear triangle and no history (`material`: a [`NeoHooke`](crate::mechanics::material::NeoHooke),
+    /// a [`J2`](crate::mechanics::plasticity::J2) or a [`Material`]).
     pub fn new(
         xi: &'a [Point],
         triangles: &'a [[u32; 3]],
         f_old: &'a [Mat2],
-        material: NeoHooke,
+        material: impl Into<Material>,
         prescribed: &'a [Prescribed],
     ) -> StepProblem<'a> {
         StepProblem {
             xi,
             triangles,
             f_old,
-            material,
+            material: material.into(),
+            history: None,
+            element: ElementKind::Linear,
             prescribed,
             body_force: [0.0, 0.0],
             options: NewtonOptions::default(),
@@ -215,6 +232,16 @@ impl<'a> StepProblem<'a> {
             previous2: None,
             dynamics: None,
         }
+    }
+
+    /// The same step with the plastic history `history` (one per triangle).
+    pub fn with_history(self, history: Option<&'a [GaussHistory]>) -> StepProblem<'a> {
+        StepProblem { history, ..self }
+    }
+
+    /// The same step with the triangle `element`.
+    pub fn with_element(self, element: ElementKind) -> StepProblem<'a> {
+        StepProblem { element, ..self }
     }
 
     /// The same step with the dynamics `dynamics` (`None`: quasi-static).
@@ -275,7 +302,8 @@ pub struct StepSolution {
     pub u: Vec<Point>,
     /// Total `F` at each Gauss point.
     pub gauss_f: Vec<Mat2>,
-    /// Cauchy stress at each Gauss point.
+    /// Cauchy stress at each Gauss point (with F-bar: `tau / Jbar`, the
+    /// stress of the modified gradient).
     pub cauchy: Vec<Mat2>,
     /// Out-of-plane Cauchy stress `sigma33` at each Gauss point.
     pub cauchy_33: Vec<f64>,
@@ -297,8 +325,14 @@ pub struct StepSolution {
     pub held_pieces: Vec<HeldPiece>,
     /// Particles in no triangle.
     pub free_particles: usize,
-    /// Total stored energy `sum_e A_X W(F)` at the end.
+    /// Total stored (elastic) energy `sum_e A_X W` at the end: `W(F)` for
+    /// neo-Hooke (`W(Fbar)` with F-bar), the elastic `W_e(b_e)` for J2 (not
+    /// the dissipation).
     pub energy: f64,
+    /// With [`Material::J2`]: the converged plastic state of each triangle at
+    /// the end of the step (`b_e` of the end configuration); empty for
+    /// neo-Hooke.
+    pub history: Vec<GaussHistory>,
     /// Number of equations.
     pub n_equations: usize,
     /// Where the time went.
@@ -592,6 +626,16 @@ struct Ctx<'a> {
     inertia: RefCell<Option<Inertia>>,
     /// With dynamics: the lumped mass per dof (empty otherwise).
     mass: Vec<f64>,
+    /// With J2: the plastic history of each triangle at the last converged
+    /// (sub-)increment, pulled back to the step start (the `C_p^{-1}`
+    /// argument of [`crate::mechanics::plasticity::J2::evaluate`] with the
+    /// relative gradient `F_act`; at the step start it is `b_e,n`). Replaced
+    /// by [`Ctx::commit`] when a sub-increment converges, left alone when it
+    /// is cut. Empty for neo-Hooke.
+    hist: RwLock<Vec<History>>,
+    /// With J2: the material points of the last [`Ctx::commit`] (the
+    /// converged state: stress, `b_e`), for [`Setup::finish`].
+    points: RwLock<Vec<J2State>>,
 }
 
 struct Eval {
@@ -629,13 +673,18 @@ impl Ctx<'_> {
         };
         let tangent = k.is_some() || rhs_fp.is_some();
         let (tris, geoms, f_old, material) = (self.p.triangles, &self.geoms[..], self.p.f_old, &self.p.material);
+        let hist_guard = self.hist.read().expect("history lock");
+        let hist: &[History] = &hist_guard;
         // The element vectors and matrices of a chunk of triangles, computed
         // in parallel with more than one thread; then added in element order,
         // so the sums are the same bit for bit for every thread count.
         let element_of = |t: usize| -> Result<ElementResult, ElementError> {
             let tri = tris[t];
             let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
-            let st = element::evaluate(t, &geoms[t], xe, &f_old[t], material)?;
+            let st = match material {
+                Material::NeoHooke(m) => element::evaluate(t, &geoms[t], xe, &f_old[t], m)?,
+                Material::J2(m) => element::evaluate_j2(t, &geoms[t], xe, &f_old[t], m, &hist[t])?.0,
+            };
             let ke = tangent.then(|| element::stiffness(&st));
             Ok((st, ke))
         };
@@ -763,13 +812,52 @@ impl Ctx<'_> {
         s.sqrt()
     }
 
+    /// The material points of every triangle at `x` from the committed
+    /// history (J2 only), in triangle order.
+    fn j2_points(&self, x: &[Point]) -> Result<Vec<J2State>, ElementError> {
+        let Material::J2(m) = &self.p.material else {
+            return Ok(Vec::new());
+        };
+        let hist = self.hist.read().expect("history lock");
+        let (tris, geoms, f_old) = (self.p.triangles, &self.geoms, self.p.f_old);
+        let one = |t: usize| {
+            let tri = tris[t];
+            let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
+            element::evaluate_j2(t, &geoms[t], xe, &f_old[t], m, &hist[t]).map(|(_, s)| s)
+        };
+        if self.p.options.threads > 1 {
+            (0..tris.len()).into_par_iter().map(one).collect()
+        } else {
+            (0..tris.len()).map(one).collect()
+        }
+    }
+
+    /// A sub-increment converged at `x`: its material points become the
+    /// committed history (J2; nothing for neo-Hooke).
+    fn commit(&self, x: &[Point]) -> Result<(), ElementError> {
+        if !self.p.material.has_history() {
+            return Ok(());
+        }
+        let pts = self.j2_points(x)?;
+        *self.hist.write().expect("history lock") = pts.iter().map(|s| s.history).collect();
+        *self.points.write().expect("history lock") = pts;
+        Ok(())
+    }
+
     /// Element with the smallest J at `x` (or the first failing element).
     fn worst_element(&self, x: &[Point]) -> Option<usize> {
         let mut worst = None;
         let mut jmin = f64::INFINITY;
+        let hist = self.hist.read().expect("history lock");
         for (t, tri) in self.p.triangles.iter().enumerate() {
             let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
-            match element::evaluate(t, &self.geoms[t], xe, &self.p.f_old[t], &self.p.material) {
+            let st = match &self.p.material {
+                Material::NeoHooke(m) => element::evaluate(t, &self.geoms[t], xe, &self.p.f_old[t], m),
+                Material::J2(m) => {
+                    element::evaluate_j2(t, &self.geoms[t], xe, &self.p.f_old[t], m, &hist[t]).map(|(st, _)| st)
+                }
+            };
+            match st {
                 Ok(st) => {
                     if st.j < jmin {
                         jmin = st.j;
@@ -867,6 +955,30 @@ fn validate(p: &StepProblem) -> Result<(), SolveError> {
     p.material
         .validate()
         .map_err(|e| SolveError::InvalidInput(e.to_string()))?;
+    if p.material.has_history() {
+        let Some(h) = p.history else {
+            return Err(SolveError::InvalidInput(
+                "the J2 material needs the plastic history of each triangle (StepProblem::history)".into(),
+            ));
+        };
+        if h.len() != p.triangles.len() {
+            return Err(SolveError::InvalidInput(format!(
+                "{} plastic histories for {} triangles",
+                h.len(),
+                p.triangles.len()
+            )));
+        }
+        for (t, g) in h.iter().enumerate() {
+            g.check().map_err(|e| {
+                SolveError::InvalidInput(format!("plastic history of triangle {t} ({:?}): {e}", g))
+            })?;
+        }
+    }
+    if p.element == ElementKind::FBar {
+        return Err(SolveError::InvalidInput(
+            "the F-bar triangle is not wired into the solve yet".into(),
+        ));
+    }
     if !p.body_force[0].is_finite() || !p.body_force[1].is_finite() {
         return Err(SolveError::InvalidInput("body force is not finite".into()));
     }
@@ -1114,7 +1226,7 @@ impl<'a> Setup<'a> {
         let mut tol_abs = p
             .options
             .tol_abs
-            .unwrap_or(1e-14 * (p.material.mu + p.material.lambda) * total_area.sqrt());
+            .unwrap_or(1e-14 * (p.material.mu() + p.material.lambda()) * total_area.sqrt());
         if let (Some(dy), None) = (&p.dynamics, p.options.tol_abs) {
             // Dynamics: a loose piece's rigid modes are held by the inertia
             // stiffness `c m` alone, so the stiffness scale of the round-off
@@ -1124,7 +1236,7 @@ impl<'a> Setup<'a> {
             let s = dy.scheme;
             let a_x: f64 = geoms.iter().zip(p.f_old).map(|(g, f)| g.area / det(f)).sum();
             let k_dyn = (1.0 - s.alpha_b) / (s.beta * dy.dt * dy.dt) * dy.density * a_x;
-            tol_abs = 1e-14 * (p.material.mu + p.material.lambda).min(k_dyn) * total_area.sqrt();
+            tol_abs = 1e-14 * (p.material.mu() + p.material.lambda()).min(k_dyn) * total_area.sqrt();
         }
         if let (Some(c), None, Some(_)) = (contact, p.options.tol_abs, contact_box) {
             // Round-off floor of the penalty forces eps * g: g is a difference of
@@ -1148,6 +1260,11 @@ impl<'a> Setup<'a> {
             contact: term,
             inertia: RefCell::new(None),
             mass,
+            hist: RwLock::new(match (p.material.has_history(), p.history) {
+                (true, Some(h)) => h.iter().map(GaussHistory::to_history).collect(),
+                _ => Vec::new(),
+            }),
+            points: RwLock::new(Vec::new()),
         };
         let start_motion = match &p.dynamics {
             Some(dy) => Some(start_motion(&ctx, dy)?),
@@ -1257,6 +1374,8 @@ impl<'a> Setup<'a> {
             }
             match result {
                 Ok(()) => {
+                    // The history moves on only with a converged sub-increment.
+                    ctx.commit(&newton.w.x).map_err(SolveError::BadElement)?;
                     t_done = if target >= 1.0 { 1.0 } else { target };
                     sub_increments += 1;
                     if let Some((v, a)) = newton.motion.as_mut() {
@@ -1386,13 +1505,39 @@ impl<'a> Setup<'a> {
         let mut gauss_f = Vec::with_capacity(nt);
         let mut cauchy = Vec::with_capacity(nt);
         let mut cauchy_33 = Vec::with_capacity(nt);
-        for (t, tri) in p.triangles.iter().enumerate() {
-            let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
-            let st =
-                element::evaluate(t, &ctx.geoms[t], xe, &p.f_old[t], &p.material).map_err(SolveError::BadElement)?;
-            gauss_f.push(st.f);
-            cauchy.push(st.sigma);
-            cauchy_33.push(st.sigma33);
+        let mut history = Vec::new();
+        let mut elastic_energy = 0.0;
+        match &p.material {
+            Material::NeoHooke(m) => {
+                for (t, tri) in p.triangles.iter().enumerate() {
+                    let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
+                    let st = element::evaluate(t, &ctx.geoms[t], xe, &p.f_old[t], m).map_err(SolveError::BadElement)?;
+                    gauss_f.push(st.f);
+                    cauchy.push(st.sigma);
+                    cauchy_33.push(st.sigma33);
+                }
+            }
+            Material::J2(_) => {
+                // The material points of the last converged sub-increment (a
+                // step with no sub-increment to solve keeps the step start's).
+                if ctx.points.read().expect("history lock").len() != nt {
+                    ctx.commit(x).map_err(SolveError::BadElement)?;
+                }
+                let pts = ctx.points.read().expect("history lock");
+                history.reserve(nt);
+                for (t, tri) in p.triangles.iter().enumerate() {
+                    let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
+                    let s = &pts[t];
+                    let f = element::deformation_gradient(t, &ctx.geoms[t], xe, &p.f_old[t])
+                        .map_err(SolveError::BadElement)?;
+                    let j = det(&f);
+                    gauss_f.push(f);
+                    cauchy.push(s.tau / j);
+                    cauchy_33.push(s.tau33 / j);
+                    history.push(GaussHistory::new(&s.be, s.be33, s.history.eqps));
+                    elastic_energy += ctx.geoms[t].area / det(&p.f_old[t]) * s.elastic_energy;
+                }
+            }
         }
         let mut reactions = vec![[0.0; 2]; n];
         for d in 0..2 * n {
@@ -1406,13 +1551,18 @@ impl<'a> Setup<'a> {
             (Some(dy), Some((v, a))) => Some(self.motion(dy, v, a, &mut u)),
             _ => None,
         };
-        let energy = eval.energy - eval.contact_energy - eval.inertia_energy
-            + ctx
-                .f_ext
-                .iter()
-                .enumerate()
-                .map(|(d, f)| f * x[d / 2][d % 2])
-                .sum::<f64>();
+        let energy = match &p.material {
+            Material::NeoHooke(_) => {
+                eval.energy - eval.contact_energy - eval.inertia_energy
+                    + ctx
+                        .f_ext
+                        .iter()
+                        .enumerate()
+                        .map(|(d, f)| f * x[d / 2][d % 2])
+                        .sum::<f64>()
+            }
+            Material::J2(_) => elastic_energy,
+        };
         Ok(StepSolution {
             u,
             gauss_f,
@@ -1427,6 +1577,7 @@ impl<'a> Setup<'a> {
             held_pieces: self.held_pieces,
             free_particles: self.free_particles,
             energy,
+            history,
             n_equations: self.n_eq,
             timings,
             contact,
@@ -1539,12 +1690,7 @@ impl AttemptError {
 
     /// An element failed (inverted, degenerate, non-finite) in `iteration`.
     fn element(iteration: u32, e: ElementError) -> AttemptError {
-        let el = match e {
-            ElementError::BadReference { element, .. }
-            | ElementError::InvertedActual { element, .. }
-            | ElementError::InvertedTotal { element, .. }
-            | ElementError::NonFinite { element } => element,
-        };
+        let el = e.element();
         AttemptError {
             iteration,
             reason: e.to_string(),

@@ -85,7 +85,7 @@
 //! as `d tau_33 = sum_{B in 1,2} a_3B (m_B : d)`. The tangent has major
 //! symmetry (associative flow). The element consumes the Cauchy-based
 //! `c = c_tau / J` ([`VoigtTangent`], same Voigt convention as
-//! [`SpatialTangent::voigt`]).
+//! [`crate::mechanics::material::SpatialTangent::voigt`]).
 //!
 //! **Incremental energy.** With the history fixed, the update is the
 //! minimiser of `W_e(eps) + int_{e^n}^{e} sigma_y` over the plastic
@@ -99,7 +99,6 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` deliberately rejects NaN too
 #![allow(clippy::needless_range_loop)] // index loops follow the indices of the equations
 
-use crate::mechanics::material::SpatialTangent;
 use crate::mechanics::tensor::{det, inverse, is_finite, sym_eig};
 use crate::Mat2;
 use nalgebra::{Matrix3, Vector3};
@@ -174,7 +173,7 @@ impl History {
         det(&self.cp_inv) * self.cp_inv33
     }
 
-    fn check(&self) -> Result<(), PlasticityError> {
+    pub(crate) fn check(&self) -> Result<(), PlasticityError> {
         let c = &self.cp_inv;
         if !is_finite(c) || !self.cp_inv33.is_finite() || !self.eqps.is_finite() {
             return Err(PlasticityError::InvalidHistory { what: "not finite" });
@@ -198,8 +197,70 @@ impl History {
     }
 }
 
+/// The plastic state of one Gauss point (one triangle) as a load step takes
+/// it and gives it back ([`crate::mechanics::newton::StepProblem::history`],
+/// [`crate::mechanics::newton::StepSolution::history`]; docs/method.md §12.4):
+/// the elastic left Cauchy–Green tensor `b_e = F_e F_e^T` of the
+/// configuration it belongs to (the step's start on input, its end on
+/// output), with its out-of-plane component, and the equivalent plastic
+/// strain.
+///
+/// `b_e` is a spatial tensor: the step's trial state is
+/// `b_e^tr = f b_e,n f^T` with the step's relative gradient `f = F_act`
+/// (docs/method.md §12.4), so the stress does not depend on `F_old` at all
+/// and a triangle that stays from one step to the next carries its `b_e`
+/// exactly. `det b_e = J_e^2` is the elastic volume change; `b_e` is
+/// symmetric positive definite.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GaussHistory {
+    /// `b_e`: `xx`, `xy`, `yy`, `zz` (the out-of-plane component, which
+    /// plastic flow changes although `F_33 = 1`).
+    pub be: [f64; 4],
+    /// Equivalent plastic strain `e >= 0`.
+    pub eps_p: f64,
+}
+
+impl GaussHistory {
+    /// No plastic deformation and no stress: `b_e = I`, `e = 0`.
+    pub const VIRGIN: GaussHistory = GaussHistory {
+        be: [1.0, 0.0, 1.0, 1.0],
+        eps_p: 0.0,
+    };
+
+    /// The in-plane block of `b_e`.
+    pub fn be_inplane(&self) -> Mat2 {
+        Mat2::new(self.be[0], self.be[1], self.be[1], self.be[2])
+    }
+
+    /// From `b_e` (in plane, made symmetric), `b_e33` and `e`.
+    pub fn new(be: &Mat2, be33: f64, eps_p: f64) -> GaussHistory {
+        GaussHistory {
+            be: [be[(0, 0)], 0.5 * (be[(0, 1)] + be[(1, 0)]), be[(1, 1)], be33],
+            eps_p,
+        }
+    }
+
+    /// The [`History`] of [`J2::evaluate`] at the configuration of this
+    /// `b_e`: evaluated with the relative gradient `f` from that
+    /// configuration, `b_e^tr = f b_e f^T` (the `C_p^{-1}` of
+    /// [`J2::evaluate`] pulled back to that configuration is `b_e` itself).
+    pub fn to_history(&self) -> History {
+        History {
+            cp_inv: self.be_inplane(),
+            cp_inv33: self.be[3],
+            eqps: self.eps_p,
+        }
+    }
+
+    /// Checks that `b_e` is finite, symmetric positive definite and `e >= 0`
+    /// finite.
+    pub fn check(&self) -> Result<(), PlasticityError> {
+        self.to_history().check()
+    }
+}
+
 /// General spatial tangent in plane strain, Voigt order (11, 22, 12) with
-/// tensor shear, the convention of [`SpatialTangent::voigt`]:
+/// tensor shear, the convention of [`crate::mechanics::material::SpatialTangent::voigt`]:
 /// `sigma_voigt = D eps_voigt`, `eps_voigt = (e11, e22, 2 e12)`, so
 /// `c_ijkl = D[v(ij)][v(kl)]` with `v(11) = 0, v(22) = 1, v(12) = v(21) = 2`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -215,11 +276,6 @@ fn voigt_index(i: usize, j: usize) -> usize {
 }
 
 impl VoigtTangent {
-    /// The isotropic tangent of `material.rs` in this form.
-    pub fn from_isotropic(t: &SpatialTangent) -> VoigtTangent {
-        VoigtTangent(t.voigt())
-    }
-
     /// Component `c_ijkl` (indices 0 or 1).
     #[inline]
     pub fn component(&self, i: usize, j: usize, k: usize, l: usize) -> f64 {
@@ -242,6 +298,8 @@ pub struct J2State {
     pub j: f64,
     /// Incremental energy per reference volume `W_inc` (module doc).
     pub energy: f64,
+    /// The stored elastic energy `W_e(eps)` per reference volume (module doc).
+    pub elastic_energy: f64,
     /// Kirchhoff stress (in-plane).
     pub tau: Mat2,
     /// Cauchy stress (in-plane).
@@ -501,10 +559,12 @@ impl J2 {
             ct[(2, col)] = 0.5 * (cd[(0, 1)] + cd[(1, 0)]);
             c33[col] = a[2][0] * md[0] + a[2][1] * md[1];
         }
-        let energy = self.elastic_energy(&eps) + if dgamma > 0.0 { self.dissipation(e_n, e) } else { 0.0 };
+        let elastic_energy = self.elastic_energy(&eps);
+        let energy = elastic_energy + if dgamma > 0.0 { self.dissipation(e_n, e) } else { 0.0 };
         Ok(J2State {
             j,
             energy,
+            elastic_energy,
             tau,
             sigma: tau / j,
             tau33: tau_p[2],

@@ -151,7 +151,9 @@ pub fn run(
         xi: &xi,
         triangles: &tris,
         f_old: &f_old,
-        material,
+        material: crate::mechanics::material::Material::NeoHooke(material),
+        history: None,
+        element: crate::mechanics::element::ElementKind::Linear,
         prescribed: &prescribed,
         body_force: scene.loads.body_force,
         options,
@@ -343,7 +345,8 @@ fn element_of(e: &ElementError) -> usize {
         ElementError::BadReference { element, .. }
         | ElementError::InvertedActual { element, .. }
         | ElementError::InvertedTotal { element, .. }
-        | ElementError::NonFinite { element } => element,
+        | ElementError::NonFinite { element }
+        | ElementError::Plasticity { element, .. } => element,
     }
 }
 
@@ -360,6 +363,7 @@ fn element_failure(e: &ElementError) -> String {
             format!("element {element} inverted (J = det(F_act F_old) = {j} <= 0)")
         }
         ElementError::NonFinite { element } => format!("element {element} has non-finite positions or F_old"),
+        ElementError::Plasticity { element, source } => format!("element {element}: {source}"),
     }
 }
 
