@@ -75,8 +75,8 @@ use thiserror::Error;
 pub use crate::mechanics::element::ElementKind;
 pub use crate::mechanics::linear_solver::{Factorization, Reuse, ReuseStats};
 pub use crate::mechanics::material::Material;
-pub use crate::mechanics::plasticity::GaussHistory;
 pub use crate::mechanics::pieces::{find_held_pieces, HeldPiece, HoldReason};
+pub use crate::mechanics::plasticity::GaussHistory;
 
 /// A prescribed displacement increment of this step.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -969,9 +969,8 @@ fn validate(p: &StepProblem) -> Result<(), SolveError> {
             )));
         }
         for (t, g) in h.iter().enumerate() {
-            g.check().map_err(|e| {
-                SolveError::InvalidInput(format!("plastic history of triangle {t} ({:?}): {e}", g))
-            })?;
+            g.check()
+                .map_err(|e| SolveError::InvalidInput(format!("plastic history of triangle {t} ({:?}): {e}", g)))?;
         }
     }
     if p.element == ElementKind::FBar {

@@ -4,7 +4,9 @@ use super::loaded::{connects_loads, set_scene, sets_of, Loaded};
 use super::report::{ContactSummary, DynamicsSummary, GrowthSummary, Report, RoundoffSummary, SolveSummary, Summary};
 use crate::error::{Error, Result};
 use crate::mechanics::element::ElementError;
+use crate::mechanics::element::ElementKind;
 use crate::mechanics::newton::{FailureCause, Prescribed, SolveError, StepSolution};
+use crate::mechanics::plasticity::GaussHistory;
 use crate::mechanics::tensor::SymEig;
 use crate::scene::sets::{self as scene_sets, Dof, Sets};
 use crate::scene::BcAction;
@@ -35,9 +37,10 @@ fn f_old_of(
     scene: &crate::scene::Scene,
     tris: &[[u32; 3]],
     nodal: &[Mat2],
-) -> Result<(Vec<Mat2>, &'static str, usize)> {
+) -> Result<(Vec<Mat2>, &'static str, usize, Vec<Option<usize>>)> {
     let mut f_old = crate::mechanics::projection::interpolate_f_old(tris, nodal);
     let mut carried = 0;
+    let mut from = vec![None; tris.len()];
     if matches!(scene.solver.transfer, crate::scene::Transfer::Carry) && st.has_key(transfer::GAUSS_F) {
         let prev = st.field(transfer::TRIANGLES, nodal.len()).map_err(Error::Input)?;
         let prev_f = st.field(transfer::GAUSS_F, 0).map_err(Error::Input)?;
@@ -58,6 +61,7 @@ fn f_old_of(
         for (e, t) in tris.iter().enumerate() {
             if let Ok(j) = by_key.binary_search_by(|(k, _)| k.cmp(&key(t))) {
                 f_old[e] = prev_f[by_key[j].1];
+                from[e] = Some(by_key[j].1);
                 carried += 1;
             }
         }
@@ -67,7 +71,84 @@ fn f_old_of(
         c if c == tris.len() => "carried",
         _ => "partly carried",
     };
-    Ok((f_old, source, carried))
+    Ok((f_old, source, carried, from))
+}
+
+/// J2 (docs/method.md §12.5): the plastic history at the Gauss points of
+/// `tris` at the step's start, as rows `b_e = [xx, xy, yy, zz]` and `e`.
+///
+/// A triangle the previous mesh had too (`carried_from`, the carry-over of
+/// [`f_old_of`]) keeps its exact `b_e` and `e` (`/transfer/be`,
+/// `/transfer/eps_p`): `b_e` is a spatial tensor of the configuration at the
+/// previous step's end, which is this step's start, so nothing changes it
+/// between the steps. A new triangle gets them from the particles' projected
+/// history (eq. 19 on the logarithm, [`crate::mechanics::projection::interpolate_history`]):
+/// `b_e = exp((L_1 + L_2 + L_3)/3)`, `e = (e_1 + e_2 + e_3)/3`, `L_I` =
+/// `/particles/log_be`. The first step (no projected history yet: the state
+/// of `init`) starts from the virgin state `b_e = I`, `e = 0`; a later step
+/// without `/particles/log_be` is refused.
+fn history_of(
+    st: &State,
+    step: i64,
+    tris: &[[u32; 3]],
+    n: usize,
+    carried_from: &[Option<usize>],
+) -> Result<(Vec<[f64; 4]>, Vec<f64>)> {
+    use crate::mechanics::projection::{interpolate_history, NodalHistory};
+    use crate::state::layout::particles as p;
+    let nodal = match (st.has_key(p::LOG_BE), st.has_key(p::EPS_P)) {
+        (true, true) => {
+            let log_be = st.field(p::LOG_BE, n).map_err(Error::Input)?;
+            let eps_p = st.field(p::EPS_P, n).map_err(Error::Input)?;
+            for (path, rows) in [(p::LOG_BE.path, log_be.len()), (p::EPS_P.path, eps_p.len())] {
+                if rows != n {
+                    return Err(Error::Input(format!("{path} has {rows} rows for {n} particles")));
+                }
+            }
+            NodalHistory { log_be, eps_p }
+        }
+        (false, false) if step <= 1 => NodalHistory::virgin(n),
+        (false, false) => {
+            return Err(Error::Input(format!(
+                "load step {step} of a J2 scene (material.model = \"j2\"): the input has no {} and {} (the plastic history the previous project wrote)",
+                p::LOG_BE.path,
+                p::EPS_P.path
+            )))
+        }
+        (has_log, _) => {
+            return Err(Error::Input(format!(
+                "{} without {}: a J2 state needs both",
+                if has_log { p::LOG_BE.path } else { p::EPS_P.path },
+                if has_log { p::EPS_P.path } else { p::LOG_BE.path },
+            )))
+        }
+    };
+    let (mut be, mut eps_p) = interpolate_history(tris, &nodal);
+    if carried_from.iter().any(Option::is_some) {
+        let prev_be = st.field(transfer::BE, 0).map_err(|e| {
+            Error::Input(format!(
+                "{e} (a J2 state with /transfer/triangles needs the carried history)"
+            ))
+        })?;
+        let prev_eps = st.field(transfer::EPS_P, 0).map_err(Error::Input)?;
+        let rows = st.field(transfer::TRIANGLES, n).map_err(Error::Input)?.len();
+        if prev_be.len() != rows || prev_eps.len() != rows {
+            return Err(Error::Input(format!(
+                "{} has {} rows and {} {}, but /transfer/triangles has {rows}",
+                transfer::BE.path,
+                prev_be.len(),
+                transfer::EPS_P.path,
+                prev_eps.len()
+            )));
+        }
+        for (e, from) in carried_from.iter().enumerate() {
+            if let Some(j) = *from {
+                be[e] = prev_be[j];
+                eps_p[e] = prev_eps[j];
+            }
+        }
+    }
+    Ok((be, eps_p))
 }
 
 /// `solve`: one load step on the input's mesh (docs/method.md §4): neo-Hooke
@@ -118,10 +199,19 @@ pub fn run(
         }
     };
     let prescribed = prescribed_of(apart, &tris, &incr);
-    let (f_old, f_old_source, f_old_carried) = f_old_of(input, &scene, &tris, &nodal)?;
-    let material = crate::mechanics::material::NeoHooke {
-        mu: scene.material.mu,
-        lambda: scene.material.lambda,
+    let (f_old, f_old_source, f_old_carried, carried_from) = f_old_of(input, &scene, &tris, &nodal)?;
+    let material = material_of(&scene);
+    let history = match material {
+        crate::mechanics::material::Material::J2(_) => {
+            let (be, eps_p) = history_of(input, step, &tris, n, &carried_from)?;
+            Some(
+                be.iter()
+                    .zip(&eps_p)
+                    .map(|(&be, &eps_p)| GaussHistory { be, eps_p })
+                    .collect::<Vec<_>>(),
+            )
+        }
+        crate::mechanics::material::Material::NeoHooke(_) => None,
     };
     let options = crate::mechanics::newton::NewtonOptions {
         tol_rel: scene.solver.tol,
@@ -151,9 +241,12 @@ pub fn run(
         xi: &xi,
         triangles: &tris,
         f_old: &f_old,
-        material: crate::mechanics::material::Material::NeoHooke(material),
-        history: None,
-        element: crate::mechanics::element::ElementKind::Linear,
+        material,
+        history: history.as_deref(),
+        element: match scene.solver.element {
+            crate::scene::ElementChoice::Linear => ElementKind::Linear,
+            crate::scene::ElementChoice::Fbar => ElementKind::FBar,
+        },
         prescribed: &prescribed,
         body_force: scene.loads.body_force,
         options,
@@ -168,8 +261,15 @@ pub fn run(
             .particles
             .spacing
             .unwrap_or_else(|| crate::mechanics::contact::median_edge_length(&xi, &tris));
-        super::tool::step_contact(tool, step as u32, scene.steps.count, material.mu, material.lambda, h)
-            .with_mesh(&xi, &tris)
+        super::tool::step_contact(
+            tool,
+            step as u32,
+            scene.steps.count,
+            material.mu(),
+            material.lambda(),
+            h,
+        )
+        .with_mesh(&xi, &tris)
     });
     // The predicted start (docs/method.md §4.6): the previous increment detect carried.
     let increment = |key: crate::state::layout::Key<Point>| -> Result<Option<Vec<Point>>> {
@@ -605,6 +705,26 @@ fn write_motion(out: &mut State, sol: &StepSolution, scene: &Scene, step: i64) -
     })
 }
 
+/// The scene's `[material]` as the solver's material: neo-Hooke (eqs.
+/// 9–10) or J2 plasticity with the defaults of its keys resolved
+/// (docs/method.md §12).
+fn material_of(scene: &Scene) -> crate::mechanics::material::Material {
+    let (mu, lambda) = (scene.material.mu, scene.material.lambda);
+    match scene.material.j2_parameters() {
+        Some([yield_stress, hardening, saturation_stress, saturation_exponent]) => {
+            crate::mechanics::material::Material::J2(crate::mechanics::plasticity::J2 {
+                mu,
+                lambda,
+                yield_stress,
+                hardening,
+                saturation_stress,
+                saturation_exponent,
+            })
+        }
+        None => crate::mechanics::material::Material::NeoHooke(crate::mechanics::material::NeoHooke { mu, lambda }),
+    }
+}
+
 /// The command-line options over the scene's `[solver]`, checked.
 fn apply_options(scene: &mut Scene, opts: &SolveOptions) -> Result<()> {
     // The scene's rules of solver.tol, max_iter and max_cuts (one rule each).
@@ -689,6 +809,7 @@ fn write_solution(out: &mut State, sol: &StepSolution, w: &Written) {
         apart,
     } = *w;
     out.set_points(particles::X.path, x);
+    let (be, eps_p): (Vec<[f64; 4]>, Vec<f64>) = sol.history.iter().map(|h| (h.be, h.eps_p)).unzip();
     let bc_reaction: Vec<f64> = sets
         .per_bc
         .iter()
@@ -740,7 +861,7 @@ fn write_solution(out: &mut State, sol: &StepSolution, w: &Written) {
             .has(OutputField::EigVec)
             .then(|| eig.iter().flat_map(|e| e.v1).collect()),
         stress: scene.output.has(OutputField::Stress).then_some(&sol.cauchy[..]),
-        history: None,
+        history: (!sol.history.is_empty()).then_some((&be[..], &eps_p[..])),
     }
     .write(out);
     if let Some(pr) = &sol.prediction {

@@ -9,7 +9,8 @@
 //! (`separation`), what state files and archives can be trusted for
 //! (`state_trust`), the results table of `pfem results` and summary.jsonl
 //! (`results`), the per-step progress line (`progress`) and the XDMF
-//! sidecars (`xdmf`). Helpers in `support`.
+//! sidecars (`xdmf`), J2 plasticity's history across steps and remeshing
+//! (`plasticity`). Helpers in `support`.
 
 mod support;
 
@@ -19,6 +20,7 @@ mod errors;
 mod files;
 mod init_trust;
 mod kill;
+mod plasticity;
 mod progress;
 mod results;
 mod run_transfer;
