@@ -163,7 +163,12 @@ fn steps_of(dir: &Path) -> Vec<PathBuf> {
 /// Start `pfem run` of the small scene with `count` steps in a new folder and
 /// SIGKILL it as soon as step-0003.h5 appears. `None` when it finished first.
 fn killed_run(count: u32) -> Option<(tempfile::TempDir, u32)> {
-    let d = scene_dir(&small_with("steps", "count", &count.to_string()));
+    killed_run_of(&small_with("steps", "count", &count.to_string()), count)
+}
+
+/// [`killed_run`] of the scene `text` of `count` steps.
+fn killed_run_of(text: &str, count: u32) -> Option<(tempfile::TempDir, u32)> {
+    let d = scene_dir(text);
     let p = d.path();
     let run_dir = p.join("killed");
     let mut child = spawn(p, &["run", "scene.toml", "-o", "killed", "-q"]);
@@ -217,6 +222,45 @@ fn killed_run_resumes_to_the_uninterrupted_result() {
             ],
         );
         assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+        return;
+    }
+    panic!("pfem run always finished before it could be killed");
+}
+
+/// A J2 run (issue 16, docs/method.md §12.5) killed after a few steps and
+/// resumed is bit-identical to the uninterrupted run: the plastic history
+/// the next steps need (`/particles/log_be`, `/particles/eps_p`,
+/// `/transfer/be`, `/transfer/eps_p`) is all in the step file.
+#[test]
+fn killed_j2_run_resumes_bit_identical_with_its_history() {
+    let j2 = |count: u32| {
+        let t = small_with("steps", "count", &count.to_string());
+        let t = t.replace(
+            "model = \"neo-hooke\"",
+            "model = \"j2\"\nyield_stress = 30.0\nhardening = 200.0\nsaturation_stress = 45.0\nsaturation_exponent = 8.0",
+        );
+        assert!(t.contains("\"j2\""), "{t}");
+        t
+    };
+    for count in [12u32, 48, 192] {
+        let Some((d, done)) = killed_run_of(&j2(count), count) else {
+            continue;
+        };
+        let p = d.path();
+        let run_dir = p.join("killed");
+        pfem(p, &["resume", "killed", "-q"]).ok();
+        pfem(p, &["run", "scene.toml", "-o", "whole", "-q"]).ok();
+        let (a, b) = (steps_of(&p.join("whole")), steps_of(&run_dir));
+        assert_eq!(a.len(), count as usize + 1);
+        assert_eq!(b.len(), a.len());
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(data_hash(x), data_hash(y), "{}", y.display());
+        }
+        let last = read(a.last().unwrap());
+        let eps = last.f64s("/gauss/eps_p").unwrap();
+        assert!(eps.iter().any(|&e| e > 0.0), "the run yields");
+        assert!(last.has("/particles/log_be") && last.has("/transfer/be"));
+        eprintln!("J2 run of {count} steps killed after {done} step files, resumed bit-identical");
         return;
     }
     panic!("pfem run always finished before it could be killed");
