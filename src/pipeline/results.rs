@@ -14,7 +14,7 @@
 //! | `time` | s | `step * dt` of a dynamic scene (`solver.dynamics = "bossak"`, docs/method.md §13); null when quasi-static |
 //! | `P.ux`, `P.uy` | mm | the displacement `[[bc]]` entry `k` prescribes at `t` ([`entry_displacement`]; null for a component the entry leaves free) |
 //! | `P.rx`, `P.ry` | N/mm | `/solution/bc_reaction[k]`: the reaction summed over the entry's set |
-//! | `energy` | N mm/mm | stored energy of the body at the step's end ([`stored_energy`]) |
+//! | `energy` | N mm/mm | stored energy of the body at the step's end ([`stored_energy`]; for J2 the elastic energy, [`stored_elastic_energy_j2`]) |
 //! | `tool.fx`, `tool.fy` | N/mm | force of the body on the tool, `-sum_i /contact/force[i]` (null without a `[tool]`) |
 //! | `max_penetration` | mm | `max_i /contact/gap[i]` (null without a `[tool]`) |
 //! | `lost`, `gained` | - | rows of `/boundary/lost`, `/boundary/gained`: segments lost / gained at the step's detection |
