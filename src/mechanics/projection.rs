@@ -130,17 +130,16 @@ pub fn project_history_lumped(
         let l = sym_log(&gauss_be[t]);
         let row = [l[0], l[1], l[2], l[3], gauss_eps_p[t]];
         for &i in tri {
-            let acc = &mut num[i as usize];
-            for k in 0..5 {
-                acc[k] += row[k] * w[t];
+            for (acc, v) in num[i as usize].iter_mut().zip(row) {
+                *acc += v * w[t];
             }
             den[i as usize] += w[t];
         }
     }
     let mut out = prev.clone();
-    for i in 0..n {
-        if den[i] > 0.0 {
-            let r = num[i].map(|v| v / den[i]);
+    for (i, (acc, &d)) in num.iter().zip(&den).enumerate() {
+        if d > 0.0 {
+            let r = acc.map(|v| v / d);
             out.log_be[i] = [r[0], r[1], r[2], r[3]];
             out.eps_p[i] = r[4];
         }
@@ -383,8 +382,8 @@ mod tests {
         let f: Vec<Mat2> = eps_lin.iter().map(|&v| Mat2::new(v, 0.0, 0.0, 0.0)).collect();
         let nf = project_lumped(&x, &tris, &f, &vec![Mat2::zeros(); x.len()]);
         let nh = project_history_lumped(&x, &tris, &vec![b; nt], &eps_lin, &NodalHistory::virgin(x.len()));
-        for i in 0..25 {
-            assert_eq!(nh.eps_p[i], nf[i][(0, 0)]);
+        for (e, f) in nh.eps_p.iter().zip(&nf).take(25) {
+            assert_eq!(*e, f[(0, 0)]);
         }
     }
 
