@@ -32,6 +32,7 @@ pub struct SolveOptions {
 /// keeps its exact Gauss-point `F`; only the new triangles get `F_old`
 /// interpolated from the projected nodal `F`. Returns the number carried and
 /// `"carried"` (all), `"partly carried"` or `"interpolated"` (none).
+#[allow(clippy::type_complexity)]
 fn f_old_of(
     st: &State,
     scene: &crate::scene::Scene,
