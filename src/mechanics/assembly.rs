@@ -9,6 +9,13 @@
 //! each element and each of its 36 local entries, the index into the value
 //! array (or [`NONE`]); re-assembly is a zero fill plus one add per entry,
 //! without sorting or searching.
+//!
+//! The F-bar triangle ([`crate::mechanics::fbar`], docs/method.md §12.3)
+//! couples every pair of nodes in the patch set `S_e` of a triangle `e` (the
+//! nodes of the triangles that share a node with `e`): its pattern
+//! ([`Pattern::with_patches`]) holds those couplings (a node with its
+//! neighbours up to three edges away), on top of the element entries, and
+//! its entries are added one by one through [`Pattern::slot`].
 
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 
@@ -28,12 +35,30 @@ impl Pattern {
     /// Builds the pattern for `triangles` with equation numbering `eq`
     /// (length `2 * n_particles`, [`NONE`] for dofs without equation).
     pub fn new(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Pattern {
+        Pattern::build(triangles, triangles.iter().map(|t| t.to_vec()), eq, n_eq)
+    }
+
+    /// The pattern of the F-bar triangle over nodal patches: every pair of
+    /// nodes of each patch set `S_e` (module doc) is coupled, and the element
+    /// scatter map of [`Pattern::new`] is kept (so element blocks, the
+    /// contact's node and segment slots still find their entries).
+    pub fn with_patches(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Pattern {
+        Pattern::build(triangles, patch_sets(triangles, eq.len() / 2), eq, n_eq)
+    }
+
+    /// The pattern in which the nodes of each of `groups` are coupled pairwise.
+    fn build(
+        triangles: &[[u32; 3]],
+        groups: impl Iterator<Item = Vec<u32>> + Clone,
+        eq: &[u32],
+        n_eq: usize,
+    ) -> Pattern {
         let n_nodes = eq.len() / 2;
         // Node adjacency (CSR-like, via counting then sort + dedup per node).
         let mut count = vec![0usize; n_nodes + 1];
-        for t in triangles {
-            for &a in t {
-                count[a as usize + 1] += 3;
+        for t in groups.clone() {
+            for &a in &t {
+                count[a as usize + 1] += t.len();
             }
         }
         for i in 0..n_nodes {
@@ -41,9 +66,9 @@ impl Pattern {
         }
         let mut fill = count.clone();
         let mut adj = vec![0u32; count[n_nodes]];
-        for t in triangles {
-            for &a in t {
-                for &b in t {
+        for t in groups {
+            for &a in &t {
+                for &b in &t {
                     adj[fill[a as usize]] = b;
                     fill[a as usize] += 1;
                 }
@@ -163,6 +188,18 @@ impl Pattern {
         }
     }
 
+    /// The value index of the entry (row equation `row`, column equation
+    /// `col`), or [`NONE`] when the pattern does not hold it.
+    #[inline]
+    pub fn slot(&self, row: u32, col: u32) -> u32 {
+        let cp = self.symbolic.col_ptr();
+        let (lo, hi) = (cp[col as usize], cp[col as usize + 1]);
+        match self.symbolic.row_idx()[lo..hi].binary_search(&(row as usize)) {
+            Ok(pos) => (lo + pos) as u32,
+            Err(_) => NONE,
+        }
+    }
+
     /// View of the matrix with the given values.
     pub fn matrix<'a>(&'a self, values: &'a [f64]) -> SparseColMatRef<'a, usize, f64> {
         SparseColMatRef::new(self.symbolic.rb(), values)
@@ -170,6 +207,40 @@ impl Pattern {
 }
 
 use faer::reborrow::Reborrow;
+
+/// The patch set `S_e` of every triangle: the nodes of the triangles that
+/// share a node with it (its own included), sorted.
+pub fn patch_sets(triangles: &[[u32; 3]], n_nodes: usize) -> impl Iterator<Item = Vec<u32>> + Clone + '_ {
+    let mut ptr = vec![0usize; n_nodes + 1];
+    for t in triangles {
+        for &a in t {
+            ptr[a as usize + 1] += 1;
+        }
+    }
+    for i in 0..n_nodes {
+        ptr[i + 1] += ptr[i];
+    }
+    let mut fill = ptr.clone();
+    let mut around = vec![0u32; ptr[n_nodes]];
+    for (e, t) in triangles.iter().enumerate() {
+        for &a in t {
+            around[fill[a as usize]] = e as u32;
+            fill[a as usize] += 1;
+        }
+    }
+    let (ptr, around) = (std::rc::Rc::new(ptr), std::rc::Rc::new(around));
+    triangles.iter().map(move |t| {
+        let mut set = Vec::with_capacity(16);
+        for &a in t {
+            for &f in &around[ptr[a as usize]..ptr[a as usize + 1]] {
+                set.extend_from_slice(&triangles[f as usize]);
+            }
+        }
+        set.sort_unstable();
+        set.dedup();
+        set
+    })
+}
 
 /// Sparse matrix-vector product `y = A x` for a pattern + values.
 pub fn spmv(p: &Pattern, values: &[f64], x: &[f64], y: &mut [f64]) {

@@ -58,7 +58,7 @@
 
 use crate::mechanics::element::{ElementError, RefGeometry};
 use crate::mechanics::material::{MaterialError, NeoHooke};
-use crate::mechanics::plasticity::{History, PlasticityError, J2};
+use crate::mechanics::plasticity::{History, J2State, PlasticityError, J2};
 use crate::mechanics::tensor::{det, inverse};
 use crate::{Mat2, Point};
 use nalgebra::{Matrix3, Matrix4, Vector3};
@@ -83,6 +83,14 @@ pub trait PointMaterial {
     type Error: std::error::Error + Copy + 'static;
     /// Response of element `element` at the in-plane gradient `f` (`F_33 = 1`).
     fn respond(&self, element: usize, f: &Mat2) -> Result<Response, Self::Error>;
+
+    /// Response at `Fbar = theta F_act F_old` given also `theta` and the
+    /// step's relative gradient `F_act`: what [`Patches::evaluate`] calls.
+    /// By default [`PointMaterial::respond`] at `fbar`; a material whose
+    /// state is spatial and of the step start overrides it ([`J2Step`]).
+    fn respond_at(&self, element: usize, fbar: &Mat2, _theta: f64, _f_act: &Mat2) -> Result<Response, Self::Error> {
+        self.respond(element, fbar)
+    }
 }
 
 impl PointMaterial for NeoHooke {
@@ -108,6 +116,53 @@ impl PointMaterial for J2Field<'_> {
     type Error = PlasticityError;
     fn respond(&self, element: usize, f: &Mat2) -> Result<Response, PlasticityError> {
         let s = self.model.evaluate(f, &self.history[element])?;
+        Ok(Response {
+            energy: s.energy,
+            tau: s.tau,
+            c_tau: s.tangent.0 * s.j,
+        })
+    }
+}
+
+/// The J2 model with the history of [`crate::mechanics::newton`]: per
+/// element the plastic state of the last converged (sub-)increment pulled
+/// back to the step start (at the step start it is `b_e,n`,
+/// [`crate::mechanics::plasticity::GaussHistory::to_history`]), and `theta`
+/// at the step start, `theta_0`. The material point sees the modified
+/// relative gradient `fbar = (theta / theta_0) F_act` (docs/method.md
+/// §12.4): `b_e^tr = fbar b_e,n fbar^T`, so the step starts from the stress
+/// of `b_e,n` whatever `F_old` and `theta_0` are. `tau` and `c_tau` are
+/// spatial, the same for `Fbar = theta F_act F_old` (which differs from
+/// `fbar` by a constant right factor), so the element's residual and
+/// stiffness formulas hold unchanged; `respond` (without `F_act`) is the
+/// same model with the history taken as `C_p^{-1}` of the total `F`
+/// ([`J2Field`]).
+#[derive(Clone, Copy, Debug)]
+pub struct J2Step<'a> {
+    pub model: J2,
+    pub history: &'a [History],
+    pub theta0: &'a [f64],
+}
+
+impl J2Step<'_> {
+    /// The material point of element `element` at `theta`, `F_act`.
+    pub fn point(&self, element: usize, theta: f64, f_act: &Mat2) -> Result<J2State, PlasticityError> {
+        self.model
+            .evaluate(&(f_act * (theta / self.theta0[element])), &self.history[element])
+    }
+}
+
+impl PointMaterial for J2Step<'_> {
+    type Error = PlasticityError;
+    fn respond(&self, element: usize, f: &Mat2) -> Result<Response, PlasticityError> {
+        J2Field {
+            model: self.model,
+            history: self.history,
+        }
+        .respond(element, f)
+    }
+    fn respond_at(&self, element: usize, _fbar: &Mat2, theta: f64, f_act: &Mat2) -> Result<Response, PlasticityError> {
+        let s = self.point(element, theta, f_act)?;
         Ok(Response {
             energy: s.energy,
             tau: s.tau,
@@ -202,11 +257,18 @@ impl Patches {
     pub fn is_empty(&self) -> bool {
         self.tris.is_empty()
     }
+
+    /// `A_X,e = A_xi,e / det F_old,e` of each triangle.
+    pub fn area_x(&self) -> &[f64] {
+        &self.area_x
+    }
 }
 
 /// One element at the current positions.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ElementPoint {
+    /// `F_act`, the gradient of the step.
+    pub f_act: Mat2,
     /// `F = F_act F_old`.
     pub f: Mat2,
     /// `J = det F`.
@@ -226,6 +288,23 @@ impl ElementPoint {
     pub fn sigma(&self) -> Mat2 {
         self.response.tau / self.jbar
     }
+}
+
+/// The kinematics of one element at the current positions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Kinematics {
+    /// `F_act`.
+    pub f_act: Mat2,
+    /// `F = F_act F_old`.
+    pub f: Mat2,
+    /// `J = det F`.
+    pub j: f64,
+    /// `Jbar_e`.
+    pub jbar: f64,
+    /// `theta = (Jbar / J)^{1/2}`.
+    pub theta: f64,
+    /// `Fbar = theta F`.
+    pub fbar: Mat2,
 }
 
 /// The mesh at the current positions: every element's point and the nodal
@@ -285,6 +364,28 @@ impl Patches {
     /// Evaluates every element at the current positions `x`.
     pub fn evaluate<M: PointMaterial>(&self, x: &[Point], mat: &M) -> Result<FbarState, FbarError<M::Error>> {
         let ne = self.tris.len();
+        let kin = self.kinematics(x)?;
+        let mut points = Vec::with_capacity(ne);
+        for (e, k) in kin.into_iter().enumerate() {
+            let response = mat
+                .respond_at(e, &k.fbar, k.theta, &k.f_act)
+                .map_err(|source| FbarError::Material { element: e, source })?;
+            points.push(ElementPoint {
+                f_act: k.f_act,
+                f: k.f,
+                j: k.j,
+                jbar: k.jbar,
+                theta: k.theta,
+                fbar: k.fbar,
+                response,
+            });
+        }
+        self.finish_state(points, x.len())
+    }
+
+    /// The kinematics of every element at `x` (no material).
+    pub fn kinematics(&self, x: &[Point]) -> Result<Vec<Kinematics>, ElementError> {
+        let ne = self.tris.len();
         let mut fs = Vec::with_capacity(ne);
         let mut v_node = vec![0.0; self.node_vol.len()];
         for (e, t) in self.tris.iter().enumerate() {
@@ -298,22 +399,22 @@ impl Patches {
                 }
             }
             if !f_act.iter().all(|v| v.is_finite()) {
-                return Err(ElementError::NonFinite { element: e }.into());
+                return Err(ElementError::NonFinite { element: e });
             }
             let j_act = det(&f_act);
             if !(j_act > 0.0) {
-                return Err(ElementError::InvertedActual { element: e, j_act }.into());
+                return Err(ElementError::InvertedActual { element: e, j_act });
             }
             let f = f_act * self.f_old[e];
             let j = det(&f);
             for &a in t {
                 v_node[a as usize] += self.area_x[e] * j;
             }
-            fs.push((f, j));
+            fs.push((f, j, f_act));
         }
-        let mut points = Vec::with_capacity(ne);
+        let mut out = Vec::with_capacity(ne);
         for (e, t) in self.tris.iter().enumerate() {
-            let (f, j) = fs[e];
+            let (f, j, f_act) = fs[e];
             let jbar = match self.volume {
                 Volume::Element => j,
                 Volume::NodalAverage => {
@@ -323,20 +424,29 @@ impl Patches {
                         / 3.0
                 }
             };
+            if !(j > 0.0) || !(jbar > 0.0) {
+                return Err(ElementError::InvertedTotal { element: e, j: j.min(jbar) });
+            }
             let theta = (jbar / j).sqrt();
-            let fbar = f * theta;
-            let response = mat
-                .respond(e, &fbar)
-                .map_err(|source| FbarError::Material { element: e, source })?;
-            points.push(ElementPoint {
+            out.push(Kinematics {
+                f_act,
                 f,
                 j,
                 jbar,
                 theta,
-                fbar,
-                response,
+                fbar: f * theta,
             });
         }
+        Ok(out)
+    }
+
+    /// The nodal averaged pressures of the evaluated `points`.
+    fn finish_state<E: std::error::Error + 'static>(
+        &self,
+        points: Vec<ElementPoint>,
+        n_nodes: usize,
+    ) -> Result<FbarState, FbarError<E>> {
+        let ne = self.tris.len();
         let mut q_elem = vec![0.0; ne];
         match self.volume {
             Volume::Element => {
@@ -365,7 +475,7 @@ impl Patches {
         Ok(FbarState {
             points,
             q_elem,
-            n_nodes: x.len(),
+            n_nodes,
         })
     }
 

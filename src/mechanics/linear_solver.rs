@@ -96,6 +96,7 @@ pub struct ReuseStats {
 pub struct Reuse {
     key_triangles: Vec<[u32; 3]>,
     key_eq: Vec<u32>,
+    key_patches: bool,
     pattern: Option<Pattern>,
     solver: LinearSolver,
     /// What was (re)computed.
@@ -123,11 +124,20 @@ impl Reuse {
     /// Makes the cached pattern the one of `triangles` with the equation
     /// numbering `eq` (`n_eq` equations): kept when both are unchanged,
     /// otherwise rebuilt and the symbolic factorisations dropped.
-    pub(crate) fn prepare(&mut self, triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) {
-        if self.pattern.is_none() || self.key_triangles != triangles || self.key_eq != eq {
-            self.pattern = Some(Pattern::new(triangles, eq, n_eq));
+    ///
+    /// With `patches` the pattern is that of the F-bar triangle
+    /// ([`Pattern::with_patches`]); it is part of the key.
+    pub(crate) fn prepare(&mut self, triangles: &[[u32; 3]], eq: &[u32], n_eq: usize, patches: bool) {
+        if self.pattern.is_none() || self.key_triangles != triangles || self.key_eq != eq || self.key_patches != patches
+        {
+            self.pattern = Some(if patches {
+                Pattern::with_patches(triangles, eq, n_eq)
+            } else {
+                Pattern::new(triangles, eq, n_eq)
+            });
             self.key_triangles = triangles.to_vec();
             self.key_eq = eq.to_vec();
+            self.key_patches = patches;
             self.solver.reset();
             self.solver.perm = self.ordering.permutation(triangles, eq, n_eq);
             self.stats.pattern_builds += 1;

@@ -63,7 +63,9 @@ use crate::mechanics::contact::{ContactReport, ContactTerm, StepContact};
 use crate::mechanics::dynamics::{self, Dynamics, Inertia};
 use crate::mechanics::element::{self, ElementError, ElementState, RefGeometry};
 use crate::mechanics::linear_solver::LinearSolver;
-use crate::mechanics::plasticity::{History, J2State};
+use crate::mechanics::fbar::{FbarError, J2Step, Patches, Volume};
+use crate::mechanics::material::MaterialError;
+use crate::mechanics::plasticity::{History, J2State, PlasticityError};
 use crate::mechanics::tensor::det;
 use crate::{Mat2, Point};
 use rayon::prelude::*;
@@ -591,6 +593,16 @@ pub enum FailureCause {
     Other,
 }
 
+/// A failure of the J2 point of element `element` as an element error (as
+/// [`element::evaluate_j2`] reports it).
+fn plasticity_error(element: usize, e: PlasticityError) -> ElementError {
+    match e {
+        PlasticityError::NonPositiveJ { j } => ElementError::InvertedActual { element, j_act: j },
+        PlasticityError::NonFinite => ElementError::NonFinite { element },
+        source => ElementError::Plasticity { element, source },
+    }
+}
+
 /// Triangles per chunk of the element loop ([`Ctx::evaluate`]): with more
 /// than one thread a chunk's elements are evaluated in parallel, then added
 /// in order.
@@ -633,6 +645,11 @@ struct Ctx<'a> {
     /// by [`Ctx::commit`] when a sub-increment converges, left alone when it
     /// is cut. Empty for neo-Hooke.
     hist: RwLock<Vec<History>>,
+    /// With the F-bar triangle: the step's patches (step-start geometry,
+    /// `F_old`, nodal volumes).
+    patches: Option<Patches>,
+    /// With the F-bar triangle: `theta` of each triangle at the step start.
+    theta0: Vec<f64>,
     /// With J2: the material points of the last [`Ctx::commit`] (the
     /// converged state: stress, `b_e`), for [`Setup::finish`].
     points: RwLock<Vec<J2State>>,
@@ -672,6 +689,9 @@ impl Ctx<'_> {
             Vec::new()
         };
         let tangent = k.is_some() || rhs_fp.is_some();
+        if let Some(pt) = &self.patches {
+            energy = self.fbar_part(pt, x, r_full, &mut k, &mut rhs_fp, &mut floor_sq)?;
+        } else {
         let (tris, geoms, f_old, material) = (self.p.triangles, &self.geoms[..], self.p.f_old, &self.p.material);
         let hist_guard = self.hist.read().expect("history lock");
         let hist: &[History] = &hist_guard;
@@ -741,6 +761,7 @@ impl Ctx<'_> {
                     }
                 }
             }
+        }
         }
         let mut fint_norm = r_full.iter().map(|v| v * v).sum::<f64>().sqrt();
         let mut inertia_energy = 0.0;
@@ -812,6 +833,84 @@ impl Ctx<'_> {
         s.sqrt()
     }
 
+    /// The F-bar triangle's part of [`Ctx::evaluate`] (docs/method.md §12.3,
+    /// [`crate::mechanics::fbar`]): adds the internal force into `r_full`,
+    /// the stiffness entries into `k` (through [`Pattern::slot`]: the patch
+    /// pattern holds every entry), `K_fp du_p` into `rhs_fp` and the
+    /// round-off estimate into `floor_sq` (per entry `(K_ij x_j)^2`, plus
+    /// `R_i^2`: the element-by-element form of the linear triangle's floor,
+    /// with the patch's entries in place of the element's). Returns
+    /// `sum_e A_X W(Fbar_e)`. Runs on one thread.
+    fn fbar_part(
+        &self,
+        pt: &Patches,
+        x: &[Point],
+        r_full: &mut [f64],
+        k: &mut Option<(&Pattern, &mut [f64])>,
+        rhs_fp: &mut Option<(&mut [f64], f64)>,
+        floor_sq: &mut [f64],
+    ) -> Result<f64, ElementError> {
+        let hist = self.hist.read().expect("history lock");
+        let st = match &self.p.material {
+            Material::NeoHooke(m) => pt.evaluate(x, m).map_err(|e| match e {
+                FbarError::Geometry(g) => g,
+                FbarError::Material { element, source } => match source {
+                    MaterialError::NonPositiveJ { j } => ElementError::InvertedTotal { element, j },
+                    _ => ElementError::NonFinite { element },
+                },
+            })?,
+            Material::J2(m) => pt
+                .evaluate(
+                    x,
+                    &J2Step {
+                        model: *m,
+                        history: &hist,
+                        theta0: &self.theta0,
+                    },
+                )
+                .map_err(|e| match e {
+                    FbarError::Geometry(g) => g,
+                    FbarError::Material { element, source } => plasticity_error(element, source),
+                })?,
+        };
+        let r = pt.residual(&st);
+        for (a, b) in r_full.iter_mut().zip(&r) {
+            *a += b;
+        }
+        if k.is_some() || rhs_fp.is_some() {
+            let (eq, presc) = (&self.eq, &self.presc);
+            pt.stiffness(&st, |i, j, v| {
+                if !floor_sq.is_empty() {
+                    let q = v * x[j / 2][j % 2];
+                    floor_sq[i] += q * q;
+                }
+                let ei = eq[i];
+                if ei == NONE {
+                    return;
+                }
+                let ej = eq[j];
+                if ej != NONE {
+                    if let Some((pat, vals)) = k.as_mut() {
+                        let slot = pat.slot(ei, ej);
+                        assert!(slot != NONE, "the patch pattern holds every F-bar entry ({i}, {j})");
+                        vals[slot as usize] += v;
+                    }
+                } else if let Some((rhs, scale)) = rhs_fp.as_mut() {
+                    let pv = presc[j];
+                    if !pv.is_nan() && pv != 0.0 {
+                        rhs[ei as usize] += v * (pv * *scale);
+                    }
+                }
+            });
+            if !floor_sq.is_empty() {
+                for (f, v) in floor_sq.iter_mut().zip(&r) {
+                    *f += v * v;
+                }
+            }
+        }
+        Ok(pt.energy(&st))
+    }
+
     /// The material points of every triangle at `x` from the committed
     /// history (J2 only), in triangle order.
     fn j2_points(&self, x: &[Point]) -> Result<Vec<J2State>, ElementError> {
@@ -819,6 +918,19 @@ impl Ctx<'_> {
             return Ok(Vec::new());
         };
         let hist = self.hist.read().expect("history lock");
+        if let Some(pt) = &self.patches {
+            let step = J2Step {
+                model: *m,
+                history: &hist,
+                theta0: &self.theta0,
+            };
+            return pt
+                .kinematics(x)?
+                .iter()
+                .enumerate()
+                .map(|(e, k)| step.point(e, k.theta, &k.f_act).map_err(|s| plasticity_error(e, s)))
+                .collect();
+        }
         let (tris, geoms, f_old) = (self.p.triangles, &self.geoms, self.p.f_old);
         let one = |t: usize| {
             let tri = tris[t];
@@ -974,11 +1086,7 @@ fn validate(p: &StepProblem) -> Result<(), SolveError> {
             })?;
         }
     }
-    if p.element == ElementKind::FBar {
-        return Err(SolveError::InvalidInput(
-            "the F-bar triangle is not wired into the solve yet".into(),
-        ));
-    }
+
     if !p.body_force[0].is_finite() || !p.body_force[1].is_finite() {
         return Err(SolveError::InvalidInput("body force is not finite".into()));
     }
@@ -1198,7 +1306,7 @@ impl<'a> Setup<'a> {
             }
         }
         let (eq, n_eq) = number_equations(&in_mesh, &presc);
-        reuse.prepare(p.triangles, &eq, n_eq);
+        reuse.prepare(p.triangles, &eq, n_eq, p.element == ElementKind::FBar);
         let (f_ext, total_area) = external_forces(p, &geoms);
         let stabilised_pieces = reach.as_ref().map_or(0, |r| r.stabilised_pieces);
         let contact_box = reach.as_ref().map(|r| r.bbox);
@@ -1243,6 +1351,19 @@ impl<'a> Setup<'a> {
             // positions of size L = sqrt(area), so each carries ~eps * 1e-16 * L.
             tol_abs += 1e-14 * c.eps * total_area.sqrt() * (n as f64).sqrt();
         }
+        let (patches, theta0) = match p.element {
+            ElementKind::Linear => (None, Vec::new()),
+            ElementKind::FBar => {
+                let pt = Patches::new(p.xi, p.triangles, p.f_old, Volume::NodalAverage).map_err(SolveError::BadElement)?;
+                let theta0 = pt
+                    .kinematics(p.xi)
+                    .map_err(SolveError::BadElement)?
+                    .iter()
+                    .map(|k| k.theta)
+                    .collect();
+                (Some(pt), theta0)
+            }
+        };
         let mass = match &p.dynamics {
             Some(dy) => {
                 let areas: Vec<f64> = geoms.iter().map(|g| g.area).collect();
@@ -1265,6 +1386,8 @@ impl<'a> Setup<'a> {
                 _ => Vec::new(),
             }),
             points: RwLock::new(Vec::new()),
+            patches,
+            theta0,
         };
         let start_motion = match &p.dynamics {
             Some(dy) => Some(start_motion(&ctx, dy)?),
@@ -1507,7 +1630,24 @@ impl<'a> Setup<'a> {
         let mut cauchy_33 = Vec::with_capacity(nt);
         let mut history = Vec::new();
         let mut elastic_energy = 0.0;
+        // With F-bar the stress is that of Fbar, the Cauchy stress tau / Jbar.
+        let kin = match &ctx.patches {
+            Some(pt) => Some(pt.kinematics(x).map_err(SolveError::BadElement)?),
+            None => None,
+        };
         match &p.material {
+            Material::NeoHooke(m) if kin.is_some() => {
+                for k in kin.as_deref().unwrap_or_default() {
+                    let s = m.evaluate(&k.fbar).map_err(|_| {
+                        SolveError::BadElement(ElementError::NonFinite {
+                            element: gauss_f.len(),
+                        })
+                    })?;
+                    gauss_f.push(k.f);
+                    cauchy.push(s.sigma);
+                    cauchy_33.push(s.sigma33);
+                }
+            }
             Material::NeoHooke(m) => {
                 for (t, tri) in p.triangles.iter().enumerate() {
                     let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
@@ -1530,7 +1670,10 @@ impl<'a> Setup<'a> {
                     let s = &pts[t];
                     let f = element::deformation_gradient(t, &ctx.geoms[t], xe, &p.f_old[t])
                         .map_err(SolveError::BadElement)?;
-                    let j = det(&f);
+                    let j = match &kin {
+                        Some(kin) => kin[t].jbar,
+                        None => det(&f),
+                    };
                     gauss_f.push(f);
                     cauchy.push(s.tau / j);
                     cauchy_33.push(s.tau33 / j);

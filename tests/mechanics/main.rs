@@ -17,6 +17,7 @@ mod convergence;
 mod dynamics;
 mod fbar;
 mod growth;
+mod j2_solve;
 mod ordering;
 mod perf;
 mod plasticity;
