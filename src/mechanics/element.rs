@@ -233,7 +233,12 @@ pub fn evaluate(
 
 /// `F = F_act F_old` at the current nodes `x` (no material, no checks
 /// beyond finiteness and `J_act > 0`).
-pub fn deformation_gradient(element: usize, geom: &RefGeometry, x: [Point; 3], f_old: &Mat2) -> Result<Mat2, ElementError> {
+pub fn deformation_gradient(
+    element: usize,
+    geom: &RefGeometry,
+    x: [Point; 3],
+    f_old: &Mat2,
+) -> Result<Mat2, ElementError> {
     let mut f_act = Mat2::zeros();
     for a in 0..3 {
         for i in 0..2 {

@@ -46,9 +46,9 @@
 //!   `H_e = d^2 J_e / dx^2` (constant: `H[(a,x),(b,y)] = -H[(a,y),(b,x)] = G_a × G_b`).
 //!   `h` and `k` reach the nodes of every triangle around the element's
 //!   nodes, so `K` couples a node with its second ring: the stiffness is
-//!   handed out as entries, not as a 6x6 block (`assembly.rs`'s pattern is
-//!   element by element; wiring this into the Newton loop needs a pattern
-//!   over patches).
+//!   handed out as entries, not as a 6x6 block; the Newton loop assembles
+//!   them on the pattern over patches (`Pattern::with_patches`,
+//!   docs/method.md §12.4).
 //!
 //! With [`Volume::Element`] (`Jbar_e = J_e`, `theta = 1`, `k = 0`) this is
 //! the plain triangle of `element.rs`, force and stiffness alike.
@@ -425,7 +425,10 @@ impl Patches {
                 }
             };
             if !(j > 0.0) || !(jbar > 0.0) {
-                return Err(ElementError::InvertedTotal { element: e, j: j.min(jbar) });
+                return Err(ElementError::InvertedTotal {
+                    element: e,
+                    j: j.min(jbar),
+                });
             }
             let theta = (jbar / j).sqrt();
             out.push(Kinematics {

@@ -50,6 +50,16 @@
 //!   `1e-14 eps sqrt(area) sqrt(n)`. Without a tool (or with one that never
 //!   comes near) none of this runs and the result is bit-identical.
 //!
+//! * **Material and triangle** ([`StepProblem::material`],
+//!   [`StepProblem::element`], docs/method.md §12.4): neo-Hooke or J2
+//!   plasticity, the linear or the F-bar triangle. With J2 the trial state
+//!   is `b_e^tr = F_act C F_act^T` from the committed history `C` of each
+//!   triangle (`b_e,n` of [`StepProblem::history`] at the step start, then
+//!   the state of the last converged sub-increment pulled back to the step
+//!   start); a cut sub-increment leaves `C` alone; the end state is
+//!   [`StepSolution::history`]. With F-bar the pattern holds the patch
+//!   couplings and the element loop runs on one thread.
+//!
 //! [`solve_step`] runs the step in three parts: `Setup::new` (validation,
 //! dof numbering, held pieces, the tool's reach, the pattern cache, `f_ext`,
 //! the tolerance), `Setup::sub_increments` (the loop of Newton attempts,
@@ -62,8 +72,8 @@ use crate::mechanics::assembly::{Pattern, NONE};
 use crate::mechanics::contact::{ContactReport, ContactTerm, StepContact};
 use crate::mechanics::dynamics::{self, Dynamics, Inertia};
 use crate::mechanics::element::{self, ElementError, ElementState, RefGeometry};
-use crate::mechanics::linear_solver::LinearSolver;
 use crate::mechanics::fbar::{FbarError, J2Step, Patches, Volume};
+use crate::mechanics::linear_solver::LinearSolver;
 use crate::mechanics::material::MaterialError;
 use crate::mechanics::plasticity::{History, J2State, PlasticityError};
 use crate::mechanics::tensor::det;
@@ -74,11 +84,12 @@ use std::sync::RwLock;
 use std::time::Instant;
 use thiserror::Error;
 
+pub use crate::mechanics::assembly::NONE as NO_EQUATION;
 pub use crate::mechanics::element::ElementKind;
 pub use crate::mechanics::linear_solver::{Factorization, Reuse, ReuseStats};
 pub use crate::mechanics::material::Material;
-pub use crate::mechanics::plasticity::GaussHistory;
 pub use crate::mechanics::pieces::{find_held_pieces, HeldPiece, HoldReason};
+pub use crate::mechanics::plasticity::GaussHistory;
 
 /// A prescribed displacement increment of this step.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -692,76 +703,76 @@ impl Ctx<'_> {
         if let Some(pt) = &self.patches {
             energy = self.fbar_part(pt, x, r_full, &mut k, &mut rhs_fp, &mut floor_sq)?;
         } else {
-        let (tris, geoms, f_old, material) = (self.p.triangles, &self.geoms[..], self.p.f_old, &self.p.material);
-        let hist_guard = self.hist.read().expect("history lock");
-        let hist: &[History] = &hist_guard;
-        // The element vectors and matrices of a chunk of triangles, computed
-        // in parallel with more than one thread; then added in element order,
-        // so the sums are the same bit for bit for every thread count.
-        let element_of = |t: usize| -> Result<ElementResult, ElementError> {
-            let tri = tris[t];
-            let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
-            let st = match material {
-                Material::NeoHooke(m) => element::evaluate(t, &geoms[t], xe, &f_old[t], m)?,
-                Material::J2(m) => element::evaluate_j2(t, &geoms[t], xe, &f_old[t], m, &hist[t])?.0,
-            };
-            let ke = tangent.then(|| element::stiffness(&st));
-            Ok((st, ke))
-        };
-        let threads = self.p.options.threads;
-        let mut chunk = Vec::new();
-        for lo in (0..tris.len()).step_by(ASSEMBLY_CHUNK) {
-            let hi = (lo + ASSEMBLY_CHUNK).min(tris.len());
-            if threads > 1 {
-                (lo..hi).into_par_iter().map(element_of).collect_into_vec(&mut chunk);
-            } else {
-                chunk.clear();
-                chunk.extend((lo..hi).map(element_of));
-            }
-            for (t, res) in (lo..hi).zip(chunk.drain(..)) {
-                let tri = &tris[t];
+            let (tris, geoms, f_old, material) = (self.p.triangles, &self.geoms[..], self.p.f_old, &self.p.material);
+            let hist_guard = self.hist.read().expect("history lock");
+            let hist: &[History] = &hist_guard;
+            // The element vectors and matrices of a chunk of triangles, computed
+            // in parallel with more than one thread; then added in element order,
+            // so the sums are the same bit for bit for every thread count.
+            let element_of = |t: usize| -> Result<ElementResult, ElementError> {
+                let tri = tris[t];
                 let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
-                let (st, ke) = res?;
-                energy += st.energy;
-                for a in 0..6 {
-                    r_full[2 * tri[a / 2] as usize + a % 2] += st.f_int[a];
+                let st = match material {
+                    Material::NeoHooke(m) => element::evaluate(t, &geoms[t], xe, &f_old[t], m)?,
+                    Material::J2(m) => element::evaluate_j2(t, &geoms[t], xe, &f_old[t], m, &hist[t])?.0,
+                };
+                let ke = tangent.then(|| element::stiffness(&st));
+                Ok((st, ke))
+            };
+            let threads = self.p.options.threads;
+            let mut chunk = Vec::new();
+            for lo in (0..tris.len()).step_by(ASSEMBLY_CHUNK) {
+                let hi = (lo + ASSEMBLY_CHUNK).min(tris.len());
+                if threads > 1 {
+                    (lo..hi).into_par_iter().map(element_of).collect_into_vec(&mut chunk);
+                } else {
+                    chunk.clear();
+                    chunk.extend((lo..hi).map(element_of));
                 }
-                if let Some(ke) = ke {
-                    if !floor_sq.is_empty() {
-                        for a in 0..6 {
-                            let mut e2 = st.f_int[a] * st.f_int[a];
-                            for b in 0..6 {
-                                let v = ke[a][b] * xe[b / 2][b % 2];
-                                e2 += v * v;
-                            }
-                            floor_sq[2 * tri[a / 2] as usize + a % 2] += e2;
-                        }
+                for (t, res) in (lo..hi).zip(chunk.drain(..)) {
+                    let tri = &tris[t];
+                    let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
+                    let (st, ke) = res?;
+                    energy += st.energy;
+                    for a in 0..6 {
+                        r_full[2 * tri[a / 2] as usize + a % 2] += st.f_int[a];
                     }
-                    if let Some((pat, vals)) = k.as_mut() {
-                        pat.add_element(vals, t, &ke);
-                    }
-                    if let Some((rhs, scale)) = rhs_fp.as_mut() {
-                        let mut dup = [0.0; 6];
-                        let mut any = false;
-                        for b in 0..6 {
-                            let v = self.presc[2 * tri[b / 2] as usize + b % 2];
-                            if !v.is_nan() && v != 0.0 {
-                                dup[b] = v * *scale;
-                                any = true;
-                            }
-                        }
-                        if any {
+                    if let Some(ke) = ke {
+                        if !floor_sq.is_empty() {
                             for a in 0..6 {
-                                let e = self.eq[2 * tri[a / 2] as usize + a % 2];
-                                if e != NONE {
-                                    rhs[e as usize] += (0..6).map(|b| ke[a][b] * dup[b]).sum::<f64>();
+                                let mut e2 = st.f_int[a] * st.f_int[a];
+                                for b in 0..6 {
+                                    let v = ke[a][b] * xe[b / 2][b % 2];
+                                    e2 += v * v;
+                                }
+                                floor_sq[2 * tri[a / 2] as usize + a % 2] += e2;
+                            }
+                        }
+                        if let Some((pat, vals)) = k.as_mut() {
+                            pat.add_element(vals, t, &ke);
+                        }
+                        if let Some((rhs, scale)) = rhs_fp.as_mut() {
+                            let mut dup = [0.0; 6];
+                            let mut any = false;
+                            for b in 0..6 {
+                                let v = self.presc[2 * tri[b / 2] as usize + b % 2];
+                                if !v.is_nan() && v != 0.0 {
+                                    dup[b] = v * *scale;
+                                    any = true;
+                                }
+                            }
+                            if any {
+                                for a in 0..6 {
+                                    let e = self.eq[2 * tri[a / 2] as usize + a % 2];
+                                    if e != NONE {
+                                        rhs[e as usize] += (0..6).map(|b| ke[a][b] * dup[b]).sum::<f64>();
+                                    }
                                 }
                             }
                         }
                     }
                 }
             }
-        }
         }
         let mut fint_norm = r_full.iter().map(|v| v * v).sum::<f64>().sqrt();
         let mut inertia_energy = 0.0;
@@ -1008,6 +1019,61 @@ pub fn solve_step(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolution, So
     setup.finish(converged)
 }
 
+/// The discrete system of step `p` at the positions `x` (all particles),
+/// with the history of the step's start: the residual `f_int - f_ext` (plus
+/// the tool's and the inertia's terms, as in the solve) over all dofs, the
+/// tangent's entries on the free equations as `(row, column, value)`, and
+/// the equation number of each dof ([`NONE`] for prescribed dofs, held
+/// pieces and free particles). For checks of the assembled tangent (finite
+/// differences of the residual); the solve never calls it.
+pub fn system_at(p: &StepProblem, x: &[Point]) -> Result<AssembledSystem, SolveError> {
+    if x.len() != p.xi.len() {
+        return Err(SolveError::InvalidInput(format!(
+            "{} positions for {} particles",
+            x.len(),
+            p.xi.len()
+        )));
+    }
+    let mut reuse = Reuse::default();
+    let setup = Setup::new(p, &mut reuse)?;
+    let ctx = &setup.ctx;
+    let pattern = reuse.pattern();
+    let mut r = vec![0.0; 2 * x.len()];
+    let mut vals = vec![0.0; pattern.nnz()];
+    if let Some(cc) = &ctx.contact {
+        cc.place_at(1.0);
+    }
+    ctx.evaluate(x, &mut r, Some((pattern, &mut vals)), None)
+        .map_err(SolveError::BadElement)?;
+    let sym = pattern.symbolic();
+    let (cp, ri) = (sym.col_ptr(), sym.row_idx());
+    let mut entries = Vec::with_capacity(vals.len());
+    for c in 0..pattern.n_eq() {
+        for k in cp[c]..cp[c + 1] {
+            entries.push((ri[k], c, vals[k]));
+        }
+    }
+    Ok(AssembledSystem {
+        residual: r,
+        entries,
+        eq: ctx.eq.clone(),
+        nnz: pattern.nnz(),
+    })
+}
+
+/// The output of [`system_at`].
+#[derive(Clone, Debug)]
+pub struct AssembledSystem {
+    /// `f_int - f_ext` per dof (`2 particle + component`).
+    pub residual: Vec<f64>,
+    /// The tangent on the free equations, `(row, column, value)`.
+    pub entries: Vec<(usize, usize, f64)>,
+    /// The equation number of each dof ([`NONE`]: none).
+    pub eq: Vec<u32>,
+    /// Stored entries of the pattern (both triangles).
+    pub nnz: usize,
+}
+
 /// Checks the input of a step (positions, triangles, `F_old`, prescribed
 /// increments, material, body force, options, tool).
 fn validate(p: &StepProblem) -> Result<(), SolveError> {
@@ -1081,9 +1147,8 @@ fn validate(p: &StepProblem) -> Result<(), SolveError> {
             )));
         }
         for (t, g) in h.iter().enumerate() {
-            g.check().map_err(|e| {
-                SolveError::InvalidInput(format!("plastic history of triangle {t} ({:?}): {e}", g))
-            })?;
+            g.check()
+                .map_err(|e| SolveError::InvalidInput(format!("plastic history of triangle {t} ({:?}): {e}", g)))?;
         }
     }
 
@@ -1354,7 +1419,8 @@ impl<'a> Setup<'a> {
         let (patches, theta0) = match p.element {
             ElementKind::Linear => (None, Vec::new()),
             ElementKind::FBar => {
-                let pt = Patches::new(p.xi, p.triangles, p.f_old, Volume::NodalAverage).map_err(SolveError::BadElement)?;
+                let pt =
+                    Patches::new(p.xi, p.triangles, p.f_old, Volume::NodalAverage).map_err(SolveError::BadElement)?;
                 let theta0 = pt
                     .kinematics(p.xi)
                     .map_err(SolveError::BadElement)?
@@ -1638,11 +1704,9 @@ impl<'a> Setup<'a> {
         match &p.material {
             Material::NeoHooke(m) if kin.is_some() => {
                 for k in kin.as_deref().unwrap_or_default() {
-                    let s = m.evaluate(&k.fbar).map_err(|_| {
-                        SolveError::BadElement(ElementError::NonFinite {
-                            element: gauss_f.len(),
-                        })
-                    })?;
+                    let s = m
+                        .evaluate(&k.fbar)
+                        .map_err(|_| SolveError::BadElement(ElementError::NonFinite { element: gauss_f.len() }))?;
                     gauss_f.push(k.f);
                     cauchy.push(s.sigma);
                     cauchy_33.push(s.sigma33);

@@ -95,12 +95,16 @@ fn homogeneous_isochoric_stretch_closed_form_and_one_step_equals_many() {
     for element in [ElementKind::Linear, ElementKind::FBar] {
         let (one, _) = run_path(&m, model, element, 1, f_at, tight());
         let (many, _) = run_path(&m, model, element, 20, f_at, tight());
-        let e_expect = (2.0f64 / 3.0).sqrt() * (2.0 * 2f64.sqrt() * MU * lnl - (2.0f64 / 3.0).sqrt() * model.yield_stress)
+        let e_expect = (2.0f64 / 3.0).sqrt()
+            * (2.0 * 2f64.sqrt() * MU * lnl - (2.0f64 / 3.0).sqrt() * model.yield_stress)
             / (2.0 * MU);
         for s in [&one, &many] {
             for t in 0..m.tris.len() {
                 let sg = s.cauchy[t];
-                assert!((sg[(0, 0)] - sg[(1, 1)] - 2.0 * k).abs() < 1e-9 * k, "{element:?}: {sg}");
+                assert!(
+                    (sg[(0, 0)] - sg[(1, 1)] - 2.0 * k).abs() < 1e-9 * k,
+                    "{element:?}: {sg}"
+                );
                 assert!((sg[(0, 0)] + sg[(1, 1)]).abs() < 1e-9 * k);
                 assert!(sg[(0, 1)].abs() < 1e-9 * k && s.cauchy_33[t].abs() < 1e-9 * k);
                 assert!((s.history[t].eps_p - e_expect).abs() < 1e-9 * e_expect);
@@ -127,5 +131,229 @@ fn homogeneous_isochoric_stretch_closed_form_and_one_step_equals_many() {
             2.0 * k,
             many.history[0].eps_p
         );
+    }
+}
+
+/// The plane-strain flat punch on a block, half model by symmetry: the block
+/// `[0, 5b] x [-4b, 0]` (`b = 1`, the punch's half-width), `n` cells per
+/// `b`, cells split along alternating diagonals; `x = 0` symmetric
+/// (`u_x = 0`), `x = 5b` on rollers (`u_x = 0`), the bottom fixed
+/// vertically. The punch is rigid and smooth: its nodes (`y = 0`,
+/// `x <= b`) get the vertical displacement, their horizontal one is free.
+fn punch_mesh(n: usize) -> Mesh {
+    let mut m = grid(5 * n, 4 * n, 5.0, 4.0, 0.0, 1);
+    m.x.iter_mut().for_each(|q| q[1] -= 4.0);
+    m
+}
+
+fn punch_bc(m: &Mesh, xi: &[Point], depth_inc: f64) -> (Vec<Prescribed>, Vec<u32>) {
+    let eps = 1e-9;
+    let mut p = Vec::new();
+    let punch = nodes_where(&m.x, |q| q[1].abs() < eps && q[0] <= 1.0 + eps);
+    for n in nodes_where(&m.x, |q| q[0].abs() < eps || (q[0] - 5.0).abs() < eps) {
+        p.push(Prescribed {
+            node: n,
+            comp: 0,
+            increment: 0.0,
+        });
+    }
+    for n in nodes_where(&m.x, |q| (q[1] + 4.0).abs() < eps) {
+        p.push(Prescribed {
+            node: n,
+            comp: 1,
+            increment: 0.0,
+        });
+    }
+    for &n in &punch {
+        p.push(Prescribed {
+            node: n,
+            comp: 1,
+            increment: -depth_inc,
+        });
+    }
+    let _ = xi;
+    (p, punch)
+}
+
+struct PunchRun {
+    /// Mean punch pressure / (2 + pi) k after each step.
+    ratio: Vec<f64>,
+    /// Newton iterations per step.
+    iterations: Vec<usize>,
+    /// Residual norms of the last step's last sub-increment.
+    last_log: Vec<f64>,
+}
+
+fn punch(n: usize, element: ElementKind, steps: usize, depth: f64) -> PunchRun {
+    let m = punch_mesh(n);
+    let model = J2::new(MU, LAMBDA, 0.2);
+    let k = model.yield_stress / 3f64.sqrt();
+    let limit = (2.0 + std::f64::consts::PI) * k;
+    let mut xi = m.x.clone();
+    let mut f_old = vec![Mat2::identity(); m.tris.len()];
+    let mut hist = vec![GaussHistory::VIRGIN; m.tris.len()];
+    let mut reuse = Reuse::default();
+    let mut run = PunchRun {
+        ratio: Vec::new(),
+        iterations: Vec::new(),
+        last_log: Vec::new(),
+    };
+    for step in 1..=steps {
+        let (presc, punch) = punch_bc(&m, &xi, depth / steps as f64);
+        let p = StepProblem::new(&xi, &m.tris, &f_old, model, &presc)
+            .with_history(Some(&hist))
+            .with_element(element);
+        let sol = solve_step(&p, &mut reuse).unwrap_or_else(|e| panic!("n {n} {element:?} step {step}: {e}"));
+        // The punch's force over its current (half) width.
+        let force: f64 = punch.iter().map(|&i| -sol.reactions[i as usize][1]).sum();
+        xi = add(&xi, &sol.u);
+        let width = punch.iter().map(|&i| xi[i as usize][0]).fold(0.0, f64::max);
+        run.ratio.push(force / width / limit);
+        run.iterations.push(sol.log.len());
+        let last_sub = sol.log.last().unwrap().sub_increment;
+        run.last_log = sol
+            .log
+            .iter()
+            .filter(|l| l.sub_increment == last_sub)
+            .map(|l| l.residual_norm)
+            .collect();
+        f_old = sol.gauss_f.clone();
+        hist = sol.history.clone();
+    }
+    run
+}
+
+/// Prandtl's limit pressure `(2 + pi) k` of a rigid flat punch on a
+/// perfectly plastic half-space (smooth punch; the rough one has the same
+/// limit), `k = yield_stress / sqrt 3`: the F-bar triangle approaches it
+/// from above under refinement, the plain linear triangle overshoots more
+/// on every mesh. Also: Newton ends quadratically in the plastic range (the
+/// residual ratios of the last iterations).
+///
+/// CI runs 2 and 4 cells per `b`; `PFEM_STRESS=long` adds 8 (150 s in
+/// release) and checks the rate and the extrapolated limit. Measured
+/// (release, 2026-12-22), `p / (2 + pi) k` after the 8 steps: F-bar 1.2498,
+/// 1.1312, 1.0690 (2, 4, 8 cells per b; error rate 0.93, 0.93: first order,
+/// the punch corner is singular), plain 1.2728, 1.1461, 1.0815; the
+/// first-order extrapolation `2 p_8 - p_4` of F-bar is 1.0068.
+#[test]
+fn prandtl_punch_limit_pressure() {
+    let (steps, depth) = (8, 0.008);
+    let long = std::env::var("PFEM_STRESS").map(|v| v == "long").unwrap_or(false);
+    let sizes: &[usize] = if long { &[2, 4, 8] } else { &[2, 4] };
+    let mut fbar_err = Vec::new();
+    let mut plain_err = Vec::new();
+    for &n in sizes {
+        let mut line = format!("punch, {n} cells per b:");
+        for element in [ElementKind::FBar, ElementKind::Linear] {
+            let r = punch(n, element, steps, depth);
+            let last = *r.ratio.last().unwrap();
+            line += &format!(
+                " {element:?} p/((2+pi)k) = {last:.4} (steps: {:?}, iterations {:?}; last residuals {:?})",
+                r.ratio.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>(),
+                r.iterations,
+                r.last_log.iter().map(|v| format!("{v:.1e}")).collect::<Vec<_>>()
+            );
+            if element == ElementKind::FBar {
+                fbar_err.push(last - 1.0);
+                // Quadratic convergence: of the last iterations above the
+                // round-off floor, e_{k+1} <= C e_k^2 (e = ||R|| / ||R_0||).
+                let e: Vec<f64> = r.last_log.iter().map(|v| v / r.last_log[0]).collect();
+                let orders: Vec<f64> = e
+                    .windows(2)
+                    .filter(|w| w[0] < 1e-2 && w[1] > 1e-14)
+                    .map(|w| w[1].ln() / w[0].ln())
+                    .collect();
+                line += &format!(" orders {orders:?}");
+                assert!(orders.iter().any(|&q| q > 1.7), "no quadratic step: {e:?}");
+            } else {
+                plain_err.push(last - 1.0);
+            }
+        }
+        eprintln!("{line}");
+    }
+    let rates: Vec<f64> = fbar_err.windows(2).map(|w| (w[0].abs() / w[1].abs()).log2()).collect();
+    let extrapolated = 1.0 + 2.0 * fbar_err[fbar_err.len() - 1] - fbar_err[fbar_err.len() - 2];
+    eprintln!(
+        "F-bar error p/p_limit - 1: {fbar_err:?}, observed rates {rates:?}, first-order extrapolation {extrapolated:.4}; plain: {plain_err:?}"
+    );
+    // From above, falling under refinement; the plain triangle above F-bar.
+    assert!(fbar_err.iter().all(|&e| e > 0.0), "{fbar_err:?}");
+    assert!(fbar_err.windows(2).all(|w| w[1] < 0.6 * w[0]), "{fbar_err:?}");
+    assert!(
+        fbar_err.iter().zip(&plain_err).all(|(f, p)| p > f),
+        "{fbar_err:?} {plain_err:?}"
+    );
+    assert!((extrapolated - 1.0).abs() < 0.03, "{extrapolated}");
+    if long {
+        assert!(rates.iter().all(|&r| r > 0.8), "{rates:?}");
+        assert!(fbar_err[2] < 0.08, "{fbar_err:?}");
+    }
+}
+
+/// The assembled tangent of the solve (`newton::system_at`) against central
+/// differences of the assembled residual, at a plastic trial state of the
+/// punch (elements yielding, unloading and elastic), for the linear and the
+/// F-bar triangle (whose pattern holds the patch couplings).
+#[test]
+fn assembled_tangent_matches_finite_differences() {
+    use pfem::mechanics::newton::{system_at, NO_EQUATION};
+    let m = punch_mesh(1);
+    let model = J2::new(MU, LAMBDA, 0.2);
+    for element in [ElementKind::Linear, ElementKind::FBar] {
+        // A plastic history from a first step, then a trial state of the second.
+        let (presc, _) = punch_bc(&m, &m.x, 0.004);
+        let f_old = vec![Mat2::identity(); m.tris.len()];
+        let hist0 = vec![GaussHistory::VIRGIN; m.tris.len()];
+        let p = StepProblem::new(&m.x, &m.tris, &f_old, model, &presc)
+            .with_history(Some(&hist0))
+            .with_element(element);
+        let sol = solve_step(&p, &mut Reuse::default()).unwrap();
+        let xi = add(&m.x, &sol.u);
+        let hist = sol.history.clone();
+        assert!(hist.iter().filter(|h| h.eps_p > 0.0).count() >= 4);
+        let (presc, _) = punch_bc(&m, &xi, 0.004);
+        let p = StepProblem::new(&xi, &m.tris, &sol.gauss_f, model, &presc)
+            .with_history(Some(&hist))
+            .with_element(element);
+        let mut rng = pfem::testing::Rng(3);
+        let x: Vec<Point> = xi
+            .iter()
+            .zip(&sol.u)
+            .map(|(q, u)| [q[0] + 0.9 * u[0] + 1e-4 * rng.s(), q[1] + 0.9 * u[1] + 1e-4 * rng.s()])
+            .collect();
+        let sys = system_at(&p, &x).unwrap();
+        let n_eq = sys.eq.iter().filter(|&&e| e != NO_EQUATION).count();
+        let mut k = vec![vec![0.0; n_eq]; n_eq];
+        for &(r, c, v) in &sys.entries {
+            k[r][c] += v;
+        }
+        let kscale = sys.entries.iter().map(|e| e.2.abs()).fold(0.0, f64::max);
+        let h = 1e-7;
+        let mut worst = 0.0f64;
+        for (d, &ed) in sys.eq.iter().enumerate() {
+            if ed == NO_EQUATION {
+                continue;
+            }
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[d / 2][d % 2] += h;
+            xm[d / 2][d % 2] -= h;
+            let (rp, rm) = (
+                system_at(&p, &xp).unwrap().residual,
+                system_at(&p, &xm).unwrap().residual,
+            );
+            for (i, &ei) in sys.eq.iter().enumerate() {
+                if ei == NO_EQUATION {
+                    continue;
+                }
+                let fd = (rp[i] - rm[i]) / (2.0 * h);
+                worst = worst.max((fd - k[ei as usize][ed as usize]).abs() / kscale);
+            }
+        }
+        eprintln!(
+            "{element:?}: assembled tangent vs FD of the residual: max error / max entry {worst:.1e} ({} entries in the pattern)",
+            sys.nnz
+        );
+        assert!(worst < 1e-6, "{element:?}: {worst}");
     }
 }
