@@ -9,6 +9,7 @@ use crate::support::{fix, grid, nodes_where, tight, MAT};
 use pfem::mechanics::newton::{solve_step, NewtonOptions, Reuse, SolveError, StepProblem};
 use pfem::Mat2;
 
+#[allow(clippy::result_large_err)] // SolveError grew with ElementError::Plasticity (issue 16); shrinking it is open
 fn compress(options: NewtonOptions, scale: f64) -> Result<pfem::mechanics::newton::StepSolution, SolveError> {
     let m = grid(6, 6, 10.0, 10.0, 0.2, 3);
     let bottom = nodes_where(&m.x, |p| p[1] == 0.0);
