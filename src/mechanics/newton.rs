@@ -51,6 +51,16 @@
 //!   `1e-14 eps sqrt(area) sqrt(n)`. Without a tool (or with one that never
 //!   comes near) none of this runs and the result is bit-identical.
 //!
+//! * **Material and triangle** ([`StepProblem::material`],
+//!   [`StepProblem::element`], docs/method.md §12.4): neo-Hooke or J2
+//!   plasticity, the linear or the F-bar triangle. With J2 the trial state
+//!   is `b_e^tr = F_act C F_act^T` from the committed history `C` of each
+//!   triangle (`b_e,n` of [`StepProblem::history`] at the step start, then
+//!   the state of the last converged sub-increment pulled back to the step
+//!   start); a cut sub-increment leaves `C` alone; the end state is
+//!   [`StepSolution::history`]. With F-bar the pattern holds the patch
+//!   couplings and the element loop runs on one thread.
+//!
 //! [`solve_step`] runs the step in three parts: `Setup::new` (validation,
 //! dof numbering, held pieces, the tool's reach, the pattern cache, `f_ext`,
 //! the tolerance), `Setup::sub_increments` (the loop of Newton attempts,
@@ -63,8 +73,10 @@ use crate::mechanics::assembly::{Pattern, NONE};
 use crate::mechanics::contact::{ContactReport, ContactTerm, StepContact};
 use crate::mechanics::dynamics::{self, Dynamics, Inertia};
 use crate::mechanics::element::{self, ElementError, ElementState, RefGeometry};
+use crate::mechanics::fbar::{FbarError, J2Step, Patches, Volume};
 use crate::mechanics::linear_solver::LinearSolver;
-use crate::mechanics::plasticity::{History, J2State};
+use crate::mechanics::material::MaterialError;
+use crate::mechanics::plasticity::{History, J2State, PlasticityError};
 use crate::mechanics::tensor::det;
 use crate::{Mat2, Point};
 use rayon::prelude::*;
@@ -73,6 +85,7 @@ use std::sync::RwLock;
 use std::time::Instant;
 use thiserror::Error;
 
+pub use crate::mechanics::assembly::NONE as NO_EQUATION;
 pub use crate::mechanics::element::ElementKind;
 pub use crate::mechanics::linear_solver::{Factorization, Reuse, ReuseStats};
 pub use crate::mechanics::material::Material;
@@ -592,6 +605,16 @@ pub enum FailureCause {
     Other,
 }
 
+/// A failure of the J2 point of element `element` as an element error (as
+/// [`element::evaluate_j2`] reports it).
+fn plasticity_error(element: usize, e: PlasticityError) -> ElementError {
+    match e {
+        PlasticityError::NonPositiveJ { j } => ElementError::InvertedActual { element, j_act: j },
+        PlasticityError::NonFinite => ElementError::NonFinite { element },
+        source => ElementError::Plasticity { element, source },
+    }
+}
+
 /// Triangles per chunk of the element loop ([`Ctx::evaluate`]): with more
 /// than one thread a chunk's elements are evaluated in parallel, then added
 /// in order.
@@ -634,6 +657,11 @@ struct Ctx<'a> {
     /// by [`Ctx::commit`] when a sub-increment converges, left alone when it
     /// is cut. Empty for neo-Hooke.
     hist: RwLock<Vec<History>>,
+    /// With the F-bar triangle: the step's patches (step-start geometry,
+    /// `F_old`, nodal volumes).
+    patches: Option<Patches>,
+    /// With the F-bar triangle: `theta` of each triangle at the step start.
+    theta0: Vec<f64>,
     /// With J2: the material points of the last [`Ctx::commit`] (the
     /// converged state: stress, `b_e`), for [`Setup::finish`].
     points: RwLock<Vec<J2State>>,
@@ -673,69 +701,73 @@ impl Ctx<'_> {
             Vec::new()
         };
         let tangent = k.is_some() || rhs_fp.is_some();
-        let (tris, geoms, f_old, material) = (self.p.triangles, &self.geoms[..], self.p.f_old, &self.p.material);
-        let hist_guard = self.hist.read().expect("history lock");
-        let hist: &[History] = &hist_guard;
-        // The element vectors and matrices of a chunk of triangles, computed
-        // in parallel with more than one thread; then added in element order,
-        // so the sums are the same bit for bit for every thread count.
-        let element_of = |t: usize| -> Result<ElementResult, ElementError> {
-            let tri = tris[t];
-            let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
-            let st = match material {
-                Material::NeoHooke(m) => element::evaluate(t, &geoms[t], xe, &f_old[t], m)?,
-                Material::J2(m) => element::evaluate_j2(t, &geoms[t], xe, &f_old[t], m, &hist[t])?.0,
-            };
-            let ke = tangent.then(|| element::stiffness(&st));
-            Ok((st, ke))
-        };
-        let threads = self.p.options.threads;
-        let mut chunk = Vec::new();
-        for lo in (0..tris.len()).step_by(ASSEMBLY_CHUNK) {
-            let hi = (lo + ASSEMBLY_CHUNK).min(tris.len());
-            if threads > 1 {
-                (lo..hi).into_par_iter().map(element_of).collect_into_vec(&mut chunk);
-            } else {
-                chunk.clear();
-                chunk.extend((lo..hi).map(element_of));
-            }
-            for (t, res) in (lo..hi).zip(chunk.drain(..)) {
-                let tri = &tris[t];
+        if let Some(pt) = &self.patches {
+            energy = self.fbar_part(pt, x, r_full, &mut k, &mut rhs_fp, &mut floor_sq)?;
+        } else {
+            let (tris, geoms, f_old, material) = (self.p.triangles, &self.geoms[..], self.p.f_old, &self.p.material);
+            let hist_guard = self.hist.read().expect("history lock");
+            let hist: &[History] = &hist_guard;
+            // The element vectors and matrices of a chunk of triangles, computed
+            // in parallel with more than one thread; then added in element order,
+            // so the sums are the same bit for bit for every thread count.
+            let element_of = |t: usize| -> Result<ElementResult, ElementError> {
+                let tri = tris[t];
                 let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
-                let (st, ke) = res?;
-                energy += st.energy;
-                for a in 0..6 {
-                    r_full[2 * tri[a / 2] as usize + a % 2] += st.f_int[a];
+                let st = match material {
+                    Material::NeoHooke(m) => element::evaluate(t, &geoms[t], xe, &f_old[t], m)?,
+                    Material::J2(m) => element::evaluate_j2(t, &geoms[t], xe, &f_old[t], m, &hist[t])?.0,
+                };
+                let ke = tangent.then(|| element::stiffness(&st));
+                Ok((st, ke))
+            };
+            let threads = self.p.options.threads;
+            let mut chunk = Vec::new();
+            for lo in (0..tris.len()).step_by(ASSEMBLY_CHUNK) {
+                let hi = (lo + ASSEMBLY_CHUNK).min(tris.len());
+                if threads > 1 {
+                    (lo..hi).into_par_iter().map(element_of).collect_into_vec(&mut chunk);
+                } else {
+                    chunk.clear();
+                    chunk.extend((lo..hi).map(element_of));
                 }
-                if let Some(ke) = ke {
-                    if !floor_sq.is_empty() {
-                        for a in 0..6 {
-                            let mut e2 = st.f_int[a] * st.f_int[a];
-                            for b in 0..6 {
-                                let v = ke[a][b] * xe[b / 2][b % 2];
-                                e2 += v * v;
-                            }
-                            floor_sq[2 * tri[a / 2] as usize + a % 2] += e2;
-                        }
+                for (t, res) in (lo..hi).zip(chunk.drain(..)) {
+                    let tri = &tris[t];
+                    let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
+                    let (st, ke) = res?;
+                    energy += st.energy;
+                    for a in 0..6 {
+                        r_full[2 * tri[a / 2] as usize + a % 2] += st.f_int[a];
                     }
-                    if let Some((pat, vals)) = k.as_mut() {
-                        pat.add_element(vals, t, &ke);
-                    }
-                    if let Some((rhs, scale)) = rhs_fp.as_mut() {
-                        let mut dup = [0.0; 6];
-                        let mut any = false;
-                        for b in 0..6 {
-                            let v = self.presc[2 * tri[b / 2] as usize + b % 2];
-                            if !v.is_nan() && v != 0.0 {
-                                dup[b] = v * *scale;
-                                any = true;
-                            }
-                        }
-                        if any {
+                    if let Some(ke) = ke {
+                        if !floor_sq.is_empty() {
                             for a in 0..6 {
-                                let e = self.eq[2 * tri[a / 2] as usize + a % 2];
-                                if e != NONE {
-                                    rhs[e as usize] += (0..6).map(|b| ke[a][b] * dup[b]).sum::<f64>();
+                                let mut e2 = st.f_int[a] * st.f_int[a];
+                                for b in 0..6 {
+                                    let v = ke[a][b] * xe[b / 2][b % 2];
+                                    e2 += v * v;
+                                }
+                                floor_sq[2 * tri[a / 2] as usize + a % 2] += e2;
+                            }
+                        }
+                        if let Some((pat, vals)) = k.as_mut() {
+                            pat.add_element(vals, t, &ke);
+                        }
+                        if let Some((rhs, scale)) = rhs_fp.as_mut() {
+                            let mut dup = [0.0; 6];
+                            let mut any = false;
+                            for b in 0..6 {
+                                let v = self.presc[2 * tri[b / 2] as usize + b % 2];
+                                if !v.is_nan() && v != 0.0 {
+                                    dup[b] = v * *scale;
+                                    any = true;
+                                }
+                            }
+                            if any {
+                                for a in 0..6 {
+                                    let e = self.eq[2 * tri[a / 2] as usize + a % 2];
+                                    if e != NONE {
+                                        rhs[e as usize] += (0..6).map(|b| ke[a][b] * dup[b]).sum::<f64>();
+                                    }
                                 }
                             }
                         }
@@ -813,6 +845,84 @@ impl Ctx<'_> {
         s.sqrt()
     }
 
+    /// The F-bar triangle's part of [`Ctx::evaluate`] (docs/method.md §12.3,
+    /// [`crate::mechanics::fbar`]): adds the internal force into `r_full`,
+    /// the stiffness entries into `k` (through [`Pattern::slot`]: the patch
+    /// pattern holds every entry), `K_fp du_p` into `rhs_fp` and the
+    /// round-off estimate into `floor_sq` (per entry `(K_ij x_j)^2`, plus
+    /// `R_i^2`: the element-by-element form of the linear triangle's floor,
+    /// with the patch's entries in place of the element's). Returns
+    /// `sum_e A_X W(Fbar_e)`. Runs on one thread.
+    fn fbar_part(
+        &self,
+        pt: &Patches,
+        x: &[Point],
+        r_full: &mut [f64],
+        k: &mut Option<(&Pattern, &mut [f64])>,
+        rhs_fp: &mut Option<(&mut [f64], f64)>,
+        floor_sq: &mut [f64],
+    ) -> Result<f64, ElementError> {
+        let hist = self.hist.read().expect("history lock");
+        let st = match &self.p.material {
+            Material::NeoHooke(m) => pt.evaluate(x, m).map_err(|e| match e {
+                FbarError::Geometry(g) => g,
+                FbarError::Material { element, source } => match source {
+                    MaterialError::NonPositiveJ { j } => ElementError::InvertedTotal { element, j },
+                    _ => ElementError::NonFinite { element },
+                },
+            })?,
+            Material::J2(m) => pt
+                .evaluate(
+                    x,
+                    &J2Step {
+                        model: *m,
+                        history: &hist,
+                        theta0: &self.theta0,
+                    },
+                )
+                .map_err(|e| match e {
+                    FbarError::Geometry(g) => g,
+                    FbarError::Material { element, source } => plasticity_error(element, source),
+                })?,
+        };
+        let r = pt.residual(&st);
+        for (a, b) in r_full.iter_mut().zip(&r) {
+            *a += b;
+        }
+        if k.is_some() || rhs_fp.is_some() {
+            let (eq, presc) = (&self.eq, &self.presc);
+            pt.stiffness(&st, |i, j, v| {
+                if !floor_sq.is_empty() {
+                    let q = v * x[j / 2][j % 2];
+                    floor_sq[i] += q * q;
+                }
+                let ei = eq[i];
+                if ei == NONE {
+                    return;
+                }
+                let ej = eq[j];
+                if ej != NONE {
+                    if let Some((pat, vals)) = k.as_mut() {
+                        let slot = pat.slot(ei, ej);
+                        assert!(slot != NONE, "the patch pattern holds every F-bar entry ({i}, {j})");
+                        vals[slot as usize] += v;
+                    }
+                } else if let Some((rhs, scale)) = rhs_fp.as_mut() {
+                    let pv = presc[j];
+                    if !pv.is_nan() && pv != 0.0 {
+                        rhs[ei as usize] += v * (pv * *scale);
+                    }
+                }
+            });
+            if !floor_sq.is_empty() {
+                for (f, v) in floor_sq.iter_mut().zip(&r) {
+                    *f += v * v;
+                }
+            }
+        }
+        Ok(pt.energy(&st))
+    }
+
     /// The material points of every triangle at `x` from the committed
     /// history (J2 only), in triangle order.
     fn j2_points(&self, x: &[Point]) -> Result<Vec<J2State>, ElementError> {
@@ -820,6 +930,19 @@ impl Ctx<'_> {
             return Ok(Vec::new());
         };
         let hist = self.hist.read().expect("history lock");
+        if let Some(pt) = &self.patches {
+            let step = J2Step {
+                model: *m,
+                history: &hist,
+                theta0: &self.theta0,
+            };
+            return pt
+                .kinematics(x)?
+                .iter()
+                .enumerate()
+                .map(|(e, k)| step.point(e, k.theta, &k.f_act).map_err(|s| plasticity_error(e, s)))
+                .collect();
+        }
         let (tris, geoms, f_old) = (self.p.triangles, &self.geoms, self.p.f_old);
         let one = |t: usize| {
             let tri = tris[t];
@@ -895,6 +1018,61 @@ pub fn solve_step(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolution, So
     let setup = Setup::new(p, reuse)?;
     let converged = setup.sub_increments(reuse)?;
     setup.finish(converged)
+}
+
+/// The discrete system of step `p` at the positions `x` (all particles),
+/// with the history of the step's start: the residual `f_int - f_ext` (plus
+/// the tool's and the inertia's terms, as in the solve) over all dofs, the
+/// tangent's entries on the free equations as `(row, column, value)`, and
+/// the equation number of each dof ([`NONE`] for prescribed dofs, held
+/// pieces and free particles). For checks of the assembled tangent (finite
+/// differences of the residual); the solve never calls it.
+pub fn system_at(p: &StepProblem, x: &[Point]) -> Result<AssembledSystem, SolveError> {
+    if x.len() != p.xi.len() {
+        return Err(SolveError::InvalidInput(format!(
+            "{} positions for {} particles",
+            x.len(),
+            p.xi.len()
+        )));
+    }
+    let mut reuse = Reuse::default();
+    let setup = Setup::new(p, &mut reuse)?;
+    let ctx = &setup.ctx;
+    let pattern = reuse.pattern();
+    let mut r = vec![0.0; 2 * x.len()];
+    let mut vals = vec![0.0; pattern.nnz()];
+    if let Some(cc) = &ctx.contact {
+        cc.place_at(1.0);
+    }
+    ctx.evaluate(x, &mut r, Some((pattern, &mut vals)), None)
+        .map_err(SolveError::BadElement)?;
+    let sym = pattern.symbolic();
+    let (cp, ri) = (sym.col_ptr(), sym.row_idx());
+    let mut entries = Vec::with_capacity(vals.len());
+    for c in 0..pattern.n_eq() {
+        for k in cp[c]..cp[c + 1] {
+            entries.push((ri[k], c, vals[k]));
+        }
+    }
+    Ok(AssembledSystem {
+        residual: r,
+        entries,
+        eq: ctx.eq.clone(),
+        nnz: pattern.nnz(),
+    })
+}
+
+/// The output of [`system_at`].
+#[derive(Clone, Debug)]
+pub struct AssembledSystem {
+    /// `f_int - f_ext` per dof (`2 particle + component`).
+    pub residual: Vec<f64>,
+    /// The tangent on the free equations, `(row, column, value)`.
+    pub entries: Vec<(usize, usize, f64)>,
+    /// The equation number of each dof ([`NONE`]: none).
+    pub eq: Vec<u32>,
+    /// Stored entries of the pattern (both triangles).
+    pub nnz: usize,
 }
 
 /// Checks the input of a step (positions, triangles, `F_old`, prescribed
@@ -974,11 +1152,7 @@ fn validate(p: &StepProblem) -> Result<(), SolveError> {
                 .map_err(|e| SolveError::InvalidInput(format!("plastic history of triangle {t} ({:?}): {e}", g)))?;
         }
     }
-    if p.element == ElementKind::FBar {
-        return Err(SolveError::InvalidInput(
-            "the F-bar triangle is not wired into the solve yet".into(),
-        ));
-    }
+
     if !p.body_force[0].is_finite() || !p.body_force[1].is_finite() {
         return Err(SolveError::InvalidInput("body force is not finite".into()));
     }
@@ -1198,7 +1372,7 @@ impl<'a> Setup<'a> {
             }
         }
         let (eq, n_eq) = number_equations(&in_mesh, &presc);
-        reuse.prepare(p.triangles, &eq, n_eq);
+        reuse.prepare(p.triangles, &eq, n_eq, p.element == ElementKind::FBar);
         let (f_ext, total_area) = external_forces(p, &geoms);
         let stabilised_pieces = reach.as_ref().map_or(0, |r| r.stabilised_pieces);
         let contact_box = reach.as_ref().map(|r| r.bbox);
@@ -1243,6 +1417,20 @@ impl<'a> Setup<'a> {
             // positions of size L = sqrt(area), so each carries ~eps * 1e-16 * L.
             tol_abs += 1e-14 * c.eps * total_area.sqrt() * (n as f64).sqrt();
         }
+        let (patches, theta0) = match p.element {
+            ElementKind::Linear => (None, Vec::new()),
+            ElementKind::FBar => {
+                let pt =
+                    Patches::new(p.xi, p.triangles, p.f_old, Volume::NodalAverage).map_err(SolveError::BadElement)?;
+                let theta0 = pt
+                    .kinematics(p.xi)
+                    .map_err(SolveError::BadElement)?
+                    .iter()
+                    .map(|k| k.theta)
+                    .collect();
+                (Some(pt), theta0)
+            }
+        };
         let mass = match &p.dynamics {
             Some(dy) => {
                 let areas: Vec<f64> = geoms.iter().map(|g| g.area).collect();
@@ -1265,6 +1453,8 @@ impl<'a> Setup<'a> {
                 _ => Vec::new(),
             }),
             points: RwLock::new(Vec::new()),
+            patches,
+            theta0,
         };
         let start_motion = match &p.dynamics {
             Some(dy) => Some(start_motion(&ctx, dy)?),
@@ -1507,7 +1697,22 @@ impl<'a> Setup<'a> {
         let mut cauchy_33 = Vec::with_capacity(nt);
         let mut history = Vec::new();
         let mut elastic_energy = 0.0;
+        // With F-bar the stress is that of Fbar, the Cauchy stress tau / Jbar.
+        let kin = match &ctx.patches {
+            Some(pt) => Some(pt.kinematics(x).map_err(SolveError::BadElement)?),
+            None => None,
+        };
         match &p.material {
+            Material::NeoHooke(m) if kin.is_some() => {
+                for k in kin.as_deref().unwrap_or_default() {
+                    let s = m
+                        .evaluate(&k.fbar)
+                        .map_err(|_| SolveError::BadElement(ElementError::NonFinite { element: gauss_f.len() }))?;
+                    gauss_f.push(k.f);
+                    cauchy.push(s.sigma);
+                    cauchy_33.push(s.sigma33);
+                }
+            }
             Material::NeoHooke(m) => {
                 for (t, tri) in p.triangles.iter().enumerate() {
                     let xe = [x[tri[0] as usize], x[tri[1] as usize], x[tri[2] as usize]];
@@ -1530,7 +1735,10 @@ impl<'a> Setup<'a> {
                     let s = &pts[t];
                     let f = element::deformation_gradient(t, &ctx.geoms[t], xe, &p.f_old[t])
                         .map_err(SolveError::BadElement)?;
-                    let j = det(&f);
+                    let j = match &kin {
+                        Some(kin) => kin[t].jbar,
+                        None => det(&f),
+                    };
                     gauss_f.push(f);
                     cauchy.push(s.tau / j);
                     cauchy_33.push(s.tau33 / j);
