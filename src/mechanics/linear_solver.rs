@@ -538,8 +538,8 @@ pub fn supernode_profile(s: &SymbolicCholesky<usize>) -> Option<SupernodeProfile
     }
     let (mut updates, mut par_updates) = (0usize, 0usize);
     let (mut upd, mut par_upd, mut diag) = (0.0f64, 0.0f64, 0.0f64);
-    for d in 0..ns {
-        let c = cols[d] as f64;
+    for (d, &width) in cols.iter().enumerate() {
+        let c = width as f64;
         let pat = sn.supernode(d).pattern();
         diag += c * c * c / 6.0 + pat.len() as f64 * c * c / 2.0;
         let mut i = 0;
@@ -553,7 +553,7 @@ pub fn supernode_profile(s: &SymbolicCholesky<usize>) -> Option<SupernodeProfile
             let flops = (k * (k + 1.0) / 2.0 + (m - k) * k) * c;
             updates += 1;
             upd += flops;
-            if (pat.len() - i) * (j - i) * cols[d] > 32 * 32 * 32 {
+            if (pat.len() - i) * (j - i) * width > 32 * 32 * 32 {
                 par_updates += 1;
                 par_upd += flops;
             }

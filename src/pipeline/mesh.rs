@@ -18,7 +18,7 @@ use crate::Point;
 /// triangles with circumradius `<= r`, counter-clockwise, with quality figures,
 /// connected pieces, free particles and dangling segments. With a `[tool]`
 /// and `tool.cut = true`, the triangles that overlap the tool polygon at the step's start are not
-/// part of the mesh ([`tool_cut`]).
+/// part of the mesh (`tool_cut`).
 ///
 /// Uses what `detect` left in a [`GeomCache`] when it belongs to the input's
 /// positions and radius. The output knows whether its mesh still joins the

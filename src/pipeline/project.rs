@@ -17,7 +17,7 @@ use crate::state::Attr;
 ///
 /// J2 (docs/method.md §12.5): the converged history `/gauss/be`,
 /// `/gauss/eps_p` is projected the same way, `b_e` through its logarithm
-/// (`/particles/log_be`, `/particles/eps_p`, [`project_history`]), and with
+/// (`/particles/log_be`, `/particles/eps_p`, `project_history`), and with
 /// `carry` kept on the triangles too (`/transfer/be`, `/transfer/eps_p`).
 ///
 /// Reported: the smoothing the projection causes, `max_e |F_e - sum_I N_I F_I| / |F_e|`

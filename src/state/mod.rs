@@ -45,7 +45,7 @@ impl State {
     /// Each dataset of 65,536 values or more that deflate shrinks to at most
     /// 0.7 of its bytes (predicted from its values: indices, ids, flags,
     /// mostly-zero arrays) is compressed, the rest stored contiguous
-    /// ([`h5::Storage::Adaptive`]; [`State::write_deflated`] compresses every
+    /// (`h5::Storage::Adaptive`; [`State::write_deflated`] compresses every
     /// large dataset, [`State::write_contiguous`] none).
     pub fn write(&self, file: &Path) -> Result<(), StateError> {
         self.write_with(file, |_| Ok(()))

@@ -28,13 +28,13 @@
 //! *is* `/gauss/F`. The boundary block's points and point data are hard links
 //! to the body's. `Points` (`N x 3`) and the body's `Connectivity` (flat)
 //! are HDF5 virtual datasets on `/particles/x` (z read as the fill value 0)
-//! and `/mesh/triangles` ([`write_points`], [`write_connectivity`]): no bytes
+//! and `/mesh/triangles` (`write_points`, `write_connectivity`): no bytes
 //! of their own. Only what VTK needs and the state does not hold is written:
 //! `Offsets`, `Types`, the counts, the boundary block's cells and cell data
 //! (a few rows per boundary segment), and a flattened copy of a tensor stored
 //! `n x 2 x 2` (a v1/v2 state written back by `pfem extract`); `Offsets` and
 //! `Types` compress to almost nothing and are stored compressed
-//! ([`Storage::Adaptive`]). [`Storage::Contiguous`] (`State::write_contiguous`)
+//! (`Storage::Adaptive`). `Storage::Contiguous` (`State::write_contiguous`)
 //! writes `Points` and `Connectivity` as copies.
 //!
 //! VTK (9.7) reads field data of a composite data set only at its top level
