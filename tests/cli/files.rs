@@ -664,13 +664,13 @@ fn diff_sees_through_a_particle_permutation() {
     }
 }
 
-/// Step and stage files are written without compression by default (issue
-/// 13: deflate made most of a large step's write time for about 25 % of its
-/// size); `[output] compression = true` deflates the large datasets, the
-/// view's too. The arrays are the same either way; only the stored scene
+/// Step and stage files deflate by default only the large datasets that
+/// deflate shrinks to at most 0.7 of their bytes (issue 13: deflating every
+/// dataset made most of a large step's write time for about 25 % of its
+/// size); `[output] compression = true` deflates every large dataset. The arrays are the same either way; only the stored scene
 /// holds the key (it is left out when false).
 #[test]
-fn compression_is_off_by_default_and_on_by_output_compression() {
+fn compression_only_where_it_pays_by_default_and_everywhere_by_output_compression() {
     let d = scene_dir(SMALL);
     let p = d.path();
     // 201 x 201 particles: /particles/x has 80,802 values, above the threshold.
@@ -702,13 +702,32 @@ fn compression_is_off_by_default_and_on_by_output_compression() {
             (ds.is_chunked(), !ds.filters().is_empty())
         })
     };
-    for ds in ["particles/x", "particles/F", "VTKHDF/body/Points"] {
-        assert_eq!(filtered("plain.h5", ds), (false, false), "{ds} in plain.h5");
+    // By default a dataset is deflated only where deflate pays (docs/state-layout.md,
+    // *Storage*): a filtered one holds at most 0.7 of its raw bytes; with
+    // output.compression every big dataset is deflated.
+    let stored_share = |f: &str, ds: &str| {
+        with_h5(|| {
+            let h = hdf5::File::open(p.join(f)).unwrap();
+            let ds = h.dataset(ds).unwrap();
+            ds.storage_size() as f64 / (ds.size() * ds.dtype().unwrap().size()) as f64
+        })
+    };
+    for ds in ["particles/x", "particles/F"] {
+        let (chunked, filters) = filtered("plain.h5", ds);
+        assert_eq!(chunked, filters, "{ds} in plain.h5: chunked only to be deflated");
+        if filters {
+            assert!(
+                stored_share("plain.h5", ds) <= 0.7,
+                "{ds} in plain.h5 deflated without paying"
+            );
+        }
         assert_eq!(filtered("deflated.h5", ds), (true, true), "{ds} in deflated.h5");
     }
+    // (At step 0 every big dataset is a lattice or the identity, which
+    // deflate shrinks: both files may be the same size.)
     let size = |f: &str| fs::metadata(p.join(f)).unwrap().len();
     assert!(
-        size("deflated.h5") < size("plain.h5"),
+        size("deflated.h5") <= size("plain.h5"),
         "{} vs {}",
         size("deflated.h5"),
         size("plain.h5")
@@ -725,5 +744,5 @@ fn compression_is_off_by_default_and_on_by_output_compression() {
     pfem(p, &["detect", "deflated.h5", "-o", "d.h5"]).ok();
     assert_eq!(filtered("d.h5", "particles/x"), (true, true));
     pfem(p, &["detect", "plain.h5", "-o", "dp.h5"]).ok();
-    assert_eq!(filtered("dp.h5", "particles/x"), (false, false));
+    assert_eq!(filtered("dp.h5", "particles/x"), filtered("plain.h5", "particles/x"));
 }
