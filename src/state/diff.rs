@@ -532,7 +532,7 @@ mod tests {
         let r = diff(&v2, &v3, exact, &BTreeMap::new());
         assert!(r.same, "{:#?}", r.entries);
         let e = r.entries.iter().find(|e| e.path == "/@schema_version").unwrap();
-        assert!(e.summary.contains("versions 2 and 3"), "{e:?}");
+        assert!(e.summary.contains("versions 2 and 4"), "{e:?}");
         // ... and a changed component of one tensor is found, by particle id.
         let mut w = v3.clone();
         let mut g = f;
