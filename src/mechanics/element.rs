@@ -161,14 +161,15 @@ pub struct ElementState {
     pub f_int: [f64; 6],
 }
 
-/// Evaluates the element at current nodes `x`. No allocation.
-pub fn evaluate(
+/// The step's gradient `F_act = sum_a x_a (x) grad N_a` of the triangle
+/// (`geom.grad` on the step-start configuration) and `det F_act`, checked:
+/// every entry of `F_act` and `F_old` finite, `det F_act > 0`.
+fn actual_gradient(
     element: usize,
     geom: &RefGeometry,
     x: [Point; 3],
     f_old: &Mat2,
-    mat: &NeoHooke,
-) -> Result<ElementState, ElementError> {
+) -> Result<(Mat2, f64), ElementError> {
     let mut f_act = Mat2::zeros();
     for a in 0..3 {
         for i in 0..2 {
@@ -184,6 +185,18 @@ pub fn evaluate(
     if !(j_act > 0.0) {
         return Err(ElementError::InvertedActual { element, j_act });
     }
+    Ok((f_act, j_act))
+}
+
+/// Evaluates the element at current nodes `x`. No allocation.
+pub fn evaluate(
+    element: usize,
+    geom: &RefGeometry,
+    x: [Point; 3],
+    f_old: &Mat2,
+    mat: &NeoHooke,
+) -> Result<ElementState, ElementError> {
+    let (f_act, j_act) = actual_gradient(element, geom, x, f_old)?;
     let f = f_act * f_old;
     let j_old = det(f_old);
     let s = match mat.evaluate(&f) {
@@ -282,21 +295,7 @@ pub fn evaluate_j2(
     model: &J2,
     hist: &History,
 ) -> Result<(ElementState, J2State), ElementError> {
-    let mut f_act = Mat2::zeros();
-    for a in 0..3 {
-        for i in 0..2 {
-            for k in 0..2 {
-                f_act[(i, k)] += x[a][i] * geom.grad[a][k];
-            }
-        }
-    }
-    if !f_act.iter().all(|v| v.is_finite()) || !f_old.iter().all(|v| v.is_finite()) {
-        return Err(ElementError::NonFinite { element });
-    }
-    let j_act = det(&f_act);
-    if !(j_act > 0.0) {
-        return Err(ElementError::InvertedActual { element, j_act });
-    }
+    let (f_act, j_act) = actual_gradient(element, geom, x, f_old)?;
     let f = f_act * f_old;
     let j = det(&f);
     let j_old = det(f_old);
