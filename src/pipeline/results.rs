@@ -241,14 +241,28 @@ pub fn stored_energy(
             tris.len()
         ));
     }
+    sum_over_reference_areas(xi, tris, f_old, |k| {
+        material
+            .energy(&f[k])
+            .map_err(|err| format!("/gauss/F: triangle {k}: {err}"))
+    })
+}
+
+/// `sum_e A_X,e w(e)` with `A_X,e = A_xi,e / det F_old,e` (the reference
+/// area of triangle `e` from its step-start area), summed in triangle order;
+/// the first `Err` of `w` ends it.
+fn sum_over_reference_areas(
+    xi: &[Point],
+    tris: &[[u32; 3]],
+    f_old: &[Mat2],
+    mut w: impl FnMut(usize) -> Result<f64, String>,
+) -> Result<f64, String> {
     let mut e = 0.0;
     for (k, t) in tris.iter().enumerate() {
         let [a, b, c] = t.map(|v| xi[v as usize]);
         let area_xi = 0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]));
-        let w = material
-            .energy(&f[k])
-            .map_err(|err| format!("/gauss/F: triangle {k}: {err}"))?;
-        e += area_xi / f_old[k].determinant() * w;
+        let wk = w(k)?;
+        e += area_xi / f_old[k].determinant() * wk;
     }
     Ok(e)
 }
@@ -280,20 +294,15 @@ pub fn stored_elastic_energy_j2(
             tris.len()
         ));
     }
-    let mut e = 0.0;
-    for (k, t) in tris.iter().enumerate() {
-        let [a, b, c] = t.map(|v| xi[v as usize]);
-        let area_xi = 0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]));
+    sum_over_reference_areas(xi, tris, f_old, |k| {
         let l = crate::mechanics::projection::sym_log(&be[k]);
         if !l.iter().all(|v| v.is_finite()) {
             return Err(format!("/gauss/be: triangle {k}: not symmetric positive definite"));
         }
         let sq = 0.25 * (l[0] * l[0] + 2.0 * l[1] * l[1] + l[2] * l[2] + l[3] * l[3]);
         let ln_j = 0.5 * (l[0] + l[2] + l[3]);
-        let w = mu * sq + 0.25 * lambda * (2.0 * ln_j).exp_m1() - 0.5 * lambda * ln_j;
-        e += area_xi / f_old[k].determinant() * w;
-    }
-    Ok(e)
+        Ok(mu * sq + 0.25 * lambda * (2.0 * ln_j).exp_m1() - 0.5 * lambda * ln_j)
+    })
 }
 
 /// Whether every tensor is exactly the identity.
