@@ -139,4 +139,14 @@ fn print_separation(a: &pipeline::separation::Analysis) {
         ),
         None => println!("no segment was lost"),
     }
+    if let (Some(o), Some(f)) = (&a.first_opening, &a.first_separation) {
+        if o.step != f.step || o.segment.ids != f.segment.ids {
+            println!(
+                "first opening: step {}, segment ids {:?} at X0 ({:.4}, {:.4}), h/H {:.6}, cause {} (the losses before it re-routed the boundary or were covered by new triangles)",
+                o.step, o.segment.ids, o.segment.midpoint_x0[0], o.segment.midpoint_x0[1], o.segment.stretch, o.segment.cause
+            );
+        }
+    } else if a.first_separation.is_some() {
+        println!("first opening: none (every lost segment re-routed the boundary or was covered by a new triangle)");
+    }
 }

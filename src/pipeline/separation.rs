@@ -55,10 +55,28 @@ pub struct Lost {
     pub cause: &'static str,
     /// For `particle_in_circle`: every particle strictly inside either circle (ids, ascending).
     pub blocking_ids: Vec<i64>,
+    /// The boundary was re-routed, not opened: both particles are still on
+    /// this step's boundary and joined along it through blocking particles
+    /// only (e.g. `i - k - j` for a particle `k` that came to lie in the
+    /// circles). `None` otherwise.
+    pub rerouted_via: Option<Vec<i64>>,
+    /// The body closed over the segment: one of its particles is no longer
+    /// on the boundary but in a triangle of this step's mesh (a concave
+    /// notch of the surface filled by a new triangle). A lost segment that
+    /// is neither re-routed nor covered is an **opening** (a tear, a crack,
+    /// a piece coming off).
+    pub covered: bool,
     pub continuum_stretch: f64,
     /// Midpoint of the pair at the detection, and in the reference configuration.
     pub midpoint: Point,
     pub midpoint_x0: Point,
+}
+
+impl Lost {
+    /// Neither re-routed nor covered: the free surface opened here.
+    pub fn is_opening(&self) -> bool {
+        self.rerouted_via.is_none() && !self.covered
+    }
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -97,6 +115,11 @@ pub struct Analysis {
     pub critical_lambda_c: f64,
     pub steps: Vec<StepAnalysis>,
     pub first_separation: Option<FirstEvent>,
+    /// The first lost segment that is an opening (not re-routed through the
+    /// particles in its circles, see [`Lost::rerouted_via`]): the first tear
+    /// of the free surface. The same as `first_separation` unless the
+    /// boundary was re-routed earlier.
+    pub first_opening: Option<FirstEvent>,
     pub first_interior_segment: Option<(u32, Gained)>,
     /// The first segment gained in the run (the first of the first step that gains one).
     pub first_gained: Option<GainedEvent>,
@@ -265,6 +288,16 @@ pub fn analyse(steps: &[(u32, State)]) -> Result<Analysis> {
             .unwrap()
             .clone(),
     });
+    let first_opening = out.iter().find_map(|s| {
+        s.lost
+            .iter()
+            .filter(|l| l.is_opening())
+            .max_by(|a, b| a.stretch.total_cmp(&b.stretch))
+            .map(|l| FirstEvent {
+                step: s.step,
+                segment: l.clone(),
+            })
+    });
     let first_interior_segment = out
         .iter()
         .find_map(|s| s.gained.iter().find(|g| g.interior).map(|g| (s.step, g.clone())));
@@ -292,11 +325,47 @@ pub fn analyse(steps: &[(u32, State)]) -> Result<Analysis> {
         critical_lambda_c: 4.0 * alpha * alpha,
         steps: out,
         first_separation,
+        first_opening,
         first_interior_segment,
         first_gained,
         stopped_at,
         last_step,
     })
+}
+
+/// The particles `via` (in order from `pair[0]`) of a path from `pair[0]`
+/// to `pair[1]` along the boundary `around` (neighbour lists of ids) whose
+/// inner particles are all in `allowed` (the lost segment's blocking
+/// particles), the shortest such path (breadth first, neighbours in
+/// ascending id order); `None` when there is none or `allowed` is empty.
+fn boundary_path_through(around: &HashMap<i64, Vec<i64>>, pair: [i64; 2], allowed: &[i64]) -> Option<Vec<i64>> {
+    if allowed.is_empty() || !around.contains_key(&pair[0]) || !around.contains_key(&pair[1]) {
+        return None;
+    }
+    let mut from: HashMap<i64, i64> = HashMap::new();
+    let mut queue = std::collections::VecDeque::from([pair[0]]);
+    while let Some(v) = queue.pop_front() {
+        let mut next = around.get(&v).cloned().unwrap_or_default();
+        next.sort_unstable();
+        for w in next {
+            if w == pair[1] && v != pair[0] {
+                let mut path = vec![v];
+                while let Some(&u) = from.get(path.last().unwrap()) {
+                    if u == pair[0] {
+                        break;
+                    }
+                    path.push(u);
+                }
+                path.reverse();
+                return Some(path);
+            }
+            if w != pair[0] && !from.contains_key(&w) && allowed.binary_search(&w).is_ok() {
+                from.insert(w, v);
+                queue.push_back(w);
+            }
+        }
+    }
+    None
 }
 
 /// One step of [`analyse`]: `st` with its boundary, `prev` the state before it
@@ -364,6 +433,22 @@ fn analyse_step(step: u32, st: &State, prev: Option<(u32, &State)>) -> std::resu
         None => HashMap::new(),
     };
     let prev_on: BTreeSet<i64> = prev_stretch.keys().flat_map(|&(a, b)| [a, b]).collect();
+    // the particles in a triangle of this step's mesh (for covered losses)
+    let mut in_mesh = vec![false; n];
+    if st.has_key(crate::state::layout::mesh::TRIANGLES) {
+        for t in st.field(crate::state::layout::mesh::TRIANGLES, n)? {
+            for v in t {
+                in_mesh[v as usize] = true;
+            }
+        }
+    }
+    // this step's boundary as neighbour lists of ids (for re-routed losses)
+    let mut around: HashMap<i64, Vec<i64>> = HashMap::new();
+    for sg in &segments {
+        let (a, b) = (ids[sg[0] as usize], ids[sg[1] as usize]);
+        around.entry(a).or_default().push(b);
+        around.entry(b).or_default().push(a);
+    }
     let mut lost = Vec::new();
     for (k, pair) in id_pairs(st, boundary::LOST)?.into_iter().enumerate() {
         let (i, j) = table.rows(pair, boundary::LOST.path, k)?;
@@ -384,6 +469,10 @@ fn analyse_step(step: u32, st: &State, prev: Option<(u32, &State)>) -> std::resu
         };
         let h = nalgebra::Vector2::new(x0[i][0] - x0[j][0], x0[i][1] - x0[j][1]).normalize();
         let fm = (f_nodal[i] + f_nodal[j]) * 0.5;
+        let rerouted_via = boundary_path_through(&around, pair, &blocking);
+        let covered = [(i, pair[0]), (j, pair[1])]
+            .iter()
+            .any(|&(row, id)| in_mesh.get(row).copied().unwrap_or(false) && !around.contains_key(&id));
         lost.push(Lost {
             ids: pair,
             stretch: stretch_now(i, j),
@@ -392,6 +481,8 @@ fn analyse_step(step: u32, st: &State, prev: Option<(u32, &State)>) -> std::resu
             diameter: 2.0 * r,
             cause,
             blocking_ids: blocking,
+            rerouted_via,
+            covered,
             continuum_stretch: h.dot(&(fm.transpose() * fm * h)).sqrt(),
             midpoint: mid(&xi, i, j),
             midpoint_x0: mid(&x0, i, j),
@@ -426,6 +517,49 @@ fn analyse_step(step: u32, st: &State, prev: Option<(u32, &State)>) -> std::resu
 mod tests {
     use super::*;
 
+    /// Neighbour lists of a closed boundary through `ids` in order.
+    fn ring(ids: &[i64]) -> HashMap<i64, Vec<i64>> {
+        let mut around: HashMap<i64, Vec<i64>> = HashMap::new();
+        for (k, &a) in ids.iter().enumerate() {
+            let b = ids[(k + 1) % ids.len()];
+            around.entry(a).or_default().push(b);
+            around.entry(b).or_default().push(a);
+        }
+        around
+    }
+
+    /// A loss re-routed through the particles in its circles is told from an
+    /// opening: the boundary 1-5-2-3-4 after losing (1, 2) with 5 in the
+    /// circles is a re-route; through 5 and 6 as well; with 7 in the circles
+    /// but not on the way from 1 to 2, or 2 no longer on the boundary (a
+    /// piece came off), it is an opening; no blocking particles (stretched)
+    /// is never a re-route.
+    #[test]
+    fn a_rerouted_boundary_is_not_an_opening() {
+        assert_eq!(
+            boundary_path_through(&ring(&[1, 5, 2, 3, 4]), [1, 2], &[5]),
+            Some(vec![5])
+        );
+        assert_eq!(
+            boundary_path_through(&ring(&[1, 5, 2, 3, 4]), [2, 1], &[5]),
+            Some(vec![5])
+        );
+        assert_eq!(
+            boundary_path_through(&ring(&[1, 6, 5, 2, 3, 4]), [1, 2], &[5, 6]),
+            Some(vec![6, 5])
+        );
+        // the way from 1 to 2 leads through 3 and 4, which are not in the circles
+        assert_eq!(boundary_path_through(&ring(&[1, 3, 4, 2, 7]), [1, 2], &[5]), None);
+        assert_eq!(
+            boundary_path_through(&ring(&[1, 3, 4, 2, 7]), [1, 2], &[7]),
+            Some(vec![7])
+        );
+        assert_eq!(boundary_path_through(&ring(&[1, 3, 4, 8]), [1, 2], &[3]), None);
+        assert_eq!(boundary_path_through(&ring(&[1, 5, 2, 3, 4]), [1, 2], &[]), None);
+        // only part of the way through blocking particles
+        assert_eq!(boundary_path_through(&ring(&[1, 5, 9, 2, 3, 4]), [1, 2], &[5]), None);
+    }
+
     #[test]
     fn circle_centres_are_at_distance_r_from_both_points() {
         let (a, b) = ([0.3, -0.2], [1.1, 0.4]);
@@ -447,9 +581,14 @@ mod tests {
     /// The states of a run of the small scene (`sets` on top), steps 0..=n
     /// (`pfem run` into a temporary folder, read back).
     fn small_run(n: u32, sets: &[&str]) -> Vec<(u32, State)> {
+        run_of(SMALL_SCENE, n, sets)
+    }
+
+    /// The states of a run of the scene `text` (`sets` on top), steps 0..=n.
+    fn run_of(text: &str, n: u32, sets: &[&str]) -> Vec<(u32, State)> {
         let dir = tempfile::tempdir().unwrap();
         let scene = dir.path().join("scene.toml");
-        std::fs::write(&scene, SMALL_SCENE).unwrap();
+        std::fs::write(&scene, text).unwrap();
         let mut sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         sets.push(format!("steps.count={n}"));
         let opts = RunOptions {
@@ -462,6 +601,76 @@ mod tests {
             run(&scene, &sets, &dir.path().join("run"), &opts).unwrap();
             read_steps(&dir.path().join("run")).unwrap()
         })
+    }
+
+    /// The reduced simple shear tears: every lost segment is re-routed along
+    /// this step's boundary through its blocking particles, covered (a
+    /// particle of it in a triangle and off the boundary), or an opening,
+    /// checked against the step's own boundary and mesh; the first opening
+    /// is an opening of its step.
+    #[test]
+    fn every_lost_segment_is_rerouted_covered_or_an_opening() {
+        let text = include_str!("../../pipelines/simple-shear/scene.toml");
+        let run = run_of(text, 12, &["particles.spacing=1.0", "alpha_shape.alpha=1.1"]);
+        let a = analyse(&run).unwrap();
+        let mut seen = [0usize; 3];
+        for s in &a.steps {
+            let st = &run.iter().find(|(k, _)| *k == s.step).unwrap().1;
+            let ids = st.field(particles::ID, 0).unwrap();
+            let n = ids.len();
+            let segs: BTreeSet<(i64, i64)> = st
+                .field(boundary::SEGMENTS, n)
+                .unwrap()
+                .iter()
+                .map(|sg| key(ids[sg[0] as usize], ids[sg[1] as usize]))
+                .collect();
+            let on: BTreeSet<i64> = segs.iter().flat_map(|&(p, q)| [p, q]).collect();
+            let tris = st.field(crate::state::layout::mesh::TRIANGLES, n).unwrap();
+            let meshed: BTreeSet<i64> = tris.iter().flatten().map(|&v| ids[v as usize]).collect();
+            for l in &s.lost {
+                assert!(
+                    !segs.contains(&key(l.ids[0], l.ids[1])),
+                    "step {}: {:?} is still a segment",
+                    s.step,
+                    l.ids
+                );
+                if let Some(via) = &l.rerouted_via {
+                    let mut way = vec![l.ids[0]];
+                    way.extend(via);
+                    way.push(l.ids[1]);
+                    assert!(via.iter().all(|v| l.blocking_ids.contains(v)), "{l:?}");
+                    assert!(
+                        way.windows(2).all(|w| segs.contains(&key(w[0], w[1]))),
+                        "step {}: {l:?}",
+                        s.step
+                    );
+                    seen[0] += 1;
+                } else if l.covered {
+                    assert!(
+                        l.ids.iter().any(|p| meshed.contains(p) && !on.contains(p)),
+                        "step {}: {l:?}",
+                        s.step
+                    );
+                    seen[1] += 1;
+                } else {
+                    assert!(l.is_opening());
+                    seen[2] += 1;
+                }
+            }
+        }
+        eprintln!(
+            "lost segments: re-routed {}, covered {}, openings {}",
+            seen[0], seen[1], seen[2]
+        );
+        assert!(seen[2] > 0, "the reduced shear tears");
+        let o = a.first_opening.as_ref().expect("a first opening");
+        let step = a.steps.iter().find(|s| s.step == o.step).unwrap();
+        assert!(step.lost.iter().any(|l| l.ids == o.segment.ids && l.is_opening()));
+        assert!(a
+            .steps
+            .iter()
+            .filter(|s| s.step < o.step)
+            .all(|s| s.lost.iter().all(|l| !l.is_opening())));
     }
 
     fn pairs(v: &[[i64; 2]]) -> Data {

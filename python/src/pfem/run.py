@@ -74,8 +74,10 @@ class Run:
     def separation(self, pfem_bin=None) -> dict:
         """The record of ``pfem separation PATH --json``: alpha, r,
         critical_stretch, critical_lambda_C, per step (``steps``) the lost and
-        gained segments (ids, stretch, cause, midpoint, midpoint_x0, ...),
-        first_separation, first_interior_segment, first_gained, stopped_at,
+        gained segments (ids, stretch, cause, rerouted_via, covered, midpoint,
+        midpoint_x0, ...), first_separation, first_opening (the first loss
+        that is neither re-routed nor covered), first_interior_segment,
+        first_gained, stopped_at,
         last_step. The binary: see :func:`pfem.find_binary`."""
         out = run_pfem(["separation", self.path, "--json"], pfem_bin)
         try:
