@@ -253,22 +253,49 @@ fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
     // Resume: steps 3 and 4 in v3, chained to the v2 step 2, the same answer
     // as the uninterrupted v3 run to the Newton tolerance (the tensors were
     // read the same; the runs differ by the predictor, above).
+    resumed_and_archived(
+        p,
+        2,
+        |k, st| {
+            assert_eq!(shape(&step(k), "/gauss/F"), [32, 4]);
+            assert_close_motion(st, &read(&fresh(k)), &format!("resumed step {k}"));
+        },
+        // the view of an extracted step shows F as N x 4 (of v2: a flattened copy)
+        |k, out| {
+            let view = with_h5(|| {
+                let h = hdf5::File::open(out).unwrap();
+                h.dataset("VTKHDF/body/PointData/F").unwrap().shape()
+            });
+            assert_eq!(view, [25, 4], "step {k}");
+        },
+    );
+}
+
+/// The run folder `p/run` of an older schema version `older` (steps 0-2)
+/// resumed by this pfem: steps 3 and 4 of the current version, chained to
+/// the step before by their input hash (`resumed(k, state)` checks their
+/// values), the chain complete; its archive validates, and steps 2 (of
+/// `older`) and 4 extract as they were, with the data hash of the step
+/// file (`extracted(k, file)` checks more).
+fn resumed_and_archived(
+    p: &Path,
+    older: i64,
+    resumed: impl Fn(u32, &pfem::state::State),
+    extracted: impl Fn(u32, &Path),
+) {
+    let step = |k: u32| p.join(format!("run/step-{k:04}.h5"));
     pfem(p, &["resume", "run", "-q"]).ok();
     for k in 3..=4 {
         let st = read(&step(k));
         assert_eq!(st.attr_i64("/", "schema_version"), Some(CURRENT));
-        assert_eq!(shape(&step(k), "/gauss/F"), [32, 4]);
         assert_eq!(provenance::step_input_hash(&st).unwrap(), data_hash(&step(k - 1)));
-        assert_close_motion(&st, &read(&fresh(k)), &format!("resumed step {k}"));
+        resumed(k, &st);
     }
     let j = json(&pfem(p, &["info", "--json", "run"]).ok());
     assert_eq!(j["chain_complete"], true, "{j}");
-
-    // The archive holds both versions; each extracts as it was, and the view
-    // of an extracted v2 step shows F as N x 4 (a flattened copy).
     pfem(p, &["archive", "run", "-o", "a.h5"]).ok();
     pfem(p, &["validate", "a.h5"]).ok();
-    for (k, v) in [(2, 2), (4, CURRENT)] {
+    for (k, v) in [(2, older), (4, CURRENT)] {
         let out = p.join(format!("x{k}.h5"));
         pfem(
             p,
@@ -277,11 +304,7 @@ fn v2_run_folder_reads_validates_diffs_resumes_and_archives() {
         .ok();
         assert_eq!(read(&out).attr_i64("/", "schema_version"), Some(v));
         assert_eq!(data_hash(&out), data_hash(&step(k)));
-        let view = with_h5(|| {
-            let h = hdf5::File::open(&out).unwrap();
-            h.dataset("VTKHDF/body/PointData/F").unwrap().shape()
-        });
-        assert_eq!(view, [25, 4], "step {k}");
+        extracted(k, &out);
     }
 }
 
@@ -336,27 +359,12 @@ fn v3_run_folder_reads_validates_and_equals_a_v4_run() {
         same(&f, &g, &format!("step {k}"));
         assert_ne!(data_hash(&f), data_hash(&g), "/@schema_version is hashed");
     }
-    pfem(p, &["resume", "run", "-q"]).ok();
-    for k in 3..=4 {
-        let st = read(&step(k));
-        assert_eq!(st.attr_i64("/", "schema_version"), Some(CURRENT));
-        assert_eq!(provenance::step_input_hash(&st).unwrap(), data_hash(&step(k - 1)));
-        same(&step(k), &fresh(k), &format!("resumed step {k}"));
-    }
-    let j = json(&pfem(p, &["info", "--json", "run"]).ok());
-    assert_eq!(j["chain_complete"], true, "{j}");
-    pfem(p, &["archive", "run", "-o", "a.h5"]).ok();
-    pfem(p, &["validate", "a.h5"]).ok();
-    for (k, v) in [(2, 3), (4, CURRENT)] {
-        let out = p.join(format!("x{k}.h5"));
-        pfem(
-            p,
-            &["extract", "a.h5", "--step", &k.to_string(), "-o", out.to_str().unwrap()],
-        )
-        .ok();
-        assert_eq!(read(&out).attr_i64("/", "schema_version"), Some(v));
-        assert_eq!(data_hash(&out), data_hash(&step(k)));
-    }
+    resumed_and_archived(
+        p,
+        3,
+        |k, _| same(&step(k), &fresh(k), &format!("resumed step {k}")),
+        |_, _| {},
+    );
 }
 
 // ------------------------------------------------------- F7: linear growth
