@@ -7,31 +7,10 @@ use crate::support::*;
 use pfem::mechanics::newton::{solve_step, NewtonOptions, Prescribed, Reuse, StepSolution};
 use pfem::{Mat2, Point};
 
-/// A plate with a hole pulled on its outer circle by the same radially
-/// varying increment every step (a smooth, non-homogeneous load path).
-fn plate(nr: usize, s: f64) -> (Mesh, Vec<Prescribed>) {
-    let m = polar(1.0, 4.0, nr, (4.5 * nr as f64).round() as usize);
-    let mut p = Vec::new();
-    for n in nodes_where(&m.x, |q| (q[0].hypot(q[1]) - 4.0).abs() < 1e-9) {
-        let q = m.x[n as usize];
-        p.push(Prescribed {
-            node: n,
-            comp: 0,
-            increment: s * q[0],
-        });
-        p.push(Prescribed {
-            node: n,
-            comp: 1,
-            increment: -0.3 * s * q[1],
-        });
-    }
-    (m, p)
-}
-
 /// `steps` load steps on the fixed mesh (positions moved, `F_old` the
 /// previous step's Gauss-point `F`), with or without the predicted start.
 fn path(steps: usize, predictor: bool) -> Vec<StepSolution> {
-    let (m, presc) = plate(6, 0.05);
+    let (m, presc) = plate_problem(6, 0.05);
     let opts = NewtonOptions {
         tol_rel: 1e-10,
         ..NewtonOptions::default()
@@ -108,7 +87,7 @@ fn same_answer_to_the_tolerance_in_fewer_iterations() {
 /// not a cut.
 #[test]
 fn a_failed_predicted_start_falls_back_to_the_tangent_predictor() {
-    let (m, presc) = plate(6, 0.05);
+    let (m, presc) = plate_problem(6, 0.05);
     let f_old = vec![Mat2::identity(); m.tris.len()];
     let opts = NewtonOptions {
         tol_rel: 1e-10,
@@ -142,7 +121,7 @@ fn a_failed_predicted_start_falls_back_to_the_tangent_predictor() {
 /// (a changed set of constrained dofs); used with the ratio when they are.
 #[test]
 fn used_only_for_proportional_prescribed_increments() {
-    let (m, presc) = plate(4, 0.05);
+    let (m, presc) = plate_problem(4, 0.05);
     let f_old = vec![Mat2::identity(); m.tris.len()];
     let opts = NewtonOptions {
         tol_rel: 1e-10,

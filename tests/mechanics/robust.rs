@@ -6,27 +6,6 @@ use pfem::mechanics::newton::{
 };
 use pfem::Mat2;
 
-fn plate_problem(nr: usize, s: f64) -> (Mesh, Vec<Prescribed>) {
-    // Plate with a hole pulled on the outer circle by a radially varying
-    // field (non-homogeneous state): u = e * (x, -0.3 y) * (r/r_out)^2.
-    let m = polar(1.0, 4.0, nr, (4.5 * nr as f64).round() as usize);
-    let mut p = Vec::new();
-    for n in nodes_where(&m.x, |q| (q[0].hypot(q[1]) - 4.0).abs() < 1e-9) {
-        let q = m.x[n as usize];
-        p.push(Prescribed {
-            node: n,
-            comp: 0,
-            increment: s * q[0],
-        });
-        p.push(Prescribed {
-            node: n,
-            comp: 1,
-            increment: -0.3 * s * q[1],
-        });
-    }
-    (m, p)
-}
-
 #[test]
 fn newton_converges_quadratically() {
     let (m, presc) = plate_problem(8, 0.25);

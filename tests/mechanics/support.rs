@@ -140,3 +140,25 @@ pub fn lateral_stretch(s: f64) -> f64 {
     }
     a
 }
+
+/// A plate with a hole (radii 1 and 4, `nr` rings) pulled on its outer
+/// circle by the increment `s (x, -0.3 y)` every step: a smooth,
+/// non-homogeneous load path.
+pub fn plate_problem(nr: usize, s: f64) -> (Mesh, Vec<Prescribed>) {
+    let m = polar(1.0, 4.0, nr, (4.5 * nr as f64).round() as usize);
+    let mut p = Vec::new();
+    for n in nodes_where(&m.x, |q| (q[0].hypot(q[1]) - 4.0).abs() < 1e-9) {
+        let q = m.x[n as usize];
+        p.push(Prescribed {
+            node: n,
+            comp: 0,
+            increment: s * q[0],
+        });
+        p.push(Prescribed {
+            node: n,
+            comp: 1,
+            increment: -0.3 * s * q[1],
+        });
+    }
+    (m, p)
+}
