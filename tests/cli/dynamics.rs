@@ -5,9 +5,7 @@
 //! falls freely while the supported one hangs, and the scene keys' errors.
 
 use std::fs;
-use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
 
 use crate::support::*;
 
@@ -114,28 +112,13 @@ fn dynamic_run_carries_velocity_and_equals_the_stage_chain() {
 #[test]
 fn killed_dynamic_run_resumes_bit_identical() {
     for count in [24u32, 96, 384] {
-        let d = scene_dir(&dynamic_small(count, "growth = 2.0\nmin_fraction = 1e-4\n"));
+        let Some((d, done)) =
+            crate::kill::killed_run_of(&dynamic_small(count, "growth = 2.0\nmin_fraction = 1e-4\n"), count)
+        else {
+            continue; // it finished first
+        };
         let p = d.path();
         let run_dir = p.join("killed");
-        let mut child = spawn(p, &["run", "scene.toml", "-o", "killed", "-q"]);
-        let third = run_dir.join("step-0003.h5");
-        let deadline = Instant::now() + Duration::from_secs(120);
-        let finished = loop {
-            if fs::symlink_metadata(&third).is_ok() {
-                break false;
-            }
-            if child.try_wait().unwrap().is_some() {
-                break true;
-            }
-            assert!(Instant::now() < deadline, "pfem run made no progress");
-            std::thread::sleep(Duration::from_micros(500));
-        };
-        child.kill().unwrap();
-        let status = child.wait().unwrap();
-        let done = step_files(&run_dir).len() as u32;
-        if finished || status.signal() != Some(libc::SIGKILL) || done == count + 1 {
-            continue;
-        }
         pfem(p, &["resume", "killed", "-q"]).ok();
         pfem(p, &["run", "scene.toml", "-o", "whole", "-q"]).ok();
         let (a, b) = (step_files(&p.join("whole")), step_files(&run_dir));

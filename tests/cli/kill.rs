@@ -167,7 +167,7 @@ fn killed_run(count: u32) -> Option<(tempfile::TempDir, u32)> {
 }
 
 /// [`killed_run`] of the scene `text` of `count` steps.
-fn killed_run_of(text: &str, count: u32) -> Option<(tempfile::TempDir, u32)> {
+pub fn killed_run_of(text: &str, count: u32) -> Option<(tempfile::TempDir, u32)> {
     let d = scene_dir(text);
     let p = d.path();
     let run_dir = p.join("killed");
