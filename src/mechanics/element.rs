@@ -188,6 +188,30 @@ fn actual_gradient(
     Ok((f_act, j_act))
 }
 
+/// The shape functions' gradients in the current configuration,
+/// `grad N_a = F_act^{-T} grad_n N_a`, from their gradients `geom.grad` in
+/// the configuration of the step's start (the one `F_act` maps from); shared
+/// by the neo-Hooke and the J2 evaluation.
+fn spatial_gradients(
+    element: usize,
+    geom: &RefGeometry,
+    f_act: &Mat2,
+    j_act: f64,
+) -> Result<[[f64; 2]; 3], ElementError> {
+    let finv_t = inverse(f_act)
+        .ok_or(ElementError::InvertedActual { element, j_act })?
+        .transpose();
+    let mut grad = [[0.0; 2]; 3];
+    for a in 0..3 {
+        let g = geom.grad[a];
+        grad[a] = [
+            finv_t[(0, 0)] * g[0] + finv_t[(0, 1)] * g[1],
+            finv_t[(1, 0)] * g[0] + finv_t[(1, 1)] * g[1],
+        ];
+    }
+    Ok(grad)
+}
+
 /// Evaluates the element at current nodes `x`. No allocation.
 pub fn evaluate(
     element: usize,
@@ -207,17 +231,7 @@ pub fn evaluate(
     if !(j_old > 0.0) {
         return Err(ElementError::InvertedTotal { element, j: s.j });
     }
-    let finv_t = inverse(&f_act)
-        .ok_or(ElementError::InvertedActual { element, j_act })?
-        .transpose();
-    let mut grad = [[0.0; 2]; 3];
-    for a in 0..3 {
-        let g = geom.grad[a];
-        grad[a] = [
-            finv_t[(0, 0)] * g[0] + finv_t[(0, 1)] * g[1],
-            finv_t[(1, 0)] * g[0] + finv_t[(1, 1)] * g[1],
-        ];
-    }
+    let grad = spatial_gradients(element, geom, &f_act, j_act)?;
     let area = j_act * geom.area;
     let area_ref = geom.area / j_old;
     let mut f_int = [0.0; 6];
@@ -308,17 +322,7 @@ pub fn evaluate_j2(
         Err(PlasticityError::NonFinite) => return Err(ElementError::NonFinite { element }),
         Err(source) => return Err(ElementError::Plasticity { element, source }),
     };
-    let finv_t = inverse(&f_act)
-        .ok_or(ElementError::InvertedActual { element, j_act })?
-        .transpose();
-    let mut grad = [[0.0; 2]; 3];
-    for a in 0..3 {
-        let g = geom.grad[a];
-        grad[a] = [
-            finv_t[(0, 0)] * g[0] + finv_t[(0, 1)] * g[1],
-            finv_t[(1, 0)] * g[0] + finv_t[(1, 1)] * g[1],
-        ];
-    }
+    let grad = spatial_gradients(element, geom, &f_act, j_act)?;
     let area = j_act * geom.area;
     let area_ref = geom.area / j_old;
     let sigma = s.tau / j;
