@@ -18,8 +18,8 @@ moves in -x. Per step it writes:
   (X0_y > y_tip) and lifted off the uncut surface, y > H + s/2 (H the top of
   the strip, s the spacing);
 - thickness (geometric): in a band of the chip along the rake face, from
-  `band_lo = H + h` (above the chip's root) to `band_hi = chip top - h`
-  (below its free end), the largest distance of a chip particle from the
+  `band_lo = H + h` (above the chip's root) to `band_hi = min(H + 2 h, chip
+  top - h)` (the chip made last, and below the chip's free end), the largest distance of a chip particle from the
   rake face, `max (x_rake - x)`, divided by the same extent of the uncut layer
   in the reference (`H - min X0_y` of the layer: the particle rows the tool
   removes), times h. Particles are the body's boundary (the alpha shape runs
@@ -34,12 +34,13 @@ moves in -x. Per step it writes:
 - phi_deg: the shear-plane angle, from the plastic strain increment of the
   step: particles present in this step and the one before, `d = eps_p(now)
   - eps_p(before)` at the particles (`/particles/eps_p`, the projection of
-  the Gauss points'), over the primary shear zone (in front of the rake face,
-  x < x_rake, above the tip line and below the top surface H + s); phi is
-  the angle to the cutting direction of the line through the tip fitted to
-  these particles weighted by d (the d-weighted mean of atan2(y - y_tip,
-  x_rake - x) over the particles with d >= d_max / 2). NaN without a
-  plastic increment.
+  the Gauss points'), over the primary shear zone: more than a spacing in
+  front of the rake face (which leaves out the layer sheared along the rake
+  face), above the tip line, below the top surface H + s, and between h/4
+  and 1.5 h from the tip (near the tip every direction is close); phi is the
+  d-weighted median, over the particles with d >= d_max / 2 there, of their
+  direction from the tip against the cutting direction, atan2(y - y_tip,
+  x_rake - x). NaN without a plastic increment.
 
 Steady state: the means and standard deviations over travel >= --steady-from
 (in h, default 2) are printed with the closed-form values; --json writes them.
@@ -95,7 +96,7 @@ def chip_of(st, g, x_rake):
     if n == 0:
         return 0, math.nan, math.nan
     top = float(x[chip, 1].max())
-    lo, hi = g["H"] + g["h"], top - g["h"]
+    lo, hi = g["H"] + g["h"], min(g["H"] + 2.0 * g["h"], top - g["h"])
     if hi - lo < g["s"]:
         return n, math.nan, math.nan
     band = chip & (x[:, 1] >= lo) & (x[:, 1] <= hi)
@@ -122,12 +123,16 @@ def shear_angle(st, before, g, x_rake):
     e_b = dict(zip(ids_b.tolist(), np.asarray(before.arrays["/particles/eps_p"], float).tolist()))
     d = np.array([e_now[i] - e_b.get(int(p), 0.0) for i, p in enumerate(ids_now)])
     x = np.asarray(st.x, float)
-    zone = (x[:, 0] < x_rake) & (x[:, 1] > g["y_tip"]) & (x[:, 1] < g["H"] + g["s"])
+    dx, dy = x_rake - x[:, 0], x[:, 1] - g["y_tip"]
+    r = np.hypot(dx, dy)
+    zone = (dx > g["s"]) & (dy > 0.0) & (x[:, 1] < g["H"] + g["s"]) & (r > 0.25 * g["h"]) & (r < 1.5 * g["h"])
     if not zone.any() or d[zone].max() <= 0.0:
         return math.nan
     sel = zone & (d >= 0.5 * d[zone].max())
-    ang = np.arctan2(x[sel, 1] - g["y_tip"], x_rake - x[sel, 0])
-    return float(np.degrees((d[sel] * ang).sum() / d[sel].sum()))
+    ang, w = np.degrees(np.arctan2(dy[sel], dx[sel])), d[sel]
+    order = np.argsort(ang)
+    cum = np.cumsum(w[order])
+    return float(ang[order][np.searchsorted(cum, 0.5 * cum[-1])])  # the d-weighted median
 
 
 def table(run):
