@@ -78,7 +78,8 @@ def test_supports_carry_the_tool_force(reduced):
     fx = r["base.rx"] + r["back.rx"]
     fy = r["base.ry"] + r["back.ry"]
     # Force of the body on the tool = force of the supports on the body,
-    # less the inertia (small: kinetic energy below 0.01 N mm per mm).
+    # less the inertia (kinetic energy below 0.01 N mm per mm; measured worst
+    # step 4.7 % of 2kh in x, 4.1 % in y).
     assert np.abs(fx[1:] - r["tool.fx"][1:]).max() < 0.1 * g["force"]
     assert np.abs(fy[1:] - r["tool.fy"][1:]).max() < 0.1 * g["force"]
 
