@@ -6,9 +6,11 @@
 //! * [`delaunay`]: the canonical Delaunay triangulation, fresh and warm-started;
 //! * [`alpha_shape`]: boundary detection on it;
 //! * [`topology`]: the mesh's neighbours, pieces and quality figures;
-//! * [`cut`]: the triangles a tool polygon overlaps (the tool's cut of the mesh).
+//! * [`cut`]: the triangles a tool polygon overlaps (the tool's cut of the mesh);
+//! * [`apart`]: the triangles that would weld pieces the previous mesh held apart.
 
 pub mod alpha_shape;
+pub mod apart;
 pub mod cut;
 pub mod delaunay;
 pub mod predicates;

@@ -241,6 +241,7 @@ fn prepare(input: &State, x: &[Point], scene: &Scene, n: usize) -> Result<Prepar
     ]);
     set_scene(&mut out, scene);
     carry_increment(input, &mut out, scene, n)?;
+    piece_before(input, &mut out, scene, n)?;
     Ok(Prepared {
         prev,
         area_before,
@@ -277,6 +278,23 @@ fn carry_increment(input: &State, out: &mut State, scene: &Scene, n: usize) -> R
             out.set_points(to.path, &u);
         }
     }
+    Ok(())
+}
+
+/// With `tool.keep_apart` (docs/method.md §7 (pieces stay apart)): the label of every
+/// particle in the input's mesh, the mesh the step starts from
+/// ([`crate::geometry::apart::particle_labels`]: its connected pieces, a
+/// free particle a label of its own), as `/boundary/piece_before`, for the
+/// mesh stage to keep those pieces apart. Nothing without the switch or
+/// without an input mesh (after init).
+fn piece_before(input: &State, out: &mut State, scene: &Scene, n: usize) -> Result<()> {
+    if !scene.tool.as_ref().is_some_and(|t| t.keep_apart) || !input.has_key(mesh::TRIANGLES) {
+        return Ok(());
+    }
+    let tris = input.field(mesh::TRIANGLES, n).map_err(Error::Input)?;
+    let label = crate::geometry::apart::particle_labels(n, &tris);
+    let label: Vec<i64> = label.into_iter().map(i64::from).collect();
+    out.set_i64(boundary::PIECE_BEFORE.path, &label);
     Ok(())
 }
 

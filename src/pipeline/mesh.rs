@@ -5,13 +5,15 @@ use super::loaded::{connects_loads, geometry_error, sets_of, Loaded};
 use super::report::{MeshSummary, Report, Summary};
 use crate::error::{Error, Result};
 use crate::geometry::alpha_shape;
+use crate::geometry::apart;
 use crate::geometry::cut;
 use crate::geometry::delaunay::{self, GeometryError};
 use crate::geometry::topology;
 use crate::geometry::NONE;
 use crate::scene::Scene;
 use crate::state::layout::Stage;
-use crate::state::layout::{boundary, particles, MeshView};
+use crate::state::layout::{boundary, mesh, particles, MeshView};
+use crate::state::{Attr, State};
 use crate::Point;
 
 /// `mesh`: the alpha-complex of the detected boundary (docs/method.md §3): Delaunay
@@ -47,6 +49,7 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
         reused,
     } = built?;
     let (tris, neighbors, cut_off) = tool_cut(&scene, step as u32, &x, tris, neighbors)?;
+    let (tris, neighbors, kept_apart) = keep_apart(input, &scene, x.len(), tris, neighbors)?;
     let figures = topology::triangle_figures(&x, &tris);
     let rep = topology::mesh_report_with_figures(&x, &tris, &neighbors, &figures, &segs);
     drop(neighbors);
@@ -84,6 +87,10 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
         tool_cut: cut_off.clone(),
     }
     .write(&mut out);
+    if let Some(welds) = &kept_apart {
+        out.set_index_rows(mesh::KEPT_APART.path, welds);
+        out.set_attr(mesh::GROUP, mesh::N_KEPT_APART, Attr::I64(welds.len() as i64));
+    }
     let report = Report {
         stage: Stage::Mesh,
         step,
@@ -102,6 +109,7 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
             reused: reused.into_iter().map(String::from).collect(),
             skipped: Vec::new(),
             tool_cut: cut_off.as_ref().map(Vec::len),
+            kept_apart: kept_apart.as_ref().map(Vec::len),
         }),
     };
     let mut out = Loaded::output(out, scene, Stage::Mesh, step);
@@ -204,10 +212,50 @@ fn tool_cut(scene: &Scene, step: u32, x: &[Point], tris: Vec<[u32; 3]>, neighbor
         ))
     })?;
     let over = cut::overlapping(x, &tris, &shape);
+    let (kept, kept_neighbors, removed) = remove_flagged(tris, &neighbors, &over);
+    Ok((kept, kept_neighbors, Some(removed)))
+}
+
+/// Material that separated stays separated (docs/method.md §7 (pieces stay apart)): with a
+/// `[tool]` and `tool.keep_apart = true`, the triangles of the complex whose
+/// particles carry different labels of the mesh the step starts from
+/// (`/boundary/piece_before`, written by detect: the previous mesh's
+/// connected pieces, a free particle a label of its own) are removed
+/// ([`apart::welding`]), so pieces that came apart are not meshed into one
+/// another again and a free particle stays free. Returns the kept triangles,
+/// their neighbours renumbered and the removed ones; without the switch, or
+/// without labels (the first step), everything as it is and `None`.
+fn keep_apart(input: &State, scene: &Scene, n: usize, tris: Vec<[u32; 3]>, neighbors: Vec<[u32; 3]>) -> Result<Cut> {
+    if !scene.tool.as_ref().is_some_and(|t| t.keep_apart) || !input.has_key(boundary::PIECE_BEFORE) {
+        return Ok((tris, neighbors, None));
+    }
+    let label = input.field(boundary::PIECE_BEFORE, n).map_err(Error::Input)?;
+    if label.len() != n || label.iter().any(|&l| !(0..NONE as i64).contains(&l)) {
+        return Err(Error::Input(format!(
+            "{}: {} rows for {n} particles, or a label outside 0 .. {}",
+            boundary::PIECE_BEFORE.path,
+            label.len(),
+            NONE
+        )));
+    }
+    let label: Vec<u32> = label.into_iter().map(|l| l as u32).collect();
+    let weld = apart::welding(&tris, &label);
+    let (kept, kept_neighbors, removed) = remove_flagged(tris, &neighbors, &weld);
+    Ok((kept, kept_neighbors, Some(removed)))
+}
+
+/// The triangles not `flagged` (in their order), their `neighbors`
+/// renumbered to the kept set (a removed neighbour becomes [`NONE`]), and
+/// the flagged ones (in their order).
+fn remove_flagged(
+    tris: Vec<[u32; 3]>,
+    neighbors: &[[u32; 3]],
+    flagged: &[bool],
+) -> (Vec<[u32; 3]>, Vec<[u32; 3]>, Vec<[u32; 3]>) {
     // The new index of every kept triangle, NONE for a removed one.
     let mut new_index = vec![NONE; tris.len()];
     let mut next = 0u32;
-    for (i, o) in over.iter().enumerate() {
+    for (i, o) in flagged.iter().enumerate() {
         if !*o {
             new_index[i] = next;
             next += 1;
@@ -216,14 +264,14 @@ fn tool_cut(scene: &Scene, step: u32, x: &[Point], tris: Vec<[u32; 3]>, neighbor
     let renumber = |n: u32| if n == NONE { NONE } else { new_index[n as usize] };
     let kept_neighbors: Vec<[u32; 3]> = neighbors
         .iter()
-        .zip(&over)
+        .zip(flagged)
         .filter(|(_, o)| !**o)
         .map(|(n, _)| [renumber(n[0]), renumber(n[1]), renumber(n[2])])
         .collect();
-    let (removed, kept): (Vec<_>, Vec<_>) = tris.into_iter().zip(over).partition(|(_, o)| *o);
-    Ok((
+    let (removed, kept): (Vec<_>, Vec<_>) = tris.into_iter().zip(flagged).partition(|(_, o)| **o);
+    (
         kept.into_iter().map(|(t, _)| t).collect(),
         kept_neighbors,
-        Some(removed.into_iter().map(|(t, _)| t).collect()),
-    ))
+        removed.into_iter().map(|(t, _)| t).collect(),
+    )
 }

@@ -96,6 +96,11 @@ pub struct MeshSummary {
     /// tool at the step's start (docs/method.md §3); absent without a tool.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tool_cut: Option<usize>,
+    /// Triangles of the alpha-complex removed because they would weld pieces
+    /// of the previous mesh (`tool.keep_apart`, docs/method.md §7 (pieces stay apart)); absent
+    /// without the switch.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kept_apart: Option<usize>,
 }
 
 #[derive(Clone, Debug, Serialize)]

@@ -630,6 +630,12 @@ pub struct Tool {
     /// start (docs/method.md §3, the tool's cut). Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub cut: bool,
+    /// Material that separated stays separated (docs/method.md §7 (pieces stay apart)): the
+    /// mesh stage drops the triangles that would weld particles the previous
+    /// step's mesh held in different pieces (or a free particle to anything).
+    /// Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub keep_apart: bool,
     /// `[[tool.keyframe]]`: a piecewise linear path instead of `translate` /
     /// `rotate_deg` (times increasing in `(0, 1]`, after the implicit start
     /// `t = 0` with no motion; held after the last).

@@ -203,6 +203,10 @@ pub mod boundary {
     pub const LOST_STRETCH: Key<f64> = Key::new("/boundary/lost_stretch");
     pub const GAINED: Key<i64> = Key::new("/boundary/gained");
     pub const GAINED_STRETCH: Key<f64> = Key::new("/boundary/gained_stretch");
+    /// Scenes with `tool.keep_apart` only: per particle, its label in the
+    /// mesh the step starts from (the previous step's pieces; a free
+    /// particle a label of its own), docs/method.md §7 (pieces stay apart).
+    pub const PIECE_BEFORE: Key<i64> = Key::new("/boundary/piece_before");
 }
 
 /// `/mesh`: the alpha-complex.
@@ -219,6 +223,11 @@ pub mod mesh {
     pub const TOOL_CUT: Key<Rows<3>> = Key::new("/mesh/tool_cut");
     /// Attribute of [`GROUP`] with a `[tool]`: the rows of [`TOOL_CUT`].
     pub const N_TOOL_CUT: &str = "n_tool_cut";
+    /// Scenes with `tool.keep_apart` only: the alpha-complex triangles
+    /// removed because they would weld pieces of the previous mesh
+    /// (docs/method.md §7 (pieces stay apart)), and the attribute of [`GROUP`] with their count.
+    pub const KEPT_APART: Key<Rows<3>> = Key::new("/mesh/kept_apart");
+    pub const N_KEPT_APART: &str = "n_kept_apart";
 }
 
 /// `/solution`: the load step's solve.

@@ -19,6 +19,7 @@ mod dynamics;
 mod errors;
 mod files;
 mod init_trust;
+mod keep_apart;
 mod kill;
 mod plasticity;
 mod progress;
