@@ -137,7 +137,8 @@ mod tests {
     fn degenerate_meshes() {
         assert!(particle_labels(0, &[]).is_empty());
         assert_eq!(particle_labels(3, &[]), vec![0, 1, 2]);
-        assert_eq!(particle_labels(4, &[[3, 1, 2]]), vec![0, 1, 1, 2]);
+        assert_eq!(particle_labels(4, &[[3, 1, 2]]), vec![0, 1, 1, 1]);
+        assert_eq!(particle_labels(4, &[[3, 2, 3]]), vec![0, 1, 2, 2]);
         assert_eq!(particle_labels(5, &[[0, 1, 2], [2, 3, 4]]), vec![0; 5]);
         assert!(welding(&[], &[]).is_empty());
     }
