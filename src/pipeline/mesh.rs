@@ -244,14 +244,14 @@ fn keep_apart(input: &State, scene: &Scene, n: usize, tris: Vec<[u32; 3]>, neigh
     Ok((kept, kept_neighbors, Some(removed)))
 }
 
+/// The kept triangles, their neighbours within the kept set and the removed
+/// triangles ([`remove_flagged`]).
+type Split = (Vec<[u32; 3]>, Vec<[u32; 3]>, Vec<[u32; 3]>);
+
 /// The triangles not `flagged` (in their order), their `neighbors`
 /// renumbered to the kept set (a removed neighbour becomes [`NONE`]), and
 /// the flagged ones (in their order).
-fn remove_flagged(
-    tris: Vec<[u32; 3]>,
-    neighbors: &[[u32; 3]],
-    flagged: &[bool],
-) -> (Vec<[u32; 3]>, Vec<[u32; 3]>, Vec<[u32; 3]>) {
+fn remove_flagged(tris: Vec<[u32; 3]>, neighbors: &[[u32; 3]], flagged: &[bool]) -> Split {
     // The new index of every kept triangle, NONE for a removed one.
     let mut new_index = vec![NONE; tris.len()];
     let mut next = 0u32;
