@@ -11,3 +11,9 @@ $(call FIG,lambda_c_tool.png,plot_tool.py,$(OUT) --step last --zoom 2.0)
 $(call FIG,eigvec.png,plot_eigvec.py,$(OUT))
 $(call FIG,critical_segment.png,plot_critical_segment.py,$(OUT))
 $(call FIG,turning.gif,animate.py,$(OUT) --frames 20 --zoom 2.5)
+
+# The metal (J2) scene metal.toml: every step, its figures (figures/metal-*.png)
+# and the first separation; `make metal SMALL=1` at reduced size. See metal.mk.
+.PHONY: metal
+metal:
+	$(MAKE) -f metal.mk all separation summary

@@ -10,3 +10,9 @@ $(call FIG,lambda_c_mid.png,plot_tool.py,$(OUT) --step $(shell expr $(STEPS) / 2
 $(call FIG,lambda_c_last.png,plot_tool.py,$(OUT) --step last)
 $(call FIG,segment_stretch.png,plot_critical_segment.py,$(OUT))
 $(call FIG,cutting.gif,animate.py,$(OUT) --frames 20)
+
+# The metal (J2) scene metal.toml: every step, its figures (figures/metal-*.png)
+# and the first separation; `make metal SMALL=1` at reduced size. See metal.mk.
+.PHONY: metal
+metal:
+	$(MAKE) -f metal.mk all separation summary
