@@ -10,10 +10,14 @@ deforms; turning: every plastic triangle within 3 spacings of the tool);
 the force on the tool resists its motion (vertical cutting: the blade, moved
 down, is pushed up; turning: the wedge, fed inwards, is pushed outwards
 along the shaft's radius at its tip); the first separation is at the tool,
-by stretch.
+by stretch; scripts/plot_plastic_strain.py draws the steps and refuses a
+run without J2.
 
 The binary is the `pfem_bin` fixture (conftest.py).
 """
+import subprocess
+import sys
+
 import h5py
 import numpy as np
 import pytest
@@ -120,3 +124,18 @@ def test_vertical_cutting_first_separation_at_the_blade_by_stretch(runs):
     rows = pfemio.row_of(st["id"])
     mid = 0.5 * (st["x"][rows[f["ids"][0]]] + st["x"][rows[f["ids"][1]]])
     assert dist_to_polygon(mid, st["polygon"]) < 2.0 * st["h_min"]
+
+
+def test_plot_plastic_strain_draws_the_steps_and_refuses_a_run_without_j2(runs, tmp_path, run_pfem, small_scene):
+    script = REPO / "scripts" / "plot_plastic_strain.py"
+    out = tmp_path / "e.png"
+    p = subprocess.run([sys.executable, str(script), str(runs["vertical-cutting"]), "--steps", "1", "3", "-o", str(out)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # A neo-Hooke run has no /gauss/eps_p: refused with the file and step named.
+    nh = tmp_path / "nh"
+    run_pfem(tmp_path, "run", small_scene, "-o", nh, "-q", "--set", "steps.count=1")
+    p = subprocess.run([sys.executable, str(script), str(nh), "-o", str(tmp_path / "n.png")], capture_output=True, text=True)
+    assert p.returncode != 0 and "no /gauss/eps_p" in p.stderr and "step 1" in p.stderr, p.stderr
+    assert not (tmp_path / "n.png").exists()
