@@ -46,23 +46,50 @@ fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
 }
 
 /// Provenance as `pfem run` stamps it (the input hash is the previous
-/// state's data hash); returns the seconds it took (mostly the data hash).
-fn stamp(st: &mut State, rep: &Report, input: &State) -> f64 {
+/// state's recorded data hash): with the data hash for the step file
+/// (`hashed`, project's output), without it for the states handed on in
+/// memory (detect, mesh, solve: [`pfem::state::provenance::stamp_in_memory`]);
+/// returns the seconds it took (mostly the data hash).
+fn stamp(st: &mut State, rep: &Report, input: &State, hashed: bool) -> f64 {
     let t = Instant::now();
     let input_hash = input.attr_str("/provenance", "data_hash").unwrap_or("").to_string();
-    pfem::state::provenance::stamp(
-        st,
-        pfem::state::provenance::Record {
-            stage: rep.stage.as_str(),
-            step: rep.step,
-            command_line: "bench",
-            parameters: rep.parameters.clone(),
-            input_hash,
-            options: None,
-        },
-    );
+    let rec = pfem::state::provenance::Record {
+        stage: rep.stage.as_str(),
+        step: rep.step,
+        command_line: "bench",
+        parameters: rep.parameters.clone(),
+        input_hash,
+        options: None,
+    };
+    if hashed {
+        pfem::state::provenance::stamp(st, rec);
+    } else {
+        pfem::state::provenance::stamp_in_memory(st, rec);
+    }
     t.elapsed().as_secs_f64()
 }
+
+/// The parts of a warm solve, medians printed per warm step and in the
+/// `scaling` line as `s_NAME=` ([`Reuse::last_timings`]): `solve_step`'s
+/// setup (of it: the pattern cache), tangent assembly, residual-only
+/// evaluations, symbolic factorisation (the wait for it, when it runs on a
+/// thread of its own) and numeric factorisations, triangular solves, the
+/// solver's copies and checks, the end state (`finish`), the rest of the
+/// Newton loop, and what `solve::run` does around `solve_step` (reading the
+/// fields, the end state's eigenvalues, writing the solution into the state).
+const SOLVE_PARTS: [&str; 11] = [
+    "setup",
+    "pattern",
+    "assembly",
+    "residual",
+    "symbolic",
+    "numeric",
+    "triangular",
+    "solver_other",
+    "finish",
+    "newton_other",
+    "stage",
+];
 
 fn main() {
     if let Some(t) = arg("--threads") {
@@ -83,7 +110,7 @@ fn main() {
     sets.extend(argv.windows(2).filter(|w| w[0] == "--set").map(|w| w[1].clone()));
     let (mut st, rep, _) = pipeline::init(&scene, &sets).expect("init");
     let empty = State::new();
-    stamp(&mut st, &rep, &empty);
+    stamp(&mut st, &rep, &empty, true);
     let particles = rep.summary_value()["particles"].as_u64().unwrap_or(0);
     println!(
         "{scene_rel} {sets:?}, spacing {spacing} mm: {particles} particles, {count} steps in the scene, {steps} measured, {threads} threads{}",
@@ -97,6 +124,8 @@ fn main() {
     let mut rows: Vec<[f64; 9]> = Vec::new();
     // per warm step: file bytes, Newton iterations, factorisation (s), its fill
     let mut extra: Vec<(u64, u64, f64, FactorTiming)> = Vec::new();
+    // per warm step: the solve's parts (see SOLVE_PARTS)
+    let mut solve_parts: Vec<[f64; 11]> = Vec::new();
     println!(
         "{:>4} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>8} {:>4} {:>8} {:>6} | mesh same, symbolic reused, delaunay",
         "step", "detect", "mesh", "solve", "project", "hash", "write", "detect0", "mesh0", "solve0", "MB", "its", "fact", "ratio"
@@ -105,17 +134,18 @@ fn main() {
     for step in 1..=steps {
         // The warm path, as `pfem run` takes it: each stage's output moves on to the next stage.
         let ((mut d, rd), t_det) = time(|| detect::run(&st, &Default::default(), &mut geom).expect("detect"));
-        let mut t_hash = stamp(&mut d.state, &rd, &st.state);
+        let mut t_hash = stamp(&mut d.state, &rd, &st.state, false);
         // The fresh path needs the same inputs: copies made outside the timings.
         let d_in = d.clone();
         let ((mut m, rm), t_mesh) = time(|| mesh::run(d, &geom).expect("mesh"));
-        t_hash += stamp(&mut m.state, &rm, &d_in.state);
+        t_hash += stamp(&mut m.state, &rm, &d_in.state, false);
         let m_in = m.clone();
         let ((mut s, rs), t_solve) = time(|| solve::run(m, &Default::default(), &mut reuse).expect("solve"));
-        t_hash += stamp(&mut s.state, &rs, &m_in.state);
+        let tm = reuse.last_timings;
+        t_hash += stamp(&mut s.state, &rs, &m_in.state, false);
         let s_state = s.state.clone();
         let ((mut p, rp), t_proj) = time(|| project::run(s).expect("project"));
-        t_hash += stamp(&mut p.state, &rp, &s_state);
+        t_hash += stamp(&mut p.state, &rp, &s_state, true);
         let file = dir.path().join(format!("step-{step:04}.h5"));
         let (_, t_write) = time(|| p.state.write_as(&file, p.compression()).expect("write"));
         let bytes = std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0);
@@ -136,10 +166,10 @@ fn main() {
         let (t_det0, t_mesh0, t_solve0) = if fresh {
             let ((mut d0, rd0), t_det0) =
                 time(|| detect::run(&st, &Default::default(), &mut GeomCache::default()).expect("detect"));
-            stamp(&mut d0.state, &rd0, &st.state);
+            stamp(&mut d0.state, &rd0, &st.state, false);
             let d0_hash = d0.state.data_hash();
             let ((mut m0, rm0), t_mesh0) = time(|| mesh::run(d0, &GeomCache::default()).expect("mesh"));
-            stamp(&mut m0.state, &rm0, &d_in.state);
+            stamp(&mut m0.state, &rm0, &d_in.state, false);
             for (a, b, what) in [
                 (d_in.state.data_hash(), d0_hash, "detect"),
                 (m_in.state.data_hash(), m0.state.data_hash(), "mesh"),
@@ -148,7 +178,7 @@ fn main() {
             }
             let ((mut s0, rs0), t_solve0) =
                 time(|| solve::run(m_in.clone(), &Default::default(), &mut Reuse::default()).expect("solve"));
-            stamp(&mut s0.state, &rs0, &m_in.state);
+            stamp(&mut s0.state, &rs0, &m_in.state, false);
             assert!(
                 s0.state.data_hash() == s_state.data_hash(),
                 "step {step}: reusing the factorisation changed the solution"
@@ -166,7 +196,30 @@ fn main() {
             step_s / ((iterations + 1) as f64 * fact),
             rs.summary_value()["symbolic_reused"], rd.summary_value().get("delaunay").cloned().unwrap_or_default()
         );
+        // Where the solve went: solve_step's parts, and the stage around it.
+        let newton_other = tm.total - tm.setup - tm.finish - tm.assembly - tm.residual - tm.symbolic - tm.factor_solve;
+        let parts = [
+            tm.setup,
+            tm.pattern,
+            tm.assembly,
+            tm.residual,
+            tm.symbolic,
+            tm.numeric,
+            tm.triangular,
+            tm.factor_solve - tm.numeric - tm.triangular,
+            tm.finish,
+            newton_other,
+            t_solve - tm.total,
+        ];
+        println!(
+            "       solve: setup {:.4} (pattern {:.4}) | assembly {:.4} ({} tangents) | residual {:.4} ({} evaluations) | \
+             symbolic {:.4} (own thread {:.4}) | numeric {:.4} | triangular {:.4} | solver other {:.4} | finish {:.4} | newton other {:.4} | \
+             stage outside solve_step {:.4}",
+            parts[0], parts[1], parts[2], tm.solves, parts[3], tm.residuals, parts[4], tm.symbolic_background, parts[5], parts[6], parts[7],
+            parts[8], parts[9], parts[10]
+        );
         if let Some(ft) = ft {
+            solve_parts.push(parts);
             rows.push([
                 t_det, t_mesh, t_solve, t_proj, t_hash, t_write, t_det0, t_mesh0, t_solve0,
             ]);
@@ -241,8 +294,23 @@ fn main() {
             p.diagonal_flops
         );
     }
+    let part = |k: usize| median(solve_parts.iter().map(|r| r[k]).collect());
     println!(
-        "scaling particles={particles} threads={threads} detect={:.6} mesh={:.6} solve={:.6} project={:.6} hash={:.6} write={:.6} \
+        "  solve's parts: {}",
+        SOLVE_PARTS
+            .iter()
+            .enumerate()
+            .map(|(k, name)| format!("{name} {:.4}", part(k)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let parts_kv: String = SOLVE_PARTS
+        .iter()
+        .enumerate()
+        .map(|(k, name)| format!(" s_{name}={:.6}", part(k)))
+        .collect();
+    println!(
+        "scaling{parts_kv} particles={particles} threads={threads} detect={:.6} mesh={:.6} solve={:.6} project={:.6} hash={:.6} write={:.6} \
          step={step_s:.6} step_nowrite={step_nowrite:.6} fact={fact:.6} iterations={its} ratio={ratio:.4} bytes={bytes} \
          nnz_l={} stored={} nnz_a={} flops={:.6e} equations={}",
         col(0),

@@ -17,6 +17,8 @@
 //! neighbours up to three edges away), on top of the element entries, and
 //! its entries are added one by one through [`Pattern::slot`].
 
+use std::sync::Arc;
+
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 
 /// Marker for "no equation" / "no value slot".
@@ -26,7 +28,9 @@ pub const NONE: u32 = u32::MAX;
 #[derive(Debug, Clone)]
 pub struct Pattern {
     n_eq: usize,
-    symbolic: SymbolicSparseColMat<usize>,
+    /// Shared, so that the symbolic factorisation can run on a thread of its
+    /// own ([`crate::mechanics::linear_solver`]) without a copy.
+    symbolic: Arc<SymbolicSparseColMat<usize>>,
     scatter: Vec<u32>,
     diag: Vec<u32>,
 }
@@ -35,7 +39,79 @@ impl Pattern {
     /// Builds the pattern for `triangles` with equation numbering `eq`
     /// (length `2 * n_particles`, [`NONE`] for dofs without equation).
     pub fn new(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Pattern {
-        Pattern::build(triangles, triangles.iter().map(|t| t.to_vec()), eq, n_eq)
+        if numbered_in_dof_order(eq) {
+            Pattern::build_ordered(triangles, eq, n_eq)
+        } else {
+            Pattern::build(triangles, triangles.iter().map(|t| t.to_vec()), eq, n_eq)
+        }
+    }
+
+    /// [`Pattern::new`] for an equation numbering that increases with the
+    /// dof (`eq[d] < eq[d']` for free dofs `d < d'`, as the Newton
+    /// iteration numbers them): the same pattern and scatter map, built
+    /// without sorting rows or searching them. With the rows of a column in
+    /// node order, the column of `(n, c)` lists the free dofs of `n`'s
+    /// neighbours in order (the same rows for `c = 0, 1`), and the slot of
+    /// row `(i, c')` in it is the count of free dofs of the neighbours before
+    /// `i` plus `c'`'s place among `i`'s free dofs.
+    fn build_ordered(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Pattern {
+        let n_nodes = eq.len() / 2;
+        let (nbr_ptr, nbr) = node_neighbours(triangles, n_nodes);
+        let free = |n: u32| (eq[2 * n as usize] != NONE) as usize + (eq[2 * n as usize + 1] != NONE) as usize;
+        // before[k]: the free dofs of the neighbours before the k-th entry of its node's list.
+        let mut before = vec![0u32; nbr.len()];
+        let mut rows_of = vec![0usize; n_nodes];
+        for n in 0..n_nodes {
+            let mut c = 0usize;
+            for k in nbr_ptr[n]..nbr_ptr[n + 1] {
+                before[k] = c as u32;
+                c += free(nbr[k]);
+            }
+            rows_of[n] = c;
+        }
+        let mut col_ptr = Vec::with_capacity(n_eq + 1);
+        col_ptr.push(0usize);
+        let mut row_idx: Vec<usize> = Vec::with_capacity(n_eq * 14);
+        for (dof, &e) in eq.iter().enumerate() {
+            if e == NONE {
+                continue;
+            }
+            let n = dof / 2;
+            for &b in &nbr[nbr_ptr[n]..nbr_ptr[n + 1]] {
+                for c in 0..2 {
+                    let r = eq[2 * b as usize + c];
+                    if r != NONE {
+                        row_idx.push(r as usize);
+                    }
+                }
+            }
+            debug_assert_eq!(row_idx.len() - col_ptr[col_ptr.len() - 1], rows_of[n]);
+            col_ptr.push(row_idx.len());
+        }
+        let mut scatter = vec![NONE; 36 * triangles.len()];
+        for (t, tri) in triangles.iter().enumerate() {
+            for (bj, &j) in tri.iter().enumerate() {
+                let list = &nbr[nbr_ptr[j as usize]..nbr_ptr[j as usize + 1]];
+                for (ai, &i) in tri.iter().enumerate() {
+                    let k = nbr_ptr[j as usize] + list.binary_search(&i).expect("a triangle's nodes are neighbours");
+                    let mut slot = before[k];
+                    for ca in 0..2 {
+                        if eq[2 * i as usize + ca] == NONE {
+                            continue;
+                        }
+                        for cb in 0..2 {
+                            let col = eq[2 * j as usize + cb];
+                            if col != NONE {
+                                scatter[36 * t + 6 * (2 * ai + ca) + 2 * bj + cb] =
+                                    (col_ptr[col as usize] + slot as usize) as u32;
+                            }
+                        }
+                        slot += 1;
+                    }
+                }
+            }
+        }
+        Pattern::finish(n_eq, col_ptr, row_idx, scatter)
     }
 
     /// The pattern of the F-bar triangle over nodal patches: every pair of
@@ -134,6 +210,12 @@ impl Pattern {
                 }
             }
         }
+        Pattern::finish(n_eq, col_ptr, row_idx, scatter)
+    }
+
+    /// The pattern of the CSC structure `col_ptr`, `row_idx` (rows sorted in
+    /// each column) with the element scatter map `scatter`.
+    fn finish(n_eq: usize, col_ptr: Vec<usize>, row_idx: Vec<usize>, scatter: Vec<u32>) -> Pattern {
         let mut diag = vec![0u32; n_eq];
         for (c, d) in diag.iter_mut().enumerate() {
             let (lo, hi) = (col_ptr[c], col_ptr[c + 1]);
@@ -142,7 +224,7 @@ impl Pattern {
         let symbolic = SymbolicSparseColMat::new_checked(n_eq, n_eq, col_ptr, None, row_idx);
         Pattern {
             n_eq,
-            symbolic,
+            symbolic: Arc::new(symbolic),
             scatter,
             diag,
         }
@@ -161,6 +243,11 @@ impl Pattern {
     /// Symbolic CSC structure.
     pub fn symbolic(&self) -> &SymbolicSparseColMat<usize> {
         &self.symbolic
+    }
+
+    /// The symbolic CSC structure, shared.
+    pub fn symbolic_shared(&self) -> Arc<SymbolicSparseColMat<usize>> {
+        Arc::clone(&self.symbolic)
     }
 
     /// Value index of each diagonal entry.
@@ -207,6 +294,60 @@ impl Pattern {
 }
 
 use faer::reborrow::Reborrow;
+
+/// Whether the free dofs of `eq` are numbered in dof order (`eq[d]`
+/// increasing over the dofs `d` with an equation).
+fn numbered_in_dof_order(eq: &[u32]) -> bool {
+    let mut last: Option<u32> = None;
+    for &e in eq {
+        if e != NONE {
+            if last.is_some_and(|l| e <= l) {
+                return false;
+            }
+            last = Some(e);
+        }
+    }
+    true
+}
+
+/// The sorted neighbour lists of the nodes (each node its own neighbour when
+/// it is in a triangle; none otherwise), CSR: the neighbours of `n` are
+/// `nbr[ptr[n]..ptr[n + 1]]`.
+fn node_neighbours(triangles: &[[u32; 3]], n_nodes: usize) -> (Vec<usize>, Vec<u32>) {
+    let mut count = vec![0usize; n_nodes + 1];
+    for t in triangles {
+        for &a in t {
+            count[a as usize + 1] += 3;
+        }
+    }
+    for i in 0..n_nodes {
+        count[i + 1] += count[i];
+    }
+    let mut fill = count.clone();
+    let mut adj = vec![0u32; count[n_nodes]];
+    for t in triangles {
+        for &a in t {
+            let f = &mut fill[a as usize];
+            adj[*f..*f + 3].copy_from_slice(t);
+            *f += 3;
+        }
+    }
+    let mut ptr = vec![0usize; n_nodes + 1];
+    let mut nbr: Vec<u32> = Vec::with_capacity(adj.len() / 2);
+    for n in 0..n_nodes {
+        let s = &mut adj[count[n]..count[n + 1]];
+        s.sort_unstable();
+        let mut last = NONE;
+        for &b in s.iter() {
+            if b != last {
+                nbr.push(b);
+                last = b;
+            }
+        }
+        ptr[n + 1] = nbr.len();
+    }
+    (ptr, nbr)
+}
 
 /// The patch set `S_e` of every triangle: the nodes of the triangles that
 /// share a node with it (its own included), sorted.
@@ -258,6 +399,60 @@ pub fn spmv(p: &Pattern, values: &[f64], x: &[f64], y: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The pattern of a numbering in dof order (built without sorting or
+    /// searching) is the one of the general construction, entry for entry:
+    /// a jittered grid's Delaunay-like triangles in shuffled order, random
+    /// prescribed dofs (both, one or no component of a node), a node in no
+    /// triangle.
+    #[test]
+    fn ordered_numbering_gives_the_general_pattern() {
+        let mut seed = 7u64;
+        let mut next = |m: u64| {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 33) % m
+        };
+        for &(nx, ny) in &[(2u32, 2u32), (5, 4), (13, 9)] {
+            let id = |i: u32, j: u32| j * nx + i;
+            let mut tris = Vec::new();
+            for j in 0..ny - 1 {
+                for i in 0..nx - 1 {
+                    if next(2) == 0 {
+                        tris.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                        tris.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+                    } else {
+                        tris.push([id(i, j), id(i + 1, j), id(i, j + 1)]);
+                        tris.push([id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)]);
+                    }
+                }
+            }
+            for k in (1..tris.len()).rev() {
+                let m = next(k as u64 + 1) as usize;
+                tris.swap(k, m);
+            }
+            let n_nodes = (nx * ny + 1) as usize; // the last node is in no triangle
+            let mut eq = vec![NONE; 2 * n_nodes];
+            let mut n_eq = 0;
+            for (dof, e) in eq.iter_mut().enumerate().take(2 * n_nodes - 2) {
+                if dof < 2 || next(4) != 0 {
+                    *e = n_eq as u32;
+                    n_eq += 1;
+                }
+            }
+            assert!(numbered_in_dof_order(&eq));
+            let fast = Pattern::new(&tris, &eq, n_eq);
+            let general = Pattern::build(&tris, tris.iter().map(|t| t.to_vec()), &eq, n_eq);
+            assert_eq!(fast.symbolic().col_ptr(), general.symbolic().col_ptr());
+            assert_eq!(fast.symbolic().row_idx(), general.symbolic().row_idx());
+            assert_eq!(fast.scatter, general.scatter);
+            assert_eq!(fast.diag, general.diag);
+            assert!(fast.scatter.iter().any(|&s| s == NONE) && fast.scatter.iter().any(|&s| s != NONE));
+        }
+        // A numbering out of dof order takes the general construction.
+        assert!(!numbered_in_dof_order(&[1, 0]));
+        assert!(!numbered_in_dof_order(&[0, NONE, 0]));
+        assert!(numbered_in_dof_order(&[NONE, 0, NONE, 3]));
+    }
 
     /// Dense reference assembly equals the sparse one (random element matrices).
     #[test]

@@ -49,6 +49,7 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuSymbolicParams, NumericLu, SymbolicLu};
 use faer::{Conj, MatMut, Par, Side};
+use std::time::Instant;
 
 /// The fill-reducing ordering of the Cholesky (and LDL^T) factorisation.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -130,6 +131,9 @@ pub struct Reuse {
     /// The fill-reducing ordering (default [`FillOrdering::Amd`]); a change
     /// takes effect at the next new pattern.
     pub ordering: FillOrdering,
+    /// Where the last [`crate::mechanics::newton::solve_step`] with this
+    /// cache spent its time (informative, for benchmarks).
+    pub last_timings: crate::mechanics::newton::StepTimings,
 }
 
 impl std::fmt::Debug for Reuse {
@@ -153,7 +157,15 @@ impl Reuse {
     ///
     /// With `patches` the pattern is that of the F-bar triangle
     /// ([`Pattern::with_patches`]); it is part of the key.
-    pub(crate) fn prepare(&mut self, triangles: &[[u32; 3]], eq: &[u32], n_eq: usize, patches: bool) {
+    ///
+    /// The symbolic Cholesky factorisation of a new pattern starts at once on
+    /// a thread of its own when `threads > 1` (the solver's thread count is
+    /// set to `threads` first), so that it runs while the Newton iteration
+    /// evaluates its start and assembles its first tangent; the first
+    /// solve waits for it. It is the same computation as on the calling
+    /// thread (same ordering, same structure), so the results do not change.
+    pub(crate) fn prepare(&mut self, triangles: &[[u32; 3]], eq: &[u32], n_eq: usize, patches: bool, threads: usize) {
+        self.solver.set_threads(threads);
         if self.pattern.is_none() || self.key_triangles != triangles || self.key_eq != eq || self.key_patches != patches
         {
             self.pattern = Some(if patches {
@@ -167,6 +179,10 @@ impl Reuse {
             self.solver.reset();
             self.solver.perm = self.ordering.permutation(triangles, eq, n_eq);
             self.stats.pattern_builds += 1;
+            if threads > 1 {
+                let p = self.pattern.as_ref().unwrap();
+                self.solver.start_symbolic(p);
+            }
         }
     }
 
@@ -228,6 +244,20 @@ pub fn solve_once(p: &Pattern, values: &[f64], rhs: &mut [f64], threads: usize) 
     s.solve(p, values, rhs, &mut ReuseStats::default())
 }
 
+/// Seconds of one [`LinearSolver::timed_solve`]: in all, and of it the
+/// symbolic factorisation, the numeric LL^T and its triangular solves (the
+/// LDL^T / LU fallbacks count in `total` only).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct SolveTimes {
+    pub total: f64,
+    pub symbolic: f64,
+    pub numeric: f64,
+    pub triangular: f64,
+    /// The symbolic factorisation's own seconds on its thread, when it ran
+    /// there (`symbolic` is then only the wait for it).
+    pub background: f64,
+}
+
 /// LL^T -> LDL^T -> LU on one pattern, with the symbolic factorisations and
 /// the scratch memory kept between solves.
 pub(crate) struct LinearSolver {
@@ -240,6 +270,8 @@ pub(crate) struct LinearSolver {
     rhs_copy: Vec<f64>,
     check: Vec<f64>,
     symbolic_time: f64,
+    numeric_time: f64,
+    triangular_time: f64,
     par: Par,
     /// The fill-reducing permutation (`perm[new] = old`); `None`: AMD.
     perm: Option<Vec<usize>>,
@@ -247,6 +279,19 @@ pub(crate) struct LinearSolver {
     keep: bool,
     /// The values of the last matrix solved, when `keep` is on.
     last_values: Vec<f64>,
+    /// The symbolic Cholesky factorisation of the current pattern, running
+    /// on its own thread ([`LinearSolver::start_symbolic`]).
+    pending: Option<std::thread::JoinHandle<Result<Prepared, String>>>,
+    /// Seconds the pending symbolic factorisation took on its own thread.
+    background_time: f64,
+}
+
+/// A symbolic Cholesky factorisation made on a thread of its own, with the
+/// zeroed storage of its numeric factor.
+struct Prepared {
+    symbolic: SymbolicCholesky<usize>,
+    l_values: Vec<f64>,
+    seconds: f64,
 }
 
 impl Default for LinearSolver {
@@ -261,16 +306,39 @@ impl Default for LinearSolver {
             rhs_copy: Vec::new(),
             check: Vec::new(),
             symbolic_time: 0.0,
+            numeric_time: 0.0,
+            triangular_time: 0.0,
             par: Par::Seq,
             perm: None,
             keep: false,
             last_values: Vec::new(),
+            pending: None,
+            background_time: 0.0,
         }
     }
 }
 
 impl LinearSolver {
-    /// Drops the factorisations and buffers; keeps the thread count and
+    /// Starts the symbolic Cholesky factorisation of `p` (with the
+    /// permutation set, or AMD) on a thread of its own; the next
+    /// [`LinearSolver::solve`] that needs it waits for it.
+    fn start_symbolic(&mut self, p: &Pattern) {
+        let sym = p.symbolic_shared();
+        let perm = self.perm.clone();
+        self.pending = Some(std::thread::spawn(move || {
+            let t0 = Instant::now();
+            let symbolic = symbolic_of(&sym, perm.as_deref())?;
+            let l_values = vec![0.0; symbolic.len_val()];
+            Ok(Prepared {
+                symbolic,
+                l_values,
+                seconds: t0.elapsed().as_secs_f64(),
+            })
+        }));
+    }
+
+    /// Drops the factorisations and buffers (a symbolic factorisation still
+    /// running is left to finish and dropped); keeps the thread count and
     /// whether the last matrix is kept.
     fn reset(&mut self) {
         let (par, keep) = (self.par, self.keep);
@@ -317,7 +385,8 @@ impl LinearSolver {
         self.rhs_copy.extend_from_slice(rhs);
         let sym = self.chol.as_ref().unwrap();
         let stack = MemStack::new(self.mem.as_mut().unwrap());
-        if let Ok(llt) = sym.factorize_numeric_llt::<f64>(
+        let t0 = Instant::now();
+        let llt = sym.factorize_numeric_llt::<f64>(
             &mut self.l_values,
             a,
             Side::Lower,
@@ -325,9 +394,13 @@ impl LinearSolver {
             par,
             stack,
             Default::default(),
-        ) {
+        );
+        self.numeric_time += t0.elapsed().as_secs_f64();
+        if let Ok(llt) = llt {
             let stack = MemStack::new(self.mem.as_mut().unwrap());
+            let t0 = Instant::now();
             llt.solve_in_place_with_conj(Conj::No, MatMut::from_column_major_slice_mut(rhs, n, 1), par, stack);
+            self.triangular_time += t0.elapsed().as_secs_f64();
             if rhs.iter().all(|v| v.is_finite()) {
                 return Ok(Factorization::Cholesky);
             }
@@ -376,14 +449,26 @@ impl LinearSolver {
     fn symbolic_cholesky(&mut self, p: &Pattern, stats: &mut ReuseStats) -> Result<(), String> {
         let par = self.par;
         let t0 = std::time::Instant::now();
-        let s = symbolic(p, self.perm.as_deref())?;
+        let (s, l_values) = match self.pending.take().map(|h| h.join()) {
+            Some(Ok(made)) => {
+                let made = made?;
+                self.background_time += made.seconds;
+                (made.symbolic, made.l_values)
+            }
+            // No thread started, or it panicked: here.
+            _ => {
+                let s = symbolic(p, self.perm.as_deref())?;
+                let l_values = vec![0.0; s.len_val()];
+                (s, l_values)
+            }
+        };
         let req = StackReq::any_of(&[
             s.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
             s.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
             s.solve_in_place_scratch::<f64>(1, par),
         ]);
         self.mem = Some(MemBuffer::new(req));
-        self.l_values = vec![0.0; s.len_val()];
+        self.l_values = l_values;
         self.chol = Some(s);
         stats.symbolic_cholesky += 1;
         self.symbolic_time += t0.elapsed().as_secs_f64();
@@ -416,12 +501,24 @@ impl LinearSolver {
         values: &[f64],
         rhs: &mut [f64],
         stats: &mut ReuseStats,
-    ) -> (Result<Factorization, String>, f64, f64) {
-        let t0 = std::time::Instant::now();
+    ) -> (Result<Factorization, String>, SolveTimes) {
+        let t0 = Instant::now();
         self.symbolic_time = 0.0;
+        self.numeric_time = 0.0;
+        self.triangular_time = 0.0;
+        self.background_time = 0.0;
         let r = self.solve(p, values, rhs, stats);
         let total = t0.elapsed().as_secs_f64();
-        (r, self.symbolic_time, total - self.symbolic_time)
+        (
+            r,
+            SolveTimes {
+                total,
+                symbolic: self.symbolic_time,
+                numeric: self.numeric_time,
+                triangular: self.triangular_time,
+                background: self.background_time,
+            },
+        )
     }
 
     /// `||K x - b|| <= 1e-8 ||b||` for the right-hand side of the last solve.
@@ -443,6 +540,14 @@ impl LinearSolver {
 /// The symbolic Cholesky factorisation of `p`'s lower triangle with faer's
 /// AMD (`perm = None`) or the permutation `perm` (`perm[new] = old`).
 fn symbolic(p: &Pattern, perm: Option<&[usize]>) -> Result<SymbolicCholesky<usize>, String> {
+    symbolic_of(p.symbolic(), perm)
+}
+
+/// [`symbolic`] of the CSC structure `sym`.
+fn symbolic_of(
+    sym: &faer::sparse::SymbolicSparseColMat<usize>,
+    perm: Option<&[usize]>,
+) -> Result<SymbolicCholesky<usize>, String> {
     let inv;
     let ord = match perm {
         None => SymmetricOrdering::Amd,
@@ -455,7 +560,7 @@ fn symbolic(p: &Pattern, perm: Option<&[usize]>) -> Result<SymbolicCholesky<usiz
             SymmetricOrdering::Custom(PermRef::new_checked(fwd, &inv, fwd.len()))
         }
     };
-    factorize_symbolic_cholesky(p.symbolic().rb(), Side::Lower, ord, CholeskySymbolicParams::default())
+    factorize_symbolic_cholesky(sym.rb(), Side::Lower, ord, CholeskySymbolicParams::default())
         .map_err(|e| format!("symbolic Cholesky: {e:?}"))
 }
 

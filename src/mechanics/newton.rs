@@ -503,16 +503,41 @@ enum Start {
 /// only: not deterministic, never part of the numerical output.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StepTimings {
+    /// `Setup::new`: validation, reference geometry, dof numbering, held
+    /// pieces, the tool's reach, `f_ext`, and the pattern cache
+    /// (`pattern`, included here).
+    pub setup: f64,
+    /// Of `setup`: [`Reuse`]'s pattern build (and a nested-dissection
+    /// ordering) when the mesh or numbering changed, its key comparison otherwise.
+    pub pattern: f64,
     /// Element loops that assemble the tangent (and residual).
     pub assembly: f64,
-    /// Element loops that only evaluate the residual (line search).
+    /// Element loops that only evaluate the residual (the predicted start,
+    /// the line search's trials).
     pub residual: f64,
-    /// Symbolic factorisations (ordering + structure).
+    /// Number of residual-only evaluations in `residual`.
+    pub residuals: u32,
+    /// Symbolic factorisations (ordering + structure) on the Newton loop's
+    /// thread: with more than one factorisation thread only the wait for the
+    /// one started by [`Reuse`] on its own thread.
     pub symbolic: f64,
-    /// Numeric factorisations and triangular solves.
+    /// The symbolic factorisation's own seconds on its thread (overlapping
+    /// the start of the iteration; not in `total`'s sum of parts).
+    pub symbolic_background: f64,
+    /// Numeric factorisations and triangular solves (`numeric` + `triangular`
+    /// + the solver's copies and checks).
     pub factor_solve: f64,
+    /// Of `factor_solve`: the numeric factorisations.
+    pub numeric: f64,
+    /// Of `factor_solve`: the triangular solves.
+    pub triangular: f64,
     /// Number of linear solves.
     pub solves: u32,
+    /// `Setup::finish`: the end state's evaluation, `F` and stresses per
+    /// triangle, reactions, the contact report.
+    pub finish: f64,
+    /// The whole of [`solve_step`].
+    pub total: f64,
 }
 
 /// Errors of a load step.
@@ -1015,9 +1040,20 @@ impl Ctx<'_> {
 /// updating `reuse` (pass `&mut Reuse::default()` for a fresh cache; the
 /// results do not depend on it).
 pub fn solve_step(p: &StepProblem, reuse: &mut Reuse) -> Result<StepSolution, SolveError> {
+    let t0 = Instant::now();
     let setup = Setup::new(p, reuse)?;
+    let t_setup = t0.elapsed().as_secs_f64();
     let converged = setup.sub_increments(reuse)?;
-    setup.finish(converged)
+    let t1 = Instant::now();
+    let pattern = setup.t_pattern;
+    let mut sol = setup.finish(converged)?;
+    let tm = &mut sol.timings;
+    tm.finish = t1.elapsed().as_secs_f64();
+    tm.setup = t_setup;
+    tm.pattern = pattern;
+    tm.total = t0.elapsed().as_secs_f64();
+    reuse.last_timings = *tm;
+    Ok(sol)
 }
 
 /// The discrete system of step `p` at the positions `x` (all particles),
@@ -1330,6 +1366,8 @@ struct Setup<'a> {
     loose_pieces: Vec<HeldPiece>,
     /// With dynamics: velocity and acceleration per dof at the step's start.
     start_motion: Option<(Vec<f64>, Vec<f64>)>,
+    /// Seconds of [`Reuse::prepare`] ([`StepTimings::pattern`]).
+    t_pattern: f64,
 }
 
 impl<'a> Setup<'a> {
@@ -1372,7 +1410,15 @@ impl<'a> Setup<'a> {
             }
         }
         let (eq, n_eq) = number_equations(&in_mesh, &presc);
-        reuse.prepare(p.triangles, &eq, n_eq, p.element == ElementKind::FBar);
+        let t_pattern = Instant::now();
+        reuse.prepare(
+            p.triangles,
+            &eq,
+            n_eq,
+            p.element == ElementKind::FBar,
+            p.options.factor_threads,
+        );
+        let t_pattern = t_pattern.elapsed().as_secs_f64();
         let (f_ext, total_area) = external_forces(p, &geoms);
         let stabilised_pieces = reach.as_ref().map_or(0, |r| r.stabilised_pieces);
         let contact_box = reach.as_ref().map(|r| r.bbox);
@@ -1472,6 +1518,7 @@ impl<'a> Setup<'a> {
             predicted,
             loose_pieces,
             start_motion,
+            t_pattern,
         })
     }
 
@@ -2019,9 +2066,11 @@ impl Newton<'_, '_> {
                 ctx.p.xi[i][c]
             };
         }
-        let ev = ctx
-            .evaluate(&w.x, &mut w.r_full, None, None)
-            .map_err(|e| AttemptError::element(0, e))?;
+        let t_res = Instant::now();
+        let ev = ctx.evaluate(&w.x, &mut w.r_full, None, None);
+        self.timings.residual += t_res.elapsed().as_secs_f64();
+        self.timings.residuals += 1;
+        let ev = ev.map_err(|e| AttemptError::element(0, e))?;
         let rnorm = ctx.residual_norm(&w.r_full);
         self.predicted_residual = rnorm;
         Ok((ev, rnorm))
@@ -2144,6 +2193,7 @@ impl Newton<'_, '_> {
             let t_res = Instant::now();
             let trial = ctx.evaluate(&w.x_trial, &mut w.r_trial, None, None);
             self.timings.residual += t_res.elapsed().as_secs_f64();
+            self.timings.residuals += 1;
             let Ok(evt) = trial else {
                 s *= 0.5;
                 continue;
@@ -2185,11 +2235,14 @@ impl Newton<'_, '_> {
     /// Solves `K du = rhs` in place in `w.rhs` (the factorisation is
     /// recorded and timed).
     fn solve(&mut self, it: u32) -> Result<Factorization, AttemptError> {
-        let (r, symbolic, factor_solve) =
-            self.solver
-                .timed_solve(self.pattern, &self.w.kvals, &mut self.w.rhs, self.stats);
-        self.timings.symbolic += symbolic;
-        self.timings.factor_solve += factor_solve;
+        let (r, t) = self
+            .solver
+            .timed_solve(self.pattern, &self.w.kvals, &mut self.w.rhs, self.stats);
+        self.timings.symbolic += t.symbolic;
+        self.timings.symbolic_background += t.background;
+        self.timings.factor_solve += t.total - t.symbolic;
+        self.timings.numeric += t.numeric;
+        self.timings.triangular += t.triangular;
         self.timings.solves += 1;
         let fact = r.map_err(|e| AttemptError::new(it, e))?;
         self.worst_fact = self.worst_fact.max(fact);

@@ -85,19 +85,21 @@ pub struct RunOutcome {
 /// The run-folder names, also under their old paths.
 pub use super::run_dir::{step_files, step_path, RESUME_KEYS};
 
-/// Stamp the provenance of a stage's output in place.
+/// The provenance record of a stage's output.
+fn record<'a>(rep: &'a Report, input_hash: String, cl: &'a str) -> provenance::Record<'a> {
+    provenance::Record {
+        stage: rep.stage.as_str(),
+        step: rep.step,
+        command_line: cl,
+        parameters: rep.parameters.clone(),
+        input_hash,
+        options: None,
+    }
+}
+
+/// Stamp the provenance of a stage's output in place, with its data hash.
 fn stamp(st: &mut State, rep: &Report, input_hash: String, cl: &str) {
-    provenance::stamp(
-        st,
-        provenance::Record {
-            stage: rep.stage.as_str(),
-            step: rep.step,
-            command_line: cl,
-            parameters: rep.parameters.clone(),
-            input_hash,
-            options: None,
-        },
-    );
+    provenance::stamp(st, record(rep, input_hash, cl));
 }
 
 /// The data hash a stage's output was stamped with: the next stage's input hash.
@@ -133,12 +135,21 @@ impl StepWriter {
     }
 }
 
-/// Stamp an intermediate state; write it too when stages are kept.
+/// Stamp an intermediate state (detect, mesh, solve): with its data hash and
+/// written when stages are kept, otherwise without the hash
+/// ([`provenance::stamp_in_memory`]: the state goes on to the next stage in
+/// memory; only the step file is hashed, which is what resume and the run's
+/// chain read).
 fn stage_out(out: &mut Loaded, rep: &Report, input_hash: String, keep: Option<PathBuf>, cl: &str) -> Result<()> {
-    stamp(&mut out.state, rep, input_hash, cl);
     match keep {
-        Some(p) => Ok(out.state.write_as(&p, out.compression())?),
-        None => Ok(()),
+        Some(p) => {
+            stamp(&mut out.state, rep, input_hash, cl);
+            Ok(out.state.write_as(&p, out.compression())?)
+        }
+        None => {
+            provenance::stamp_in_memory(&mut out.state, record(rep, input_hash, cl));
+            Ok(())
+        }
     }
 }
 

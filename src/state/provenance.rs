@@ -279,6 +279,25 @@ pub fn up_to_date(out: &State, stage: &str, input_hash: &str, options: &Value) -
 /// one (none for init and detect, which start a step), write the new record
 /// and finally the data hash (so call it last).
 pub fn stamp(st: &mut State, rec: Record) {
+    stamp_with(st, rec, true);
+}
+
+/// What `data_hash` (and the next record's `input_hash`) holds for a state
+/// that `pfem run` handed to its next stage in memory without hashing it
+/// ([`stamp_in_memory`]).
+pub const NOT_HASHED: &str = "";
+
+/// [`stamp`] without the data hash: `/provenance@data_hash` is
+/// [`NOT_HASHED`]. For the outputs of detect, mesh and solve that `pfem run`
+/// hands on in memory and never writes: nothing reads their hash (a resume
+/// starts from a step file, whose own data hash and whose detect record's
+/// input hash chain the run), and hashing them cost three passes over the
+/// state per step.
+pub fn stamp_in_memory(st: &mut State, rec: Record) {
+    stamp_with(st, rec, false);
+}
+
+fn stamp_with(st: &mut State, rec: Record, hash: bool) {
     let hist = if matches!(rec.stage, "init" | "detect") {
         Vec::new()
     } else {
@@ -302,7 +321,7 @@ pub fn stamp(st: &mut State, rec: Record) {
     if let Some(o) = rec.options {
         st.set_attr(p, "options", Attr::Str(o.to_string()));
     }
-    let h = st.data_hash();
+    let h = if hash { st.data_hash() } else { NOT_HASHED.to_string() };
     st.set_attr(p, "data_hash", Attr::Str(h));
 }
 
