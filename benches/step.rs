@@ -45,6 +45,17 @@ fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
     (r, t.elapsed().as_secs_f64())
 }
 
+/// CPU seconds (user + system) of this process so far, all threads
+/// (`getrusage(RUSAGE_SELF)`). With `--threads 1` every stage runs on one
+/// thread, so a stage's CPU time is its work, whatever else the machine runs.
+fn cpu() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) };
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    s(u.ru_utime) + s(u.ru_stime)
+}
+
 /// Provenance as `pfem run` stamps it (the input hash is the previous
 /// state's recorded data hash): with the data hash for the step file
 /// (`hashed`, project's output), without it for the states handed on in
@@ -126,6 +137,8 @@ fn main() {
     let mut extra: Vec<(u64, u64, f64, FactorTiming)> = Vec::new();
     // per warm step: the solve's parts (see SOLVE_PARTS)
     let mut solve_parts: Vec<[f64; 11]> = Vec::new();
+    // per warm step: CPU seconds of detect, mesh, solve, project, hash, write, fact
+    let mut cpus: Vec<[f64; 7]> = Vec::new();
     println!(
         "{:>4} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>8} {:>4} {:>8} {:>6} | mesh same, symbolic reused, delaunay",
         "step", "detect", "mesh", "solve", "project", "hash", "write", "detect0", "mesh0", "solve0", "MB", "its", "fact", "ratio"
@@ -133,24 +146,43 @@ fn main() {
     let mut st = Loaded::new(st).expect("a valid state");
     for step in 1..=steps {
         // The warm path, as `pfem run` takes it: each stage's output moves on to the next stage.
+        let c0 = cpu();
         let ((mut d, rd), t_det) = time(|| detect::run(&st, &Default::default(), &mut geom).expect("detect"));
+        let c_det = cpu() - c0;
+        let c0 = cpu();
         let mut t_hash = stamp(&mut d.state, &rd, &st.state, false);
+        let mut c_hash = cpu() - c0;
         // The fresh path needs the same inputs: copies made outside the timings.
         let d_in = d.clone();
+        let c0 = cpu();
         let ((mut m, rm), t_mesh) = time(|| mesh::run(d, &geom).expect("mesh"));
+        let c_mesh = cpu() - c0;
+        let c0 = cpu();
         t_hash += stamp(&mut m.state, &rm, &d_in.state, false);
+        c_hash += cpu() - c0;
         let m_in = m.clone();
+        let c0 = cpu();
         let ((mut s, rs), t_solve) = time(|| solve::run(m, &Default::default(), &mut reuse).expect("solve"));
+        let c_solve = cpu() - c0;
         let tm = reuse.last_timings;
+        let c0 = cpu();
         t_hash += stamp(&mut s.state, &rs, &m_in.state, false);
+        c_hash += cpu() - c0;
         let s_state = s.state.clone();
+        let c0 = cpu();
         let ((mut p, rp), t_proj) = time(|| project::run(s).expect("project"));
+        let c_proj = cpu() - c0;
+        let c0 = cpu();
         t_hash += stamp(&mut p.state, &rp, &s_state, true);
+        c_hash += cpu() - c0;
         let file = dir.path().join(format!("step-{step:04}.h5"));
+        let c0 = cpu();
         let (_, t_write) = time(|| p.state.write_as(&file, p.compression()).expect("write"));
+        let c_write = cpu() - c0;
         let bytes = std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0);
         let iterations = rs.summary_value()["iterations"].as_u64().unwrap_or(0);
         // One numeric factorisation of the step's last matrix, as the solve did it.
+        let c0 = cpu();
         let ft = if step > 1 {
             Some(
                 reuse
@@ -161,6 +193,9 @@ fn main() {
         } else {
             None
         };
+        // CPU seconds of the timing's symbolic + numeric factorisation; the
+        // numeric part's share of it is taken as its wall-time share.
+        let c_fact = ft.map_or(f64::NAN, |f| (cpu() - c0) * f.numeric / (f.numeric + f.symbolic));
         let step_s = t_det + t_mesh + t_solve + t_proj + t_hash + t_write;
         // The fresh path on the same input: new caches, same results.
         let (t_det0, t_mesh0, t_solve0) = if fresh {
@@ -218,7 +253,11 @@ fn main() {
             parts[0], parts[1], parts[2], tm.solves, parts[3], tm.residuals, parts[4], tm.symbolic_background, parts[5], parts[6], parts[7],
             parts[8], parts[9], parts[10]
         );
+        println!(
+            "       cpu [s]: detect {c_det:.4} mesh {c_mesh:.4} solve {c_solve:.3} project {c_proj:.4} hash {c_hash:.4} write {c_write:.4} fact {c_fact:.3}"
+        );
         if let Some(ft) = ft {
+            cpus.push([c_det, c_mesh, c_solve, c_proj, c_hash, c_write, c_fact]);
             solve_parts.push(parts);
             rows.push([
                 t_det, t_mesh, t_solve, t_proj, t_hash, t_write, t_det0, t_mesh0, t_solve0,
@@ -304,11 +343,19 @@ fn main() {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    let parts_kv: String = SOLVE_PARTS
+    let mut parts_kv: String = SOLVE_PARTS
         .iter()
         .enumerate()
         .map(|(k, name)| format!(" s_{name}={:.6}", part(k)))
         .collect();
+    let cpu_col = |k: usize| median(cpus.iter().map(|r| r[k]).collect());
+    for (k, name) in ["detect", "mesh", "solve", "project", "hash", "write", "fact"].iter().enumerate() {
+        parts_kv.push_str(&format!(" cpu_{name}={:.6}", cpu_col(k)));
+    }
+    parts_kv.push_str(&format!(
+        " cpu_step={:.6}",
+        median(cpus.iter().map(|r| r[..6].iter().sum()).collect())
+    ));
     println!(
         "scaling{parts_kv} particles={particles} threads={threads} detect={:.6} mesh={:.6} solve={:.6} project={:.6} hash={:.6} write={:.6} \
          step={step_s:.6} step_nowrite={step_nowrite:.6} fact={fact:.6} iterations={its} ratio={ratio:.4} bytes={bytes} \

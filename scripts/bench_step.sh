@@ -87,6 +87,15 @@ def slope(key, per_iteration=False):
     my = sum(p[1] for p in pts) / len(pts)
     return sum((x - mx) * (y - my) for x, y in pts) / sum((x - mx) ** 2 for x, _ in pts)
 
+cpu = [s for s in stages if "cpu_" + s in rows[0]]
+if cpu:
+    print()
+    print("CPU seconds (getrusage, all threads of the process; with THREADS=1 a stage's own work):")
+    print("| particles | " + " | ".join(f"{s} [cpu s]" for s in cpu) + " |")
+    print("|---:" * (len(cpu) + 1) + "|")
+    for r in rows:
+        print(f"| {int(r['particles']):,} | " + " | ".join(f"{r['cpu_' + s]:.4g}" for s in cpu) + " |")
+
 if len(rows) >= 2:
     print()
     print("log-log slopes over", ", ".join(f"{int(r['particles']):,}" for r in rows), "particles (least squares):")
@@ -94,6 +103,11 @@ if len(rows) >= 2:
     print("|---:" * (len(stages) + 3) + "|")
     print("| " + " | ".join(f"{slope(s):.2f}" for s in stages)
           + f" | {slope('solve', True):.2f} | {slope('nnz_l'):.2f} | {slope('flops'):.2f} |")
+    if cpu:
+        print("CPU-time slopes:")
+        print("| " + " | ".join(cpu) + " |")
+        print("|---:" * len(cpu) + "|")
+        print("| " + " | ".join(f"{slope('cpu_' + s):.2f}" for s in cpu) + " |")
     print("nested dissection's bounds for a 2D mesh: factorisation time (flops) N^1.5, fill N log N (slope ~1.1 here)")
 EOF
 echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
