@@ -349,7 +349,10 @@ fn main() {
         .map(|(k, name)| format!(" s_{name}={:.6}", part(k)))
         .collect();
     let cpu_col = |k: usize| median(cpus.iter().map(|r| r[k]).collect());
-    for (k, name) in ["detect", "mesh", "solve", "project", "hash", "write", "fact"].iter().enumerate() {
+    for (k, name) in ["detect", "mesh", "solve", "project", "hash", "write", "fact"]
+        .iter()
+        .enumerate()
+    {
         parts_kv.push_str(&format!(" cpu_{name}={:.6}", cpu_col(k)));
     }
     parts_kv.push_str(&format!(

@@ -104,6 +104,47 @@ impl Factorization {
     }
 }
 
+/// Wall-clock time spent in the parts of a step (seconds). Informative
+/// only: not deterministic, never part of the numerical output.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTimings {
+    /// `Setup::new`: validation, reference geometry, dof numbering, held
+    /// pieces, the tool's reach, `f_ext`, and the pattern cache
+    /// (`pattern`, included here).
+    pub setup: f64,
+    /// Of `setup`: [`Reuse`]'s pattern build (and a nested-dissection
+    /// ordering) when the mesh or numbering changed, its key comparison otherwise.
+    pub pattern: f64,
+    /// Element loops that assemble the tangent (and residual).
+    pub assembly: f64,
+    /// Element loops that only evaluate the residual (the predicted start,
+    /// the line search's trials).
+    pub residual: f64,
+    /// Number of residual-only evaluations in `residual`.
+    pub residuals: u32,
+    /// Symbolic factorisations (ordering + structure) on the Newton loop's
+    /// thread: with more than one factorisation thread only the wait for the
+    /// one started by [`Reuse`] on its own thread.
+    pub symbolic: f64,
+    /// The symbolic factorisation's own seconds on its thread (overlapping
+    /// the start of the iteration; not in `total`'s sum of parts).
+    pub symbolic_background: f64,
+    /// Numeric factorisations and triangular solves (`numeric` + `triangular`
+    /// + the solver's copies and checks).
+    pub factor_solve: f64,
+    /// Of `factor_solve`: the numeric factorisations.
+    pub numeric: f64,
+    /// Of `factor_solve`: the triangular solves.
+    pub triangular: f64,
+    /// Number of linear solves.
+    pub solves: u32,
+    /// `Setup::finish`: the end state's evaluation, `F` and stresses per
+    /// triangle, reactions, the contact report.
+    pub finish: f64,
+    /// The whole of `newton::solve_step`.
+    pub total: f64,
+}
+
 /// Counters of what a [`Reuse`] cache saved.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ReuseStats {
@@ -133,7 +174,7 @@ pub struct Reuse {
     pub ordering: FillOrdering,
     /// Where the last [`crate::mechanics::newton::solve_step`] with this
     /// cache spent its time (informative, for benchmarks).
-    pub last_timings: crate::mechanics::newton::StepTimings,
+    pub last_timings: StepTimings,
 }
 
 impl std::fmt::Debug for Reuse {
