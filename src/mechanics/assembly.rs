@@ -446,7 +446,7 @@ mod tests {
             assert_eq!(fast.symbolic().row_idx(), general.symbolic().row_idx());
             assert_eq!(fast.scatter, general.scatter);
             assert_eq!(fast.diag, general.diag);
-            assert!(fast.scatter.iter().any(|&s| s == NONE) && fast.scatter.iter().any(|&s| s != NONE));
+            assert!(fast.scatter.contains(&NONE) && fast.scatter.iter().any(|&s| s != NONE));
         }
         // A numbering out of dof order takes the general construction.
         assert!(!numbered_in_dof_order(&[1, 0]));
