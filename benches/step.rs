@@ -45,24 +45,62 @@ fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
     (r, t.elapsed().as_secs_f64())
 }
 
+/// CPU seconds (user + system) of this process so far, all threads
+/// (`getrusage(RUSAGE_SELF)`). With `--threads 1` every stage runs on one
+/// thread, so a stage's CPU time is its work, whatever else the machine runs.
+fn cpu() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) };
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    s(u.ru_utime) + s(u.ru_stime)
+}
+
 /// Provenance as `pfem run` stamps it (the input hash is the previous
-/// state's data hash); returns the seconds it took (mostly the data hash).
-fn stamp(st: &mut State, rep: &Report, input: &State) -> f64 {
+/// state's recorded data hash): with the data hash for the step file
+/// (`hashed`, project's output), without it for the states handed on in
+/// memory (detect, mesh, solve: [`pfem::state::provenance::stamp_in_memory`]);
+/// returns the seconds it took (mostly the data hash).
+fn stamp(st: &mut State, rep: &Report, input: &State, hashed: bool) -> f64 {
     let t = Instant::now();
     let input_hash = input.attr_str("/provenance", "data_hash").unwrap_or("").to_string();
-    pfem::state::provenance::stamp(
-        st,
-        pfem::state::provenance::Record {
-            stage: rep.stage.as_str(),
-            step: rep.step,
-            command_line: "bench",
-            parameters: rep.parameters.clone(),
-            input_hash,
-            options: None,
-        },
-    );
+    let rec = pfem::state::provenance::Record {
+        stage: rep.stage.as_str(),
+        step: rep.step,
+        command_line: "bench",
+        parameters: rep.parameters.clone(),
+        input_hash,
+        options: None,
+    };
+    if hashed {
+        pfem::state::provenance::stamp(st, rec);
+    } else {
+        pfem::state::provenance::stamp_in_memory(st, rec);
+    }
     t.elapsed().as_secs_f64()
 }
+
+/// The parts of a warm solve, medians printed per warm step and in the
+/// `scaling` line as `s_NAME=` ([`Reuse::last_timings`]): `solve_step`'s
+/// setup (of it: the pattern cache), tangent assembly, residual-only
+/// evaluations, symbolic factorisation (the wait for it, when it runs on a
+/// thread of its own) and numeric factorisations, triangular solves, the
+/// solver's copies and checks, the end state (`finish`), the rest of the
+/// Newton loop, and what `solve::run` does around `solve_step` (reading the
+/// fields, the end state's eigenvalues, writing the solution into the state).
+const SOLVE_PARTS: [&str; 11] = [
+    "setup",
+    "pattern",
+    "assembly",
+    "residual",
+    "symbolic",
+    "numeric",
+    "triangular",
+    "solver_other",
+    "finish",
+    "newton_other",
+    "stage",
+];
 
 fn main() {
     if let Some(t) = arg("--threads") {
@@ -83,7 +121,7 @@ fn main() {
     sets.extend(argv.windows(2).filter(|w| w[0] == "--set").map(|w| w[1].clone()));
     let (mut st, rep, _) = pipeline::init(&scene, &sets).expect("init");
     let empty = State::new();
-    stamp(&mut st, &rep, &empty);
+    stamp(&mut st, &rep, &empty, true);
     let particles = rep.summary_value()["particles"].as_u64().unwrap_or(0);
     println!(
         "{scene_rel} {sets:?}, spacing {spacing} mm: {particles} particles, {count} steps in the scene, {steps} measured, {threads} threads{}",
@@ -97,6 +135,10 @@ fn main() {
     let mut rows: Vec<[f64; 9]> = Vec::new();
     // per warm step: file bytes, Newton iterations, factorisation (s), its fill
     let mut extra: Vec<(u64, u64, f64, FactorTiming)> = Vec::new();
+    // per warm step: the solve's parts (see SOLVE_PARTS)
+    let mut solve_parts: Vec<[f64; 11]> = Vec::new();
+    // per warm step: CPU seconds of detect, mesh, solve, project, hash, write, fact
+    let mut cpus: Vec<[f64; 7]> = Vec::new();
     println!(
         "{:>4} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>8} {:>4} {:>8} {:>6} | mesh same, symbolic reused, delaunay",
         "step", "detect", "mesh", "solve", "project", "hash", "write", "detect0", "mesh0", "solve0", "MB", "its", "fact", "ratio"
@@ -104,23 +146,43 @@ fn main() {
     let mut st = Loaded::new(st).expect("a valid state");
     for step in 1..=steps {
         // The warm path, as `pfem run` takes it: each stage's output moves on to the next stage.
+        let c0 = cpu();
         let ((mut d, rd), t_det) = time(|| detect::run(&st, &Default::default(), &mut geom).expect("detect"));
-        let mut t_hash = stamp(&mut d.state, &rd, &st.state);
+        let c_det = cpu() - c0;
+        let c0 = cpu();
+        let mut t_hash = stamp(&mut d.state, &rd, &st.state, false);
+        let mut c_hash = cpu() - c0;
         // The fresh path needs the same inputs: copies made outside the timings.
         let d_in = d.clone();
+        let c0 = cpu();
         let ((mut m, rm), t_mesh) = time(|| mesh::run(d, &geom).expect("mesh"));
-        t_hash += stamp(&mut m.state, &rm, &d_in.state);
+        let c_mesh = cpu() - c0;
+        let c0 = cpu();
+        t_hash += stamp(&mut m.state, &rm, &d_in.state, false);
+        c_hash += cpu() - c0;
         let m_in = m.clone();
+        let c0 = cpu();
         let ((mut s, rs), t_solve) = time(|| solve::run(m, &Default::default(), &mut reuse).expect("solve"));
-        t_hash += stamp(&mut s.state, &rs, &m_in.state);
+        let c_solve = cpu() - c0;
+        let tm = reuse.last_timings;
+        let c0 = cpu();
+        t_hash += stamp(&mut s.state, &rs, &m_in.state, false);
+        c_hash += cpu() - c0;
         let s_state = s.state.clone();
+        let c0 = cpu();
         let ((mut p, rp), t_proj) = time(|| project::run(s).expect("project"));
-        t_hash += stamp(&mut p.state, &rp, &s_state);
+        let c_proj = cpu() - c0;
+        let c0 = cpu();
+        t_hash += stamp(&mut p.state, &rp, &s_state, true);
+        c_hash += cpu() - c0;
         let file = dir.path().join(format!("step-{step:04}.h5"));
+        let c0 = cpu();
         let (_, t_write) = time(|| p.state.write_as(&file, p.compression()).expect("write"));
+        let c_write = cpu() - c0;
         let bytes = std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0);
         let iterations = rs.summary_value()["iterations"].as_u64().unwrap_or(0);
         // One numeric factorisation of the step's last matrix, as the solve did it.
+        let c0 = cpu();
         let ft = if step > 1 {
             Some(
                 reuse
@@ -131,15 +193,18 @@ fn main() {
         } else {
             None
         };
+        // CPU seconds of the timing's symbolic + numeric factorisation; the
+        // numeric part's share of it is taken as its wall-time share.
+        let c_fact = ft.map_or(f64::NAN, |f| (cpu() - c0) * f.numeric / (f.numeric + f.symbolic));
         let step_s = t_det + t_mesh + t_solve + t_proj + t_hash + t_write;
         // The fresh path on the same input: new caches, same results.
         let (t_det0, t_mesh0, t_solve0) = if fresh {
             let ((mut d0, rd0), t_det0) =
                 time(|| detect::run(&st, &Default::default(), &mut GeomCache::default()).expect("detect"));
-            stamp(&mut d0.state, &rd0, &st.state);
+            stamp(&mut d0.state, &rd0, &st.state, false);
             let d0_hash = d0.state.data_hash();
             let ((mut m0, rm0), t_mesh0) = time(|| mesh::run(d0, &GeomCache::default()).expect("mesh"));
-            stamp(&mut m0.state, &rm0, &d_in.state);
+            stamp(&mut m0.state, &rm0, &d_in.state, false);
             for (a, b, what) in [
                 (d_in.state.data_hash(), d0_hash, "detect"),
                 (m_in.state.data_hash(), m0.state.data_hash(), "mesh"),
@@ -148,7 +213,7 @@ fn main() {
             }
             let ((mut s0, rs0), t_solve0) =
                 time(|| solve::run(m_in.clone(), &Default::default(), &mut Reuse::default()).expect("solve"));
-            stamp(&mut s0.state, &rs0, &m_in.state);
+            stamp(&mut s0.state, &rs0, &m_in.state, false);
             assert!(
                 s0.state.data_hash() == s_state.data_hash(),
                 "step {step}: reusing the factorisation changed the solution"
@@ -166,7 +231,34 @@ fn main() {
             step_s / ((iterations + 1) as f64 * fact),
             rs.summary_value()["symbolic_reused"], rd.summary_value().get("delaunay").cloned().unwrap_or_default()
         );
+        // Where the solve went: solve_step's parts, and the stage around it.
+        let newton_other = tm.total - tm.setup - tm.finish - tm.assembly - tm.residual - tm.symbolic - tm.factor_solve;
+        let parts = [
+            tm.setup,
+            tm.pattern,
+            tm.assembly,
+            tm.residual,
+            tm.symbolic,
+            tm.numeric,
+            tm.triangular,
+            tm.factor_solve - tm.numeric - tm.triangular,
+            tm.finish,
+            newton_other,
+            t_solve - tm.total,
+        ];
+        println!(
+            "       solve: setup {:.4} (pattern {:.4}) | assembly {:.4} ({} tangents) | residual {:.4} ({} evaluations) | \
+             symbolic {:.4} (own thread {:.4}) | numeric {:.4} | triangular {:.4} | solver other {:.4} | finish {:.4} | newton other {:.4} | \
+             stage outside solve_step {:.4}",
+            parts[0], parts[1], parts[2], tm.solves, parts[3], tm.residuals, parts[4], tm.symbolic_background, parts[5], parts[6], parts[7],
+            parts[8], parts[9], parts[10]
+        );
+        println!(
+            "       cpu [s]: detect {c_det:.4} mesh {c_mesh:.4} solve {c_solve:.3} project {c_proj:.4} hash {c_hash:.4} write {c_write:.4} fact {c_fact:.3}"
+        );
         if let Some(ft) = ft {
+            cpus.push([c_det, c_mesh, c_solve, c_proj, c_hash, c_write, c_fact]);
+            solve_parts.push(parts);
             rows.push([
                 t_det, t_mesh, t_solve, t_proj, t_hash, t_write, t_det0, t_mesh0, t_solve0,
             ]);
@@ -241,8 +333,34 @@ fn main() {
             p.diagonal_flops
         );
     }
+    let part = |k: usize| median(solve_parts.iter().map(|r| r[k]).collect());
     println!(
-        "scaling particles={particles} threads={threads} detect={:.6} mesh={:.6} solve={:.6} project={:.6} hash={:.6} write={:.6} \
+        "  solve's parts: {}",
+        SOLVE_PARTS
+            .iter()
+            .enumerate()
+            .map(|(k, name)| format!("{name} {:.4}", part(k)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let mut parts_kv: String = SOLVE_PARTS
+        .iter()
+        .enumerate()
+        .map(|(k, name)| format!(" s_{name}={:.6}", part(k)))
+        .collect();
+    let cpu_col = |k: usize| median(cpus.iter().map(|r| r[k]).collect());
+    for (k, name) in ["detect", "mesh", "solve", "project", "hash", "write", "fact"]
+        .iter()
+        .enumerate()
+    {
+        parts_kv.push_str(&format!(" cpu_{name}={:.6}", cpu_col(k)));
+    }
+    parts_kv.push_str(&format!(
+        " cpu_step={:.6}",
+        median(cpus.iter().map(|r| r[..6].iter().sum()).collect())
+    ));
+    println!(
+        "scaling{parts_kv} particles={particles} threads={threads} detect={:.6} mesh={:.6} solve={:.6} project={:.6} hash={:.6} write={:.6} \
          step={step_s:.6} step_nowrite={step_nowrite:.6} fact={fact:.6} iterations={its} ratio={ratio:.4} bytes={bytes} \
          nnz_l={} stored={} nnz_a={} flops={:.6e} equations={}",
         col(0),
