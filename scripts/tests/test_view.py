@@ -27,7 +27,7 @@ def test_init_state_is_a_point_cloud(states):
     g = view(states["init"])
     with h5py.File(states["init"], "r") as h:
         assert h.attrs["schema"] == "pfem-state"
-        assert int(h.attrs["schema_version"]) == 4
+        assert int(h.attrs["schema_version"]) == 5
         assert h.attrs["stage"] == "init"
         ids = h["particles/id"][...]
         x = h["particles/x"][...]

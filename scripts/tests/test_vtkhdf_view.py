@@ -164,7 +164,7 @@ def check_state_view(path, mb, series=False):
 def test_the_view_of_every_stage_matches_the_state(states, stage):
     path = states[stage]
     with h5py.File(path, "r") as h:
-        assert int(h.attrs["schema_version"]) == 4
+        assert int(h.attrs["schema_version"]) == 5
         assert h["particles/F"].shape == (25, 4)
     info = check_state_view(path, read_vtk(path))
     fd = arrays(read_vtk(path).GetFieldData())

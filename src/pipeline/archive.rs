@@ -25,7 +25,7 @@
 //!
 //! Datasets of 4,096 values or more are chunked and compressed (deflate; a
 //! chunked dataset costs kilobytes of index, more than a small one holds). The steps
-//! may be of state schema v1 to v4 (a run resumed by a newer pfem holds several).
+//! may be of state schema v1 to v5 (a run resumed by a newer pfem holds several).
 
 use std::path::Path;
 

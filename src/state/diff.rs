@@ -443,6 +443,7 @@ pub fn diff(a: &State, b: &State, default: Tol, tols: &BTreeMap<String, Tol>) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::state::SCHEMA_VERSION;
     use crate::Mat2;
 
     fn st(order: &[usize]) -> State {
@@ -532,7 +533,7 @@ mod tests {
         let r = diff(&v2, &v3, exact, &BTreeMap::new());
         assert!(r.same, "{:#?}", r.entries);
         let e = r.entries.iter().find(|e| e.path == "/@schema_version").unwrap();
-        assert!(e.summary.contains("versions 2 and 4"), "{e:?}");
+        assert!(e.summary.contains(&format!("versions 2 and {SCHEMA_VERSION}")), "{e:?}");
         // ... and a changed component of one tensor is found, by particle id.
         let mut w = v3.clone();
         let mut g = f;

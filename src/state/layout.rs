@@ -1,5 +1,5 @@
 //! The fixed names of the state file (docs/state-layout.md,
-//! `schemas/pfem-state-v4.json`) as typed keys, and typed views of the groups
+//! `schemas/pfem-state-v5.json`) as typed keys, and typed views of the groups
 //! the stages read. A path literal of the layout is written here once; the
 //! stages read and write through these names. The [`State`] tree stays the
 //! serialisation layer (hash, diff, validate, archive, VTKHDF view): datasets

@@ -1,4 +1,4 @@
-//! The state file: an HDF5 file with a versioned layout (`schemas/pfem-state-v4.json`;
+//! The state file: an HDF5 file with a versioned layout (`schemas/pfem-state-v5.json`;
 //! files of v1 and v2 are read too).
 //!
 //! In memory a [`State`] is a tree of named arrays and attributes, kept in

@@ -1,9 +1,10 @@
 //! Validation of a [`State`] against the machine-readable schema of its
-//! version, `schemas/pfem-state-v1.json`, `-v2.json`, `-v3.json` or
-//! `-v4.json` (all embedded in the binary; v2 differs from v1 in the meaning
-//! of `/provenance@history` only, v3 from v2 in the shape of the tensors:
-//! `n x 4` rows `xx, xy, yx, yy` instead of `n x 2 x 2`, v4 from v3 by the
-//! optional J2 history datasets).
+//! version, `schemas/pfem-state-v1.json` to `-v5.json` (all embedded in the
+//! binary; v2 differs from v1 in the meaning of `/provenance@history` only,
+//! v3 from v2 in the shape of the tensors: `n x 4` rows `xx, xy, yx, yy`
+//! instead of `n x 2 x 2`, v4 from v3 by the optional J2 history datasets,
+//! v5 from v4 by the in-memory records of `/provenance@history` and the
+//! optional datasets of `tool.keep_apart`).
 //!
 //! Checks, each reported with its path: root attributes and their values,
 //! groups required by the file's stage, dataset dtype and shape (symbols such
@@ -20,6 +21,7 @@ pub const SCHEMA_V1: &str = include_str!("../../schemas/pfem-state-v1.json");
 pub const SCHEMA_V2: &str = include_str!("../../schemas/pfem-state-v2.json");
 pub const SCHEMA_V3: &str = include_str!("../../schemas/pfem-state-v3.json");
 pub const SCHEMA_V4: &str = include_str!("../../schemas/pfem-state-v4.json");
+pub const SCHEMA_V5: &str = include_str!("../../schemas/pfem-state-v5.json");
 
 /// One problem found in a file.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -34,7 +36,7 @@ impl std::fmt::Display for Problem {
     }
 }
 
-/// The embedded schema of `version` (v4 for any but 1, 2 and 3: [`State::read`]
+/// The embedded schema of `version` (v5 for any but 1 to 4: [`State::read`]
 /// refuses unknown versions before this), parsed once per process.
 fn schema(version: Option<i64>) -> &'static Value {
     use std::sync::OnceLock;
@@ -42,11 +44,13 @@ fn schema(version: Option<i64>) -> &'static Value {
     static V2: OnceLock<Value> = OnceLock::new();
     static V3: OnceLock<Value> = OnceLock::new();
     static V4: OnceLock<Value> = OnceLock::new();
+    static V5: OnceLock<Value> = OnceLock::new();
     let (cell, text) = match version {
         Some(1) => (&V1, SCHEMA_V1),
         Some(2) => (&V2, SCHEMA_V2),
         Some(3) => (&V3, SCHEMA_V3),
-        _ => (&V4, SCHEMA_V4),
+        Some(4) => (&V4, SCHEMA_V4),
+        _ => (&V5, SCHEMA_V5),
     };
     cell.get_or_init(|| serde_json::from_str(text).expect("embedded schema is valid JSON"))
 }

@@ -14,9 +14,9 @@ use crate::{Mat2, Point};
 /// Layout identifier stored in the root attribute `schema`.
 pub const SCHEMA_NAME: &str = "pfem-state";
 /// Major schema version this program writes.
-pub const SCHEMA_VERSION: i64 = 4;
+pub const SCHEMA_VERSION: i64 = 5;
 /// Major schema versions this program reads (`schemas/pfem-state-v<k>.json`).
-pub const SCHEMA_VERSIONS_READ: [i64; 4] = [1, 2, 3, 4];
+pub const SCHEMA_VERSIONS_READ: [i64; 5] = [1, 2, 3, 4, 5];
 /// Layout identifier of an archive of a run (`pfem archive`).
 pub const ARCHIVE_SCHEMA_NAME: &str = "pfem-archive";
 /// Groups that are not part of the content hash: provenance describes the
@@ -159,7 +159,7 @@ pub enum StateError {
     NotPfem { file: PathBuf, found: Option<String> },
     #[error("{file}: not a regular file")]
     NotRegular { file: PathBuf },
-    #[error("{file}: schema version {found} is not supported by this pfem (reads versions 1, 2, 3 and 4); upgrade pfem or re-run `pfem init` on the scene")]
+    #[error("{file}: schema version {found} is not supported by this pfem (reads versions 1 to 5); upgrade pfem or re-run `pfem init` on the scene")]
     UnknownVersion { file: PathBuf, found: i64 },
     #[error("{file}: {path}: {what}")]
     Invalid { file: PathBuf, path: String, what: String },

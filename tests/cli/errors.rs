@@ -208,25 +208,25 @@ fn unknown_schema_version_and_name() {
     let d = staged();
     let p = d.path();
     // Rewrite the root attribute with the HDF5 library directly.
-    fs::copy(p.join("a.h5"), p.join("v5.h5")).unwrap();
+    fs::copy(p.join("a.h5"), p.join("v6.h5")).unwrap();
     with_h5(|| {
-        let h = hdf5::File::open_rw(p.join("v5.h5")).unwrap();
+        let h = hdf5::File::open_rw(p.join("v6.h5")).unwrap();
         h.delete_attr("schema_version").unwrap();
         h.new_attr::<i64>()
             .shape(())
             .create("schema_version")
             .unwrap()
-            .write_scalar(&5i64)
+            .write_scalar(&6i64)
             .unwrap();
     });
     fails_cleanly(
         p,
-        &["detect", "v5.h5", "-o", "o.h5"],
+        &["detect", "v6.h5", "-o", "o.h5"],
         "o.h5",
-        &["v5.h5", "schema version 5"],
+        &["v6.h5", "schema version 6"],
     );
-    let r = pfem(p, &["validate", "v5.h5"]);
-    assert_error(&r, BAD_INPUT, &["v5.h5", "schema version 5"]);
+    let r = pfem(p, &["validate", "v6.h5"]);
+    assert_error(&r, BAD_INPUT, &["v6.h5", "schema version 6"]);
 
     fs::copy(p.join("a.h5"), p.join("other.h5")).unwrap();
     with_h5(|| {

@@ -270,7 +270,37 @@ fn info_json_has_step_stage_sizes_and_history() {
     // `pfem info RUN` rebuilds the whole history from the step files.
     pfem(p, &["run", "scene.toml", "-o", "run", "--until", "2", "-q"]).ok();
     let j2 = json(&pfem(p, &["info", "--json", "run/step-0002.h5"]).ok());
-    assert_eq!(j2["provenance"].as_array().unwrap().len(), 4);
+    let recs = j2["provenance"].as_array().unwrap();
+    assert_eq!(recs.len(), 4);
+    // The states pfem run handed on in memory were not hashed (schema v5):
+    // detect, mesh and solve hold data_hash "", mesh, solve and project
+    // input_hash ""; detect's input is the step file before, project's data
+    // hash the file's own.
+    let stages: Vec<&str> = recs.iter().map(|r| r["stage"].as_str().unwrap()).collect();
+    assert_eq!(stages, ["detect", "mesh", "solve", "project"]);
+    for (k, r) in recs.iter().enumerate() {
+        assert_eq!(r["data_hash"] == "", k < 3, "{r}");
+        assert_eq!(r["input_hash"] == "", k > 0, "{r}");
+    }
+    assert_eq!(
+        recs[0]["input_hash"].as_str().unwrap(),
+        data_hash(&p.join("run/step-0001.h5"))
+    );
+    assert_eq!(
+        recs[3]["data_hash"].as_str().unwrap(),
+        data_hash(&p.join("run/step-0002.h5"))
+    );
+    // With --keep-stages every stage file is written, and hashed.
+    pfem(
+        p,
+        &["run", "scene.toml", "-o", "kept", "--until", "2", "--keep-stages", "-q"],
+    )
+    .ok();
+    let jk = json(&pfem(p, &["info", "--json", "kept/step-0002.h5"]).ok());
+    for r in jk["provenance"].as_array().unwrap() {
+        assert_ne!(r["data_hash"], "", "{r}");
+        assert_ne!(r["input_hash"], "", "{r}");
+    }
     let jr = json(&pfem(p, &["info", "--json", "run"]).ok());
     assert_eq!(jr["chain_complete"], true, "{jr}");
     let h2 = jr["history"].as_array().unwrap();

@@ -310,19 +310,24 @@ fn resumed_and_archived(
 
 // ------------------------------------------------------------ schema v3
 
-/// The v3 fixture (before the J2 datasets of v4) reads and validates
-/// against v3, and a neo-Hooke run of this pfem (v4) has exactly its values:
-/// `pfem diff` at zero tolerance, both ways, for every step file (the data
-/// hashes differ by `/@schema_version` only). Resumed, it continues into
-/// v4 files equal at zero tolerance to the uninterrupted v4 run, and the
-/// archive keeps both versions.
-#[test]
-fn v3_run_folder_reads_validates_and_equals_a_v4_run() {
+/// The run folder `tests/fixtures/<fixture>` of schema version `older`
+/// (steps 0-2 of the small scene with `sets`) reads and validates against
+/// `older`, and a run of this pfem with the same scene has exactly its
+/// values: `pfem diff` at zero tolerance, both ways, for every step file
+/// (the data hashes differ by `/@schema_version`). Resumed, it continues
+/// into current files equal at zero tolerance to the uninterrupted run,
+/// and the archive keeps both versions. `each` checks more of every fresh
+/// step file.
+fn fixture_equals_a_current_run(fixture: &str, older: i64, sets: &[&str], each: impl Fn(&pfem::state::State)) {
     let d = tempfile::tempdir().unwrap();
     let p = d.path();
-    copy_dir(&repo("tests/fixtures/v3-run"), &p.join("run"));
+    copy_dir(&repo(&format!("tests/fixtures/{fixture}")), &p.join("run"));
     fs::copy(repo("tests/fixtures/small.toml"), p.join("small.toml")).unwrap();
-    pfem(p, &["run", "small.toml", "-o", "fresh", "-q"]).ok();
+    let mut args = vec!["run", "small.toml", "-o", "fresh", "-q"];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    pfem(p, &args).ok();
     let step = |k: u32| p.join(format!("run/step-{k:04}.h5"));
     let fresh = |k: u32| p.join(format!("fresh/step-{k:04}.h5"));
     let same = |a: &Path, b: &Path, what: &str| {
@@ -346,25 +351,56 @@ fn v3_run_folder_reads_validates_and_equals_a_v4_run() {
         let (f, g) = (step(k), fresh(k));
         assert_eq!(
             read(&f).attr_i64("/", "schema_version"),
-            Some(3),
-            "the fixture is of v3"
+            Some(older),
+            "the fixture is of v{older}"
         );
         assert_eq!(read(&g).attr_i64("/", "schema_version"), Some(CURRENT));
         let r = pfem(p, &["validate", f.to_str().unwrap()]).ok();
-        assert!(r.stderr.contains("valid pfem-state v3"), "{}", r.stderr);
-        assert!(
-            !read(&g).has("/gauss/be") && !read(&g).has("/particles/log_be"),
-            "neo-Hooke: no J2 data"
-        );
+        assert!(r.stderr.contains(&format!("valid pfem-state v{older}")), "{}", r.stderr);
+        each(&read(&g));
         same(&f, &g, &format!("step {k}"));
         assert_ne!(data_hash(&f), data_hash(&g), "/@schema_version is hashed");
     }
     resumed_and_archived(
         p,
-        3,
+        older,
         |k, _| same(&step(k), &fresh(k), &format!("resumed step {k}")),
         |_, _| {},
     );
+}
+
+/// The v3 fixture (before the J2 datasets of v4) equals a neo-Hooke run of
+/// this pfem ([`fixture_equals_a_current_run`]), which has no J2 data.
+#[test]
+fn v3_run_folder_reads_validates_and_equals_a_current_run() {
+    fixture_equals_a_current_run("v3-run", 3, &[], |g| {
+        assert!(
+            !g.has("/gauss/be") && !g.has("/particles/log_be"),
+            "neo-Hooke: no J2 data"
+        );
+    });
+}
+
+/// The v4 fixture, a J2 run with the F-bar triangle (before the in-memory
+/// history records of v5), equals the same J2 run of this pfem, history
+/// datasets included, and resumes into it bit for bit
+/// ([`fixture_equals_a_current_run`]).
+#[test]
+fn v4_j2_run_folder_reads_validates_and_equals_a_current_run() {
+    let sets = [
+        "material.model=\"j2\"",
+        "material.yield_stress=60.0",
+        "material.hardening=100.0",
+        "solver.element=\"fbar\"",
+    ];
+    fixture_equals_a_current_run("v4-run", 4, &sets, |g| {
+        if g.attr_i64("/", "step") != Some(0) {
+            assert!(
+                g.has("/gauss/be") && g.has("/particles/log_be"),
+                "J2: the history is stored"
+            );
+        }
+    });
 }
 
 // ------------------------------------------------------- F7: linear growth
