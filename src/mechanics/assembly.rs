@@ -56,7 +56,7 @@ impl Pattern {
     /// `i` plus `c'`'s place among `i`'s free dofs.
     fn build_ordered(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Pattern {
         let n_nodes = eq.len() / 2;
-        let (nbr_ptr, nbr) = node_neighbours(triangles, n_nodes);
+        let (nbr_ptr, nbr) = node_neighbours(triangles.iter(), n_nodes);
         let free = |n: u32| (eq[2 * n as usize] != NONE) as usize + (eq[2 * n as usize + 1] != NONE) as usize;
         // before[k]: the free dofs of the neighbours before the k-th entry of its node's list.
         let mut before = vec![0u32; nbr.len()];
@@ -130,40 +130,7 @@ impl Pattern {
         n_eq: usize,
     ) -> Pattern {
         let n_nodes = eq.len() / 2;
-        // Node adjacency (CSR-like, via counting then sort + dedup per node).
-        let mut count = vec![0usize; n_nodes + 1];
-        for t in groups.clone() {
-            for &a in &t {
-                count[a as usize + 1] += t.len();
-            }
-        }
-        for i in 0..n_nodes {
-            count[i + 1] += count[i];
-        }
-        let mut fill = count.clone();
-        let mut adj = vec![0u32; count[n_nodes]];
-        for t in groups {
-            for &a in &t {
-                for &b in &t {
-                    adj[fill[a as usize]] = b;
-                    fill[a as usize] += 1;
-                }
-            }
-        }
-        let mut nbr_ptr = vec![0usize; n_nodes + 1];
-        let mut nbr: Vec<u32> = Vec::with_capacity(adj.len() / 2);
-        for n in 0..n_nodes {
-            let s = &mut adj[count[n]..count[n + 1]];
-            s.sort_unstable();
-            let mut last = NONE;
-            for &b in s.iter() {
-                if b != last {
-                    nbr.push(b);
-                    last = b;
-                }
-            }
-            nbr_ptr[n + 1] = nbr.len();
-        }
+        let (nbr_ptr, nbr) = node_neighbours(groups.clone(), n_nodes);
         // Columns: for each equation (node n, comp c) the rows are the
         // equations of the neighbours of n (sorted by equation number).
         let mut col_of_eq = vec![(0u32, 0u8); n_eq];
@@ -310,14 +277,16 @@ fn numbered_in_dof_order(eq: &[u32]) -> bool {
     true
 }
 
-/// The sorted neighbour lists of the nodes (each node its own neighbour when
-/// it is in a triangle; none otherwise), CSR: the neighbours of `n` are
-/// `nbr[ptr[n]..ptr[n + 1]]`.
-fn node_neighbours(triangles: &[[u32; 3]], n_nodes: usize) -> (Vec<usize>, Vec<u32>) {
+/// The sorted neighbour lists of the nodes, two nodes being neighbours when
+/// they are in one of `groups` (the triangles, or the F-bar patch sets; each
+/// node its own neighbour when it is in a group, none otherwise), CSR: the
+/// neighbours of `n` are `nbr[ptr[n]..ptr[n + 1]]`.
+fn node_neighbours<G: AsRef<[u32]>>(groups: impl Iterator<Item = G> + Clone, n_nodes: usize) -> (Vec<usize>, Vec<u32>) {
     let mut count = vec![0usize; n_nodes + 1];
-    for t in triangles {
-        for &a in t {
-            count[a as usize + 1] += 3;
+    for g in groups.clone() {
+        let g = g.as_ref();
+        for &a in g {
+            count[a as usize + 1] += g.len();
         }
     }
     for i in 0..n_nodes {
@@ -325,11 +294,12 @@ fn node_neighbours(triangles: &[[u32; 3]], n_nodes: usize) -> (Vec<usize>, Vec<u
     }
     let mut fill = count.clone();
     let mut adj = vec![0u32; count[n_nodes]];
-    for t in triangles {
-        for &a in t {
+    for g in groups {
+        let g = g.as_ref();
+        for &a in g {
             let f = &mut fill[a as usize];
-            adj[*f..*f + 3].copy_from_slice(t);
-            *f += 3;
+            adj[*f..*f + g.len()].copy_from_slice(g);
+            *f += g.len();
         }
     }
     let mut ptr = vec![0usize; n_nodes + 1];
