@@ -79,3 +79,37 @@ pub fn with_h5<T>(f: impl FnOnce() -> T) -> T {
     let _g = FORK_LOCK.lock().unwrap_or_else(|e| e.into_inner());
     f()
 }
+
+/// The connected pieces of `triangles` over `n` particles through shared
+/// triangle sides, by breadth-first search, numbered in the order of their
+/// smallest particle; a particle in no triangle a number of its own. The
+/// brute-force oracle of `geometry::apart::particle_labels` (its unit tests
+/// and `tests/cli/keep_apart.rs`).
+pub fn connected_pieces(n: usize, triangles: &[[u32; 3]]) -> Vec<u32> {
+    let mut adj = vec![Vec::new(); n];
+    for t in triangles {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            adj[a as usize].push(b as usize);
+            adj[b as usize].push(a as usize);
+        }
+    }
+    let mut label = vec![u32::MAX; n];
+    let mut next = 0;
+    for s in 0..n {
+        if label[s] != u32::MAX {
+            continue;
+        }
+        label[s] = next;
+        let mut queue = std::collections::VecDeque::from([s]);
+        while let Some(i) = queue.pop_front() {
+            for &j in &adj[i] {
+                if label[j] == u32::MAX {
+                    label[j] = next;
+                    queue.push_back(j);
+                }
+            }
+        }
+        next += 1;
+    }
+    label
+}

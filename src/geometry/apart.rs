@@ -76,40 +76,8 @@ pub fn welding(triangles: &[[u32; 3]], label: &[u32]) -> Vec<bool> {
 mod tests {
     use super::*;
     use crate::geometry::alpha_shape::{alpha_shape, Method};
-    use crate::testing::{grid, Rng};
+    use crate::testing::{connected_pieces, grid, Rng};
     use crate::Point;
-
-    /// The labels by brute force: a breadth-first search over the particle
-    /// graph whose edges are the triangles' sides, pieces numbered by their
-    /// smallest particle (the oracle of [`particle_labels`]).
-    fn labels_bfs(n: usize, triangles: &[[u32; 3]]) -> Vec<u32> {
-        let mut adj = vec![Vec::new(); n];
-        for t in triangles {
-            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-                adj[a as usize].push(b as usize);
-                adj[b as usize].push(a as usize);
-            }
-        }
-        let mut label = vec![NONE; n];
-        let mut next = 0;
-        for s in 0..n {
-            if label[s] != NONE {
-                continue;
-            }
-            label[s] = next;
-            let mut queue = vec![s];
-            while let Some(i) = queue.pop() {
-                for &j in &adj[i] {
-                    if label[j] == NONE {
-                        label[j] = next;
-                        queue.push(j);
-                    }
-                }
-            }
-            next += 1;
-        }
-        label
-    }
 
     /// Random triangle soups (seeded; a few hundred particles, some in no
     /// triangle) against the search, and the same labels for the triangles
@@ -124,7 +92,7 @@ mod tests {
                 .map(|_| [rng.below(n) as u32, rng.below(n) as u32, rng.below(n) as u32])
                 .collect();
             let l = particle_labels(n, &tris);
-            assert_eq!(l, labels_bfs(n, &tris));
+            assert_eq!(l, connected_pieces(n, &tris));
             let rotated: Vec<[u32; 3]> = tris.iter().rev().map(|t| [t[1], t[2], t[0]]).collect();
             assert_eq!(l, particle_labels(n, &rotated));
         }
@@ -211,7 +179,7 @@ mod tests {
                 .filter(|(_, w)| !*w)
                 .map(|(t, _)| *t)
                 .collect();
-            let piece = labels_bfs(n, &kept);
+            let piece = connected_pieces(n, &kept);
             for i in 0..n {
                 for j in 0..n {
                     if piece[i] == piece[j] {

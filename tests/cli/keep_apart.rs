@@ -37,36 +37,12 @@ fn run(dir: &Path, out: &str, apart: bool, until: &str) {
     pfem(dir, &args).ok();
 }
 
-/// The connected pieces of `tris` over `n` particles through shared
-/// triangles, numbered in the order of their smallest particle; a particle
-/// in no triangle a number of its own (the oracle of the labels).
+/// The oracle of the labels ([`pfem::testing::connected_pieces`]) as i64.
 fn labels(n: usize, tris: &[[u32; 3]]) -> Vec<i64> {
-    let mut adj = vec![Vec::new(); n];
-    for t in tris {
-        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-            adj[a as usize].push(b as usize);
-            adj[b as usize].push(a as usize);
-        }
-    }
-    let mut label = vec![-1i64; n];
-    let mut next = 0;
-    for s in 0..n {
-        if label[s] >= 0 {
-            continue;
-        }
-        label[s] = next;
-        let mut stack = vec![s];
-        while let Some(i) = stack.pop() {
-            for &j in &adj[i] {
-                if label[j] < 0 {
-                    label[j] = next;
-                    stack.push(j);
-                }
-            }
-        }
-        next += 1;
-    }
-    label
+    pfem::testing::connected_pieces(n, tris)
+        .into_iter()
+        .map(i64::from)
+        .collect()
 }
 
 #[test]
