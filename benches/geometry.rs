@@ -76,10 +76,7 @@ fn points(kind: &str, n: usize) -> Vec<Point> {
         }
         "shuffled" => {
             let mut p = points("jitter", n);
-            let mut rng = Rng(45);
-            for i in (1..p.len()).rev() {
-                p.swap(i, rng.below(i + 1));
-            }
+            Rng(45).shuffle(&mut p);
             p
         }
         _ => panic!("unknown kind {kind} (uniform | jitter | grid | shuffled)"),

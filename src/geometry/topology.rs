@@ -483,9 +483,7 @@ mod tests {
             (testing::grid(12, 9, 1.0), vec![0.7072, 1.0, 3.0]),
         ];
         let mut sh = testing::jitter(&testing::grid(30, 30, 1.0), 0.2, &mut rng);
-        for i in (1..sh.len()).rev() {
-            sh.swap(i, rng.below(i + 1));
-        }
+        rng.shuffle(&mut sh);
         sets.push((sh, vec![0.55, 0.7, 1.0]));
         let mut seen_pieces = 0;
         let mut seen_dangling = 0;

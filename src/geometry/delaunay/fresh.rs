@@ -316,16 +316,12 @@ mod tests {
             for _ in 0..trials {
                 // choose `size` of the 12 positions, keep ccw order
                 let mut pos: Vec<usize> = (0..12).collect();
-                for i in (1..12).rev() {
-                    pos.swap(i, rng.below(i + 1));
-                }
+                rng.shuffle(&mut pos);
                 let mut chosen: Vec<usize> = pos[..size].to_vec();
                 chosen.sort();
                 // random labels
                 let mut lab: Vec<u32> = (0..size as u32).collect();
-                for i in (1..size).rev() {
-                    lab.swap(i, rng.below(i + 1));
-                }
+                rng.shuffle(&mut lab);
                 let mut p = vec![[0.0; 2]; size];
                 for (i, &q) in chosen.iter().enumerate() {
                     p[lab[i] as usize] = c[q];
@@ -354,9 +350,7 @@ mod tests {
         let mut rng = Rng(21);
         let sorted = crate::testing::jitter(&crate::testing::grid(40, 30, 1.0), 0.2, &mut rng);
         let mut perm: Vec<usize> = (0..sorted.len()).collect();
-        for i in (1..perm.len()).rev() {
-            perm.swap(i, rng.below(i + 1));
-        }
+        rng.shuffle(&mut perm);
         let shuffled: Vec<Point> = perm.iter().map(|&i| sorted[i]).collect();
         let a = triangulate(&sorted).unwrap();
         let b = triangulate(&shuffled).unwrap();
@@ -375,6 +369,19 @@ mod tests {
         b.check(&shuffled).unwrap();
     }
 
+    /// The exact unit grid `nx x ny` with its points in a random order
+    /// (seeded): the point of cell `(i, j)` gets the index `lab[j nx + i]` of a
+    /// shuffled labelling.
+    fn shuffled_grid(nx: usize, ny: usize, seed: u64) -> Vec<Point> {
+        let mut lab: Vec<usize> = (0..nx * ny).collect();
+        Rng(seed).shuffle(&mut lab);
+        let mut p = vec![[0.0; 2]; nx * ny];
+        for (k, q) in crate::testing::grid(nx, ny, 1.0).into_iter().enumerate() {
+            p[lab[k]] = q;
+        }
+        p
+    }
+
     /// The tie-break pass of the fresh build (a parallel test of every edge,
     /// then flips from the edges it found, in spade's numbering with the
     /// input indices as ranks) makes exactly the flips of the full sweep in
@@ -384,17 +391,7 @@ mod tests {
     fn tie_pass_makes_the_flips_of_the_full_sweep() {
         for (nx, ny, seed) in [(30usize, 20usize, 5u64), (17, 23, 6), (6, 5, 7)] {
             let n = nx * ny;
-            let mut lab: Vec<usize> = (0..n).collect();
-            let mut rng = Rng(seed);
-            for i in (1..n).rev() {
-                lab.swap(i, rng.below(i + 1));
-            }
-            let mut p = vec![[0.0; 2]; n];
-            for j in 0..ny {
-                for i in 0..nx {
-                    p[lab[j * nx + i]] = [i as f64, j as f64];
-                }
-            }
+            let p = shuffled_grid(nx, ny, seed);
             let verts: Vec<Vtx> = p
                 .iter()
                 .enumerate()
@@ -427,18 +424,7 @@ mod tests {
     fn fresh_grid_is_the_brute_force_perturbed_delaunay() {
         // 4x4 grid and a 3x5 grid with a scattered labelling
         for (nx, ny, seed) in [(4usize, 4usize, 1u64), (3, 5, 2), (5, 3, 3)] {
-            let n = nx * ny;
-            let mut lab: Vec<usize> = (0..n).collect();
-            let mut rng = Rng(seed);
-            for i in (1..n).rev() {
-                lab.swap(i, rng.below(i + 1));
-            }
-            let mut p = vec![[0.0; 2]; n];
-            for j in 0..ny {
-                for i in 0..nx {
-                    p[lab[j * nx + i]] = [i as f64, j as f64];
-                }
-            }
+            let p = shuffled_grid(nx, ny, seed);
             let t = triangulate(&p).unwrap();
             assert_eq!(t.triangles, brute_delaunay(&p), "{nx}x{ny}");
             t.check(&p).unwrap();
