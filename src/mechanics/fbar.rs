@@ -264,21 +264,12 @@ impl Patches {
     }
 }
 
-/// One element at the current positions.
+/// One element at the current positions: its kinematics and the material's
+/// response at `Fbar`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ElementPoint {
-    /// `F_act`, the gradient of the step.
-    pub f_act: Mat2,
-    /// `F = F_act F_old`.
-    pub f: Mat2,
-    /// `J = det F`.
-    pub j: f64,
-    /// `Jbar_e`.
-    pub jbar: f64,
-    /// `theta = (Jbar / J)^{1/2}`.
-    pub theta: f64,
-    /// `Fbar = theta F`.
-    pub fbar: Mat2,
+    /// `F_act`, `F`, `J`, `Jbar_e`, `theta`, `Fbar`.
+    pub kin: Kinematics,
     /// The material at `Fbar`.
     pub response: Response,
 }
@@ -286,7 +277,7 @@ pub struct ElementPoint {
 impl ElementPoint {
     /// Cauchy stress at `Fbar`, `tau / Jbar`.
     pub fn sigma(&self) -> Mat2 {
-        self.response.tau / self.jbar
+        self.response.tau / self.kin.jbar
     }
 }
 
@@ -370,15 +361,7 @@ impl Patches {
             let response = mat
                 .respond_at(e, &k.fbar, k.theta, &k.f_act)
                 .map_err(|source| FbarError::Material { element: e, source })?;
-            points.push(ElementPoint {
-                f_act: k.f_act,
-                f: k.f,
-                j: k.j,
-                jbar: k.jbar,
-                theta: k.theta,
-                fbar: k.fbar,
-                response,
-            });
+            points.push(ElementPoint { kin: k, response });
         }
         self.finish_state(points, x.len())
     }
@@ -454,13 +437,13 @@ impl Patches {
         match self.volume {
             Volume::Element => {
                 for (q, p) in q_elem.iter_mut().zip(&points) {
-                    *q = trace_tau(p) / (2.0 * p.jbar);
+                    *q = trace_tau(p) / (2.0 * p.kin.jbar);
                 }
             }
             Volume::NodalAverage => {
                 let mut q_node = vec![0.0; self.node_vol.len()];
                 for (e, t) in self.tris.iter().enumerate() {
-                    let c = self.area_x[e] * trace_tau(&points[e]) / (2.0 * points[e].jbar);
+                    let c = self.area_x[e] * trace_tau(&points[e]) / (2.0 * points[e].kin.jbar);
                     for &a in t {
                         q_node[a as usize] += c;
                     }
@@ -493,9 +476,9 @@ impl Patches {
 
     /// `g_e = dJ_e/dx` on the element's own dofs.
     fn g_vec(&self, e: usize, p: &ElementPoint) -> [f64; 6] {
-        let finv_t = inverse(&p.f).expect("J > 0").transpose();
+        let finv_t = inverse(&p.kin.f).expect("J > 0").transpose();
         let mut v = bt(&self.g[e], &finv_t);
-        v.iter_mut().for_each(|c| *c *= p.j);
+        v.iter_mut().for_each(|c| *c *= p.kin.j);
         v
     }
 
@@ -545,13 +528,13 @@ impl Patches {
         for (e, t) in self.tris.iter().enumerate() {
             let p = &st.points[e];
             let ax = self.area_x[e];
-            let pbar = p.response.tau * inverse(&p.fbar).expect("Jbar > 0").transpose();
+            let pbar = p.response.tau * inverse(&p.kin.fbar).expect("Jbar > 0").transpose();
             let b = bt(&self.g[e], &pbar);
             let g = self.g_vec(e, p);
             let tr = trace_tau(p);
             for d in 0..6 {
                 // theta B^T Pbar - 1/2 t g / J, plus the nodal pressure part A_X Q_e g_e.
-                let v = ax * (p.theta * b[d] - 0.5 * tr * g[d] / p.j) + ax * st.q_elem[e] * g[d];
+                let v = ax * (p.kin.theta * b[d] - 0.5 * tr * g[d] / p.kin.j) + ax * st.q_elem[e] * g[d];
                 r[2 * t[d / 2] as usize + d % 2] += v;
             }
         }
@@ -568,10 +551,10 @@ impl Patches {
             let ax = self.area_x[e];
             let dof = |d: usize| 2 * t[d / 2] as usize + d % 2;
             let ge = &self.g[e];
-            let am = first_elasticity(&p.fbar, &p.response.tau, &p.response.c_tau);
-            let pbar = p.response.tau * inverse(&p.fbar).expect("Jbar > 0").transpose();
+            let am = first_elasticity(&p.kin.fbar, &p.response.tau, &p.response.c_tau);
+            let pbar = p.response.tau * inverse(&p.kin.fbar).expect("Jbar > 0").transpose();
             let tr = trace_tau(p);
-            let th = p.theta;
+            let th = p.kin.theta;
             // A : F, Fbar : A + Pbar.
             let mut a_f = Mat2::zeros();
             let mut s = pbar;
@@ -579,13 +562,13 @@ impl Patches {
                 for j in 0..2 {
                     for k in 0..2 {
                         for l in 0..2 {
-                            a_f[(i, j)] += am[(flat(i, j), flat(k, l))] * p.f[(k, l)];
-                            s[(k, l)] += p.fbar[(i, j)] * am[(flat(i, j), flat(k, l))];
+                            a_f[(i, j)] += am[(flat(i, j), flat(k, l))] * p.kin.f[(k, l)];
+                            s[(k, l)] += p.kin.fbar[(i, j)] * am[(flat(i, j), flat(k, l))];
                         }
                     }
                 }
             }
-            let s_f = s.component_mul(&p.f).sum();
+            let s_f = s.component_mul(&p.kin.f).sum();
             let bp = bt(ge, &pbar);
             let baf = bt(ge, &a_f);
             let bs = bt(ge, &s);
@@ -593,7 +576,7 @@ impl Patches {
             let r: [f64; 6] = std::array::from_fn(|d| th * bs[d]);
             let g = self.g_vec(e, p);
             // Local part: theta^2 B^T A B + 1/2 t g(x)g / J^2 + (Q_e - 1/2 t / J) H_e.
-            let hcoef = st.q_elem[e] - 0.5 * tr / p.j;
+            let hcoef = st.q_elem[e] - 0.5 * tr / p.kin.j;
             for a in 0..3 {
                 for i in 0..2 {
                     for b in 0..3 {
@@ -605,7 +588,7 @@ impl Patches {
                                 }
                             }
                             v *= th * th;
-                            v += 0.5 * tr * g[2 * a + i] * g[2 * b + jj] / (p.j * p.j);
+                            v += 0.5 * tr * g[2 * a + i] * g[2 * b + jj] / (p.kin.j * p.kin.j);
                             if i != jj {
                                 let cross = ge[a][0] * ge[b][1] - ge[a][1] * ge[b][0];
                                 v += hcoef * if i == 0 { cross } else { -cross };
@@ -618,9 +601,9 @@ impl Patches {
             // Patch part: k = h / Jbar - g / J (for Volume::Element h = g, k = 0 and
             // the h(x)h term cancels the local g(x)g one).
             let h = self.h_vec(e, st, &adj);
-            let mut k: Vec<(usize, f64)> = h.iter().map(|&(d, v)| (d, v / p.jbar)).collect();
+            let mut k: Vec<(usize, f64)> = h.iter().map(|&(d, v)| (d, v / p.kin.jbar)).collect();
             for d in 0..6 {
-                k.push((dof(d), -g[d] / p.j));
+                k.push((dof(d), -g[d] / p.kin.j));
             }
             let k = merge(k);
             for d in 0..6 {
@@ -630,7 +613,7 @@ impl Patches {
                 }
             }
             let kk = 0.25 * th * s_f;
-            let hh = -0.5 * tr / (p.jbar * p.jbar);
+            let hh = -0.5 * tr / (p.kin.jbar * p.kin.jbar);
             for &(c1, k1) in &k {
                 for &(c2, k2) in &k {
                     add(c1, c2, ax * kk * k1 * k2);

@@ -105,7 +105,7 @@ fn residual_and_stiffness_match_finite_differences() {
             let field = J2Field { model, history: &hist };
             let st = p.evaluate(&x, &field).unwrap();
             let n_plastic = (0..tris.len())
-                .filter(|&e| model.evaluate(&st.points[e].fbar, &hist[e]).unwrap().plastic())
+                .filter(|&e| model.evaluate(&st.points[e].kin.fbar, &hist[e]).unwrap().plastic())
                 .count();
             assert!(n_plastic > 0, "no element yields in this step");
             check_fd(&p, &x, &field, &format!("J2 {vol:?} seed {seed} ({n_plastic} plastic)"));
@@ -424,7 +424,7 @@ fn thick_cylinder_locking_plastic_flow() {
                         .points
                         .iter()
                         .zip(&hist)
-                        .map(|(pt, h)| model.evaluate(&pt.fbar, h).unwrap().history)
+                        .map(|(pt, h)| model.evaluate(&pt.kin.fbar, h).unwrap().history)
                         .collect();
                 }
             }
