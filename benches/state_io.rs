@@ -22,23 +22,11 @@
 //! docs/benchmarks-step.md, section "The step file".
 
 mod common;
-use common::median;
+use common::{arg, median, time};
 use std::path::PathBuf;
-use std::time::Instant;
 
 use pfem::state::{Data, State};
 use sha2::{Digest, Sha256};
-
-fn arg(name: &str) -> Option<String> {
-    let a: Vec<String> = std::env::args().collect();
-    a.iter().position(|x| x == name).and_then(|i| a.get(i + 1).cloned())
-}
-
-fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
-    let t = Instant::now();
-    let r = f();
-    (r, t.elapsed().as_secs_f64())
-}
 
 /// SHA-256 of every dataset's values, one `update` per value.
 fn per_value(st: &State) -> String {

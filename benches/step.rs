@@ -25,7 +25,7 @@
 //! `scripts/bench_step.sh` runs it; the table is in docs/benchmarks-step.md.
 
 mod common;
-use common::median;
+use common::{arg, median, time};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -33,17 +33,6 @@ use pfem::mechanics::linear_solver::FactorTiming;
 use pfem::mechanics::newton::Reuse;
 use pfem::pipeline::{self, detect, mesh, project, solve, GeomCache, Loaded, Report};
 use pfem::state::State;
-
-fn arg(name: &str) -> Option<String> {
-    let a: Vec<String> = std::env::args().collect();
-    a.iter().position(|x| x == name).and_then(|i| a.get(i + 1).cloned())
-}
-
-fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
-    let t = Instant::now();
-    let r = f();
-    (r, t.elapsed().as_secs_f64())
-}
 
 /// CPU seconds (user + system) of this process so far, all threads
 /// (`getrusage(RUSAGE_SELF)`). With `--threads 1` every stage runs on one
