@@ -5,7 +5,6 @@
 //! falls freely while the supported one hangs, and the scene keys' errors.
 
 use std::fs;
-use std::path::{Path, PathBuf};
 
 use crate::support::*;
 
@@ -17,18 +16,6 @@ fn dynamic_small(count: u32, extra_solver: &str) -> String {
     let s = s.replace("lambda = 2160.0\n", "lambda = 2160.0\ndensity = 1e-9\n");
     assert!(s.contains("dt = 2e-6") && s.contains("density = 1e-9"), "{s}");
     format!("{s}[solver]\ndynamics = \"bossak\"\n{extra_solver}")
-}
-
-fn step_files(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = fs::read_dir(dir)
-        .map(|r| r.map(|e| e.unwrap().path()).collect())
-        .unwrap_or_default();
-    v.retain(|q| {
-        let n = q.file_name().unwrap().to_string_lossy().to_string();
-        n.starts_with("step-") && n.ends_with(".h5")
-    });
-    v.sort();
-    v
 }
 
 fn points(st: &pfem::state::State, path: &str) -> Vec<[f64; 2]> {
@@ -120,13 +107,7 @@ fn killed_dynamic_run_resumes_bit_identical() {
         let p = d.path();
         let run_dir = p.join("killed");
         pfem(p, &["resume", "killed", "-q"]).ok();
-        pfem(p, &["run", "scene.toml", "-o", "whole", "-q"]).ok();
-        let (a, b) = (step_files(&p.join("whole")), step_files(&run_dir));
-        assert_eq!(a.len(), count as usize + 1);
-        assert_eq!(b.len(), a.len());
-        for (x, y) in a.iter().zip(&b) {
-            assert_eq!(data_hash(x), data_hash(y), "{}", y.display());
-        }
+        let (a, _) = crate::kill::same_as_uninterrupted(p, &run_dir, count);
         let last = read(a.last().unwrap());
         assert!(last.f64s("/particles/v").is_ok());
         assert!(last.attr_f64("/particles", "next_sub_increment").is_some());

@@ -14,19 +14,6 @@ fn json(r: &Run) -> Value {
     serde_json::from_str(&r.stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}):\n{}", r.stdout))
 }
 
-fn step_files(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            let n = p.file_name().unwrap().to_string_lossy().to_string();
-            n.starts_with("step-") && n.ends_with(".h5")
-        })
-        .collect();
-    v.sort();
-    v
-}
-
 #[track_caller]
 fn assert_valid(dir: &Path, f: &Path) {
     let r = pfem(dir, &["validate", f.to_str().unwrap()]);

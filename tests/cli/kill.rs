@@ -148,16 +148,18 @@ fn killed_write_leaves_the_previous_file_intact() {
     );
 }
 
-fn steps_of(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = fs::read_dir(dir)
-        .map(|r| r.map(|e| e.unwrap().path()).collect())
-        .unwrap_or_default();
-    v.retain(|q| {
-        let n = q.file_name().unwrap().to_string_lossy().to_string();
-        n.starts_with("step-") && n.ends_with(".h5")
-    });
-    v.sort();
-    v
+/// Runs `scene.toml` of `p` uninterrupted into `p/whole` and checks that
+/// the resumed `run_dir` has the same `count + 1` step files, data hash for
+/// data hash. Returns the step files of both (whole, resumed).
+pub fn same_as_uninterrupted(p: &Path, run_dir: &Path, count: u32) -> (Vec<PathBuf>, Vec<PathBuf>) {
+    pfem(p, &["run", "scene.toml", "-o", "whole", "-q"]).ok();
+    let (a, b) = (step_files(&p.join("whole")), step_files(run_dir));
+    assert_eq!(a.len(), count as usize + 1);
+    assert_eq!(b.len(), a.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(data_hash(x), data_hash(y), "{}", y.display());
+    }
+    (a, b)
 }
 
 /// Start `pfem run` of the small scene with `count` steps in a new folder and
@@ -186,7 +188,7 @@ pub fn killed_run_of(text: &str, count: u32) -> Option<(tempfile::TempDir, u32)>
     };
     child.kill().unwrap();
     let status = child.wait().unwrap();
-    let done = steps_of(&run_dir).len() as u32;
+    let done = step_files(&run_dir).len() as u32;
     if finished || status.signal() != Some(libc::SIGKILL) || done == count + 1 {
         return None; // it finished first
     }
@@ -206,13 +208,7 @@ fn killed_run_resumes_to_the_uninterrupted_result() {
         assert_eq!(o["last_step"], count);
         assert_eq!(o["resumed_from"], done - 1);
 
-        pfem(p, &["run", "scene.toml", "-o", "whole", "-q"]).ok();
-        let (a, b) = (steps_of(&p.join("whole")), steps_of(&run_dir));
-        assert_eq!(a.len(), count as usize + 1);
-        assert_eq!(b.len(), a.len());
-        for (x, y) in a.iter().zip(&b) {
-            assert_eq!(data_hash(x), data_hash(y), "{}", y.display());
-        }
+        let (a, b) = same_as_uninterrupted(p, &run_dir, count);
         let r = pfem(
             p,
             &[
@@ -249,13 +245,7 @@ fn killed_j2_run_resumes_bit_identical_with_its_history() {
         let p = d.path();
         let run_dir = p.join("killed");
         pfem(p, &["resume", "killed", "-q"]).ok();
-        pfem(p, &["run", "scene.toml", "-o", "whole", "-q"]).ok();
-        let (a, b) = (steps_of(&p.join("whole")), steps_of(&run_dir));
-        assert_eq!(a.len(), count as usize + 1);
-        assert_eq!(b.len(), a.len());
-        for (x, y) in a.iter().zip(&b) {
-            assert_eq!(data_hash(x), data_hash(y), "{}", y.display());
-        }
+        let (a, _) = same_as_uninterrupted(p, &run_dir, count);
         let last = read(a.last().unwrap());
         let eps = last.f64s("/gauss/eps_p").unwrap();
         assert!(eps.iter().any(|&e| e > 0.0), "the run yields");

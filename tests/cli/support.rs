@@ -174,3 +174,17 @@ pub fn chain(dir: &Path, steps: u32) -> PathBuf {
     }
     dir.join(prev)
 }
+
+/// The step files `step-*.h5` of the folder `dir`, sorted (none when it does
+/// not exist).
+pub fn step_files(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|r| r.map(|e| e.unwrap().path()).collect())
+        .unwrap_or_default();
+    v.retain(|q| {
+        let n = q.file_name().unwrap().to_string_lossy().to_string();
+        n.starts_with("step-") && n.ends_with(".h5")
+    });
+    v.sort();
+    v
+}
