@@ -2,11 +2,13 @@
 //! the fresh path measured beside it in the same process on the same input.
 //!
 //! `cargo bench --bench step -- [--scene PATH] [--spacing H] [--steps K] [--count N] [--set KEY=VALUE ...]
-//! [--no-fresh] [--threads T]`
+//! [--no-fresh] [--threads T] [--malloc-default]`
 //! (defaults: pipelines/punched-strip/scene.toml, spacing 0.04255319149 mm (235 cells across)
 //! particles, K = 5 measured steps of N = 40 in the scene, the fresh path run, all cores).
 //! `--no-fresh` skips the fresh path (the 1e6 case of the scaling table);
-//! `--threads T` sizes the thread pool as `pfem --threads T` does.
+//! `--threads T` sizes the thread pool as `pfem --threads T` does;
+//! `--malloc-default` leaves glibc's malloc settings as they are (`pfem` and
+//! the bench otherwise keep freed memory: `pfem::cli::keep_freed_memory`).
 //!
 //! After each warm step it also times one numeric factorisation of that
 //! step's last matrix ([`Reuse::keep_matrix`], [`Reuse::time_last_factorization`]:
@@ -92,6 +94,11 @@ const SOLVE_PARTS: [&str; 11] = [
 ];
 
 fn main() {
+    // As `pfem` does (`--malloc-default`: glibc's own settings, for the
+    // comparison in docs/benchmarks-step.md).
+    if !std::env::args().any(|a| a == "--malloc-default") {
+        pfem::cli::keep_freed_memory();
+    }
     if let Some(t) = arg("--threads") {
         rayon::ThreadPoolBuilder::new()
             .num_threads(t.parse().expect("--threads T"))

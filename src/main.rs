@@ -11,6 +11,7 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    pfem::cli::keep_freed_memory();
     // `args_os`: a path argument need not be UTF-8 (`std::env::args` panics on one).
     let cli = match pfem::cli::Cli::try_parse_from(std::env::args_os()) {
         Ok(cli) => cli,

@@ -209,6 +209,29 @@ pub enum Command {
     },
 }
 
+/// Keeps freed memory in the process for the next allocation (glibc's
+/// malloc): large blocks come from the heap instead of `mmap`, and the heap
+/// is not given back to the system below 2 GiB free.
+///
+/// Why: glibc serves a block above its mmap threshold (which adapts up to
+/// 32 MiB) with a fresh `mmap` and unmaps it on `free`, so every large
+/// array of a stage starts as untouched pages that fault in one 4 KiB page
+/// at a time. At 1e6 particles nearly every array of a step is above
+/// 32 MiB (`/gauss/F` is 64 MB), so every stage paid those faults again
+/// in every step: measured in `docs/benchmarks-step.md` ("Freed memory
+/// kept"). The peak memory stays the same up to fragmentation. Called once,
+/// at the start of the process, before any thread (`pfem`'s `main`, the
+/// benches); without glibc it does nothing.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets malloc's parameters; called before any
+    // other thread allocates.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
+}
+
 /// Run a parsed command line; the return value is the process exit code.
 pub fn main(cli: Cli) -> Result<u8> {
     if let Some(n) = cli.threads {

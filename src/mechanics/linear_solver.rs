@@ -59,6 +59,10 @@ pub enum FillOrdering {
     Amd,
     /// Nested dissection of the node graph ([`crate::mechanics::ordering`]).
     NestedDissection,
+    /// faer's approximate minimum degree on the node graph
+    /// ([`crate::mechanics::ordering::node_amd`]): a node's two equations
+    /// together.
+    NodeAmd,
 }
 
 impl FillOrdering {
@@ -67,6 +71,7 @@ impl FillOrdering {
         match self {
             FillOrdering::Amd => "amd",
             FillOrdering::NestedDissection => "nd",
+            FillOrdering::NodeAmd => "node-amd",
         }
     }
 
@@ -76,7 +81,8 @@ impl FillOrdering {
     pub fn permutation(self, triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Option<Vec<usize>> {
         match self {
             FillOrdering::NestedDissection => Some(crate::mechanics::ordering::nested_dissection(triangles, eq, n_eq)),
-            _ => None,
+            FillOrdering::NodeAmd => Some(crate::mechanics::ordering::node_amd(triangles, eq, n_eq)),
+            FillOrdering::Amd => None,
         }
     }
 }
@@ -327,11 +333,9 @@ pub(crate) struct LinearSolver {
     background_time: f64,
 }
 
-/// A symbolic Cholesky factorisation made on a thread of its own, with the
-/// zeroed storage of its numeric factor.
+/// A symbolic Cholesky factorisation made on a thread of its own.
 struct Prepared {
     symbolic: SymbolicCholesky<usize>,
-    l_values: Vec<f64>,
     seconds: f64,
 }
 
@@ -369,23 +373,26 @@ impl LinearSolver {
         self.pending = Some(std::thread::spawn(move || {
             let t0 = Instant::now();
             let symbolic = symbolic_of(&sym, perm.as_deref())?;
-            let l_values = vec![0.0; symbolic.len_val()];
             Ok(Prepared {
                 symbolic,
-                l_values,
                 seconds: t0.elapsed().as_secs_f64(),
             })
         }));
     }
 
     /// Drops the factorisations and buffers (a symbolic factorisation still
-    /// running is left to finish and dropped); keeps the thread count and
-    /// whether the last matrix is kept.
+    /// running is left to finish and dropped); keeps the thread count,
+    /// whether the last matrix is kept, and the storage of the numeric
+    /// factor: the next pattern's factor is about as large, and memory the
+    /// process already touched costs no page faults (a fresh 177 MB factor
+    /// at 1e5 particles is 43,000 of them in its first factorisation).
     fn reset(&mut self) {
         let (par, keep) = (self.par, self.keep);
+        let l_values = std::mem::take(&mut self.l_values);
         *self = LinearSolver::default();
         self.par = par;
         self.keep = keep;
+        self.l_values = l_values;
     }
 
     /// Sequential for `threads <= 1`, else faer's `Par::rayon(threads)` on
@@ -490,26 +497,30 @@ impl LinearSolver {
     fn symbolic_cholesky(&mut self, p: &Pattern, stats: &mut ReuseStats) -> Result<(), String> {
         let par = self.par;
         let t0 = std::time::Instant::now();
-        let (s, l_values) = match self.pending.take().map(|h| h.join()) {
+        let s = match self.pending.take().map(|h| h.join()) {
             Some(Ok(made)) => {
                 let made = made?;
                 self.background_time += made.seconds;
-                (made.symbolic, made.l_values)
+                made.symbolic
             }
             // No thread started, or it panicked: here.
-            _ => {
-                let s = symbolic(p, self.perm.as_deref())?;
-                let l_values = vec![0.0; s.len_val()];
-                (s, l_values)
-            }
+            _ => symbolic(p, self.perm.as_deref())?,
         };
+        // The factor's storage: the one kept from the last pattern when it is
+        // large enough (faer zeroes it before each factorisation).
+        let len = s.len_val();
+        if self.l_values.capacity() >= len {
+            self.l_values.resize(len, 0.0);
+        } else {
+            self.l_values = Vec::new(); // the old storage goes before the new comes
+            self.l_values = vec![0.0; len];
+        }
         let req = StackReq::any_of(&[
             s.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
             s.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
             s.solve_in_place_scratch::<f64>(1, par),
         ]);
         self.mem = Some(MemBuffer::new(req));
-        self.l_values = l_values;
         self.chol = Some(s);
         stats.symbolic_cholesky += 1;
         self.symbolic_time += t0.elapsed().as_secs_f64();
@@ -748,6 +759,12 @@ pub fn time_factorization(
     let par = if threads <= 1 { Par::Seq } else { Par::rayon(threads) };
     let mut mem = MemBuffer::new(s.factorize_numeric_llt_scratch::<f64>(par, Default::default()));
     let mut l_values = vec![0.0; s.len_val()];
+    // Touch the factor's pages before the clock starts: a Newton iteration
+    // factors into storage it has used before (LinearSolver keeps it across
+    // iterations and patterns), so the page faults of fresh memory are not
+    // part of a factorisation's time.
+    l_values.fill(0.0);
+    std::hint::black_box(&mut l_values);
     let t0 = std::time::Instant::now();
     s.factorize_numeric_llt::<f64>(
         &mut l_values,

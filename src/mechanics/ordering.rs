@@ -56,6 +56,40 @@ pub fn nested_dissection(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec
     perm
 }
 
+/// The equation permutation of faer's approximate minimum degree run on the
+/// node graph instead of the equation graph: `perm[new] = old`, both
+/// equations of a node together (x before y), nodes in AMD's order.
+///
+/// The equation graph of a 2D mesh is the node graph with every vertex
+/// doubled into a clique of two indistinguishable vertices, so AMD finds
+/// the same kind of order on either; on the node graph it works on a
+/// quarter of the entries. Deterministic: a function of the triangles and
+/// the numbering only (like [`nested_dissection`]).
+pub fn node_amd(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::sparse::linalg::amd;
+    let g = NodeGraph::new(triangles, eq);
+    let nv = g.node.len();
+    let rows: Vec<usize> = g.adj.iter().map(|&w| w as usize).collect();
+    let a = faer::sparse::SymbolicSparseColMatRef::new_checked(nv, nv, &g.start, None, &rows);
+    let (mut order, mut inv) = (vec![0usize; nv], vec![0usize; nv]);
+    let mut mem = MemBuffer::new(amd::order_scratch::<usize>(nv, rows.len()));
+    amd::order(&mut order, &mut inv, a, amd::Control::default(), MemStack::new(&mut mem))
+        .expect("AMD of a valid symmetric pattern");
+    let mut perm = Vec::with_capacity(n_eq);
+    for v in order {
+        let node = g.node[v] as usize;
+        for c in 0..2 {
+            let e = eq[2 * node + c];
+            if e != crate::mechanics::assembly::NONE {
+                perm.push(e as usize);
+            }
+        }
+    }
+    debug_assert_eq!(perm.len(), n_eq);
+    perm
+}
+
 /// The node graph of the nodes with equations: compressed adjacency lists,
 /// sorted, without self loops.
 pub struct NodeGraph {

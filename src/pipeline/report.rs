@@ -196,7 +196,14 @@ pub struct Seconds {
     pub mesh: f64,
     pub solve: f64,
     pub project: f64,
+    /// Writing the step file, on the writer thread while the next step
+    /// computes (not part of `step`).
     pub write: f64,
+    /// The step's wall time in `pfem run`'s main loop: from the start of
+    /// detect until the step file is handed to the writer thread, with the
+    /// provenance hash, the results row and the wait for the previous
+    /// step's write in it. What a user waits per step.
+    pub step: f64,
 }
 
 /// One line of a run's `summary.jsonl`: what the one-line summary on stderr shows.

@@ -693,7 +693,8 @@ fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: O
         for step in from + 1..=until {
             let mut times = Seconds::default();
             let keep = |name: &str| opts.keep_stages.then(|| run_dir::stage_path(dir, step, name));
-            let t = Instant::now();
+            let t_step = Instant::now();
+            let t = t_step;
             let (mut d, mut rd) = detect::run(&st, &Default::default(), &mut geom)?;
             times.detect = t.elapsed().as_secs_f64();
             if step == from + 1 && !resume_set.is_empty() {
@@ -778,6 +779,7 @@ fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: O
             let p = std::sync::Arc::new(p);
             // One write in flight: the previous step's file is complete before this one starts.
             writer.wait()?;
+            times.step = t_step.elapsed().as_secs_f64();
             let (file, job, dir, bar, quiet) = (
                 step_path(dir, step),
                 std::sync::Arc::clone(&p),

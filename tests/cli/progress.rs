@@ -88,6 +88,13 @@ fn the_step_line_shows_load_factor_reaction_and_time_left() {
     assert!(sum
         .iter()
         .all(|v| v["reused"].is_array() && v["skipped"].is_array() && v["seconds"].is_object()));
+    // The step's wall time holds its four stages (the write runs on the
+    // writer thread beside the next step, so it is not in it).
+    for v in &sum {
+        let t = |k: &str| v["seconds"][k].as_f64().unwrap_or_else(|| panic!("seconds.{k}: {v}"));
+        let stages = t("detect") + t("mesh") + t("solve") + t("project");
+        assert!(t("step") >= stages && t("step") > 0.0, "step {} < stages {stages}: {v}", t("step"));
+    }
 }
 
 /// --verbose adds the internals under each step line; the step lines stay

@@ -10,7 +10,7 @@ use crate::support::{add, fix, grid, nodes_where, problem, Mesh};
 use pfem::mechanics::assembly::{Pattern, NONE};
 use pfem::mechanics::linear_solver::{time_factorization, FactorTiming, FillOrdering};
 use pfem::mechanics::newton::{solve_step, Reuse};
-use pfem::mechanics::ordering::nested_dissection;
+use pfem::mechanics::ordering::{nested_dissection, node_amd};
 use pfem::Mat2;
 
 /// Equation numbering with the dofs in `fixed` (dof = 2 node + comp) removed.
@@ -53,10 +53,11 @@ fn assert_permutation(perm: &[usize], n: usize) {
     }
 }
 
-/// A permutation of the equations; a node's equations are next to each
-/// other (x before y); the same on a second call.
+/// Nested dissection and AMD on the node graph: a permutation of the
+/// equations; a node's equations are next to each other (x before y); the
+/// same on a second call.
 #[test]
-fn nested_dissection_is_a_permutation_with_node_dofs_together() {
+fn orderings_are_permutations_with_node_dofs_together() {
     let m = grid(23, 17, 2.0, 1.0, 0.3, 7);
     let n = m.x.len();
     // Bottom row y fixed, node 0 both, a middle node x only.
@@ -64,8 +65,17 @@ fn nested_dissection_is_a_permutation_with_node_dofs_together() {
     fixed.push(0);
     fixed.push(2 * 200);
     let (eq, n_eq) = numbering(n, &fixed);
-    let perm = nested_dissection(&m.tris, &eq, n_eq);
-    assert_permutation(&perm, n_eq);
+    for order in [nested_dissection, node_amd] {
+        node_dofs_together(&order(&m.tris, &eq, n_eq), &eq, n_eq);
+        assert_eq!(order(&m.tris, &eq, n_eq), order(&m.tris, &eq, n_eq));
+    }
+}
+
+/// `perm` is a permutation of the `n_eq` equations in which a node's two
+/// equations are next to each other, x before y.
+fn node_dofs_together(perm: &[usize], eq: &[u32], n_eq: usize) {
+    assert_permutation(perm, n_eq);
+    let n = eq.len() / 2;
     let pos: Vec<usize> = {
         let mut p = vec![0; n_eq];
         for (new, &old) in perm.iter().enumerate() {
@@ -78,7 +88,6 @@ fn nested_dissection_is_a_permutation_with_node_dofs_together() {
             assert_eq!(pos[eq[2 * v + 1] as usize], pos[eq[2 * v] as usize] + 1, "node {v}");
         }
     }
-    assert_eq!(perm, nested_dissection(&m.tris, &eq, n_eq));
 }
 
 /// Degenerate inputs: no equations; two meshes that share no node (a
@@ -90,6 +99,8 @@ fn nested_dissection_of_degenerate_graphs() {
     let (eq, n_eq) = numbering(m.x.len(), &all);
     assert!(nested_dissection(&m.tris, &eq, n_eq).is_empty());
     assert!(nested_dissection(&[], &[], 0).is_empty());
+    assert!(node_amd(&m.tris, &eq, n_eq).is_empty());
+    assert!(node_amd(&[], &[], 0).is_empty());
     // Two 30 x 30 grids side by side, not connected, and 5 loose nodes.
     let a = grid(30, 30, 1.0, 1.0, 0.0, 1);
     let off = a.x.len() as u32;
@@ -99,8 +110,10 @@ fn nested_dissection_of_degenerate_graphs() {
     // Loose nodes (equations, no triangle) are components of their own.
     assert_permutation(&nested_dissection(&tris, &eq, n_eq), n_eq);
     // 3,000 loose nodes: one component each, ordered in a loop.
+    assert_permutation(&node_amd(&tris, &eq, n_eq), n_eq);
     let (eq, n_eq) = numbering(3000, &[]);
     assert_permutation(&nested_dissection(&[], &eq, n_eq), n_eq);
+    assert_permutation(&node_amd(&[], &eq, n_eq), n_eq);
     let (eq, n_eq) = numbering(2 * a.x.len(), &[]);
     let perm = nested_dissection(&tris, &eq, n_eq);
     assert_permutation(&perm, n_eq);
@@ -204,8 +217,24 @@ fn a_load_step_with_either_ordering_gives_the_same_answer() {
         let pb = problem(&m.x, &m.tris, &f_old, &bc, Default::default());
         solve_step(&pb, &mut Reuse::with_ordering(o)).unwrap()
     };
-    let (a, n) = (solve(FillOrdering::Amd), solve(FillOrdering::NestedDissection));
-    assert_eq!(a.log.len(), n.log.len());
+    let a = solve(FillOrdering::Amd);
+    for o in [FillOrdering::NestedDissection, FillOrdering::NodeAmd] {
+        same_answer(&a, &solve(o), &top, o);
+    }
+    // The deformed positions stay admissible (a sanity check of the
+    // solution, not of the ordering).
+    assert_eq!(add(&m.x, &a.u).len(), m.x.len());
+}
+
+/// `n` (ordering `o`) took as many iterations as `a` (AMD) to the same
+/// displacement (1e-10 of the largest) and top reaction (1e-10 relative).
+fn same_answer(
+    a: &pfem::mechanics::newton::StepSolution,
+    n: &pfem::mechanics::newton::StepSolution,
+    top: &[u32],
+    o: FillOrdering,
+) {
+    assert_eq!(a.log.len(), n.log.len(), "{o:?}");
     let umax = a.u.iter().flat_map(|u| u.iter()).fold(0.0f64, |s, v| s.max(v.abs()));
     let du =
         a.u.iter()
@@ -215,10 +244,7 @@ fn a_load_step_with_either_ordering_gives_the_same_answer() {
     assert!(du <= 1e-10 * umax, "displacements differ by {du:e}");
     let reaction =
         |s: &pfem::mechanics::newton::StepSolution| top.iter().map(|&v| s.reactions[v as usize][1]).sum::<f64>();
-    let (ra, rn) = (reaction(&a), reaction(&n));
+    let (ra, rn) = (reaction(a), reaction(n));
     assert!((ra - rn).abs() <= 1e-10 * ra.abs(), "{ra} vs {rn}");
-    println!("AMD vs ND: max |du| {du:.2e} (umax {umax}), reactions {ra} {rn}");
-    // The deformed positions stay admissible in both (a sanity check of the
-    // solution, not of the ordering).
-    assert_eq!(add(&m.x, &a.u).len(), m.x.len());
+    println!("AMD vs {o:?}: max |du| {du:.2e} (umax {umax}), reactions {ra} {rn}");
 }
