@@ -74,8 +74,14 @@ pub fn node_amd(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize> {
     let a = faer::sparse::SymbolicSparseColMatRef::new_checked(nv, nv, &g.start, None, &rows);
     let (mut order, mut inv) = (vec![0usize; nv], vec![0usize; nv]);
     let mut mem = MemBuffer::new(amd::order_scratch::<usize>(nv, rows.len()));
-    amd::order(&mut order, &mut inv, a, amd::Control::default(), MemStack::new(&mut mem))
-        .expect("AMD of a valid symmetric pattern");
+    amd::order(
+        &mut order,
+        &mut inv,
+        a,
+        amd::Control::default(),
+        MemStack::new(&mut mem),
+    )
+    .expect("AMD of a valid symmetric pattern");
     let mut perm = Vec::with_capacity(n_eq);
     for v in order {
         let node = g.node[v] as usize;

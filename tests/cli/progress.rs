@@ -93,7 +93,11 @@ fn the_step_line_shows_load_factor_reaction_and_time_left() {
     for v in &sum {
         let t = |k: &str| v["seconds"][k].as_f64().unwrap_or_else(|| panic!("seconds.{k}: {v}"));
         let stages = t("detect") + t("mesh") + t("solve") + t("project");
-        assert!(t("step") >= stages && t("step") > 0.0, "step {} < stages {stages}: {v}", t("step"));
+        assert!(
+            t("step") >= stages && t("step") > 0.0,
+            "step {} < stages {stages}: {v}",
+            t("step")
+        );
     }
 }
 
