@@ -117,6 +117,10 @@ pub struct NewtonOptions {
     pub max_cuts: u32,
     /// Backtrack when the residual norm grows.
     pub line_search: bool,
+    /// What the line search asks of a trial step (with `line_search` on):
+    /// a smaller residual norm ([`Merit::Residual`], the default) or a small
+    /// enough directional derivative of the energy ([`Merit::Energy`]).
+    pub merit: Merit,
     /// Also reject trial steps that increase the total potential energy.
     pub energy_check: bool,
     /// Threads for the element loops (1 = sequential, the default): the
@@ -149,6 +153,48 @@ pub struct NewtonOptions {
     pub first_fraction: f64,
 }
 
+/// The line search's test of a trial step `x + s du` (docs/method.md §4.4).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Merit {
+    /// Accept the step when `||R(x + s du)|| < ||R(x)||`, else halve `s`
+    /// (up to 10 times, then the best trial).
+    #[default]
+    Residual,
+    /// Accept the step when the energy's directional derivative along the
+    /// Newton direction, `g(s) = du · R(x + s du)`, has fallen to
+    /// `|g(s)| <= eta |g(0)|` ([`ENERGY_LS_ETA`] = 0.5) or is still negative (the energy still falls
+    /// along `du` at `s`: no step beyond 1 is tried); otherwise `g` changed
+    /// sign, the minimum of the energy along `du` lies in `(0, s)`, and `s`
+    /// becomes the root of the secant of `g` through `0` and `s`,
+    /// `s g(0) / (g(0) - g(s))`, kept in `[0.1 s, 0.9 s]` (at most 5 times,
+    /// then the trial with the smallest `|g|`). `g(0) = -du · K du < 0` for
+    /// a positive definite tangent. For perfectly plastic flow, where `||R||`
+    /// of a full Newton step often grows while Gauss points cross the yield
+    /// surface although the step is good, so that halving on `||R||`
+    /// shortens it to 1/8..1/32 (docs/method.md §12.4). Crisfield (1991),
+    /// *Non-linear Finite Element Analysis of Solids and Structures*, vol.
+    /// 1, §9.3.
+    Energy,
+}
+
+/// The energy line search's tolerance `eta` ([`Merit::Energy`]). Crisfield
+/// suggests 0.8; on the Prandtl punch with F-bar (L = 3, 4: total Newton
+/// iterations of its 4 steps) 0.3 gave 71, 87; 0.4: 67, 77; 0.5: 63, 82;
+/// 0.6: 70, 84; 0.8: 68, 130; 0.95: 164 at L = 3 (the residual search: 92,
+/// 150). Measured with tests/mechanics/j2_solve.rs
+/// `energy_line_search_on_the_prandtl_punch` (docs/method.md §4.4).
+pub const ENERGY_LS_ETA: f64 = 0.5;
+
+impl Merit {
+    /// The scene's name (`residual`, `energy`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Merit::Residual => "residual",
+            Merit::Energy => "energy",
+        }
+    }
+}
+
 /// A sub-increment that converged in at most this many Newton iterations
 /// (after its predictor), and in at most half of `max_iter`, is easy: with
 /// [`NewtonOptions::growth`] `> 1` the next one grows.
@@ -162,6 +208,7 @@ impl Default for NewtonOptions {
             max_iter: 30,
             max_cuts: 10,
             line_search: true,
+            merit: Merit::Residual,
             energy_check: false,
             threads: 1,
             factor_threads: 1,
@@ -2147,6 +2194,9 @@ impl Newton<'_, '_> {
     fn line_search(&mut self, it: u32, ev: &Eval, rnorm: f64) -> Result<(Eval, f64, f64), AttemptError> {
         let ctx = self.ctx;
         let opts = ctx.p.options;
+        if opts.line_search && opts.merit == Merit::Energy {
+            return self.energy_line_search(it);
+        }
         let w = &mut self.w;
         let mut s = 1.0f64;
         let mut best: Option<(f64, f64)> = None; // (s, rnorm)
@@ -2188,6 +2238,72 @@ impl Newton<'_, '_> {
             }
             residual_cuts += 1;
             s *= 0.5;
+        }
+        Err(AttemptError::new(
+            it,
+            "no admissible trial state in the line search (every trial inverts an element)".into(),
+        ))
+    }
+
+    /// The line search of [`Merit::Energy`] along `w.du` from `w.x` (whose
+    /// residual is `w.r_full`): trial states that invert an element halve
+    /// `s` as always; see [`Merit::Energy`] for the test. Leaves the
+    /// accepted trial in `w.x_trial` / `w.r_trial`; returns its evaluation,
+    /// `||R_f||` and the step length.
+    fn energy_line_search(&mut self, it: u32) -> Result<(Eval, f64, f64), AttemptError> {
+        let ctx = self.ctx;
+        let w = &mut self.w;
+        // g(s) = du . R(x + s du) over the free dofs, from the full residual r.
+        let slope = |du: &[f64], r: &[f64]| -> f64 {
+            ctx.eq
+                .iter()
+                .enumerate()
+                .filter(|(_, &e)| e != NONE)
+                .map(|(d, &e)| du[e as usize] * r[d])
+                .sum()
+        };
+        let g0 = slope(&w.du, &w.r_full);
+        let mut s = 1.0f64;
+        let mut best: Option<(f64, f64)> = None; // (s, |g|)
+        let mut secants = 0;
+        for _ in 0..40 {
+            ctx.trial(w, s, None);
+            let t_res = Instant::now();
+            let trial = ctx.evaluate(&w.x_trial, &mut w.r_trial, None, None);
+            self.timings.residual += t_res.elapsed().as_secs_f64();
+            self.timings.residuals += 1;
+            let Ok(evt) = trial else {
+                s *= 0.5;
+                continue;
+            };
+            let rt = ctx.residual_norm(&w.r_trial);
+            if !rt.is_finite() {
+                s *= 0.5;
+                continue;
+            }
+            let gs = slope(&w.du, &w.r_trial);
+            // Not a descent direction (an indefinite tangent): nothing to
+            // bracket, take the step as the residual search would at its end.
+            if !(g0 < 0.0) || gs < 0.0 || gs.abs() <= ENERGY_LS_ETA * g0.abs() {
+                return Ok((evt, rt, s));
+            }
+            if best.map_or(true, |(_, gb)| gs.abs() < gb) {
+                best = Some((s, gs.abs()));
+            }
+            if secants >= 5 {
+                let (sb, _) = best.unwrap();
+                if sb == s {
+                    return Ok((evt, rt, s));
+                }
+                ctx.trial(w, sb, None);
+                let evb = ctx
+                    .evaluate(&w.x_trial, &mut w.r_trial, None, None)
+                    .map_err(|e| AttemptError::element(it, e))?;
+                let rb = ctx.residual_norm(&w.r_trial);
+                return Ok((evb, rb, sb));
+            }
+            secants += 1;
+            s = (s * g0 / (g0 - gs)).clamp(0.1 * s, 0.9 * s);
         }
         Err(AttemptError::new(
             it,

@@ -227,6 +227,10 @@ pub fn run(
         factor_threads: rayon::current_num_threads(),
         growth: scene.solver.growth,
         min_fraction: scene.solver.min_fraction,
+        merit: match scene.solver.line_search {
+            crate::scene::LineSearch::Residual => crate::mechanics::newton::Merit::Residual,
+            crate::scene::LineSearch::Energy => crate::mechanics::newton::Merit::Energy,
+        },
         // The previous step's last sub-increment (docs/method.md §4.4).
         first_fraction: match input.attr_f64(particles::GROUP, particles::NEXT_FRACTION) {
             Some(f) if scene.solver.growth > 1.0 => {

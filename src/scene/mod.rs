@@ -539,6 +539,30 @@ pub struct SolverSpec {
     /// `[0, 1)`. Default 0 (not stored): only `max_cuts` limits the cuts.
     #[serde(skip_serializing_if = "is_zero")]
     pub min_fraction: f64,
+    /// The Newton line search's test of a trial step (docs/method.md §4.4):
+    /// `"residual"` (the default, not stored: the residual norm must fall)
+    /// or `"energy"` (the energy's directional derivative must fall to 0.8
+    /// of its start, with a secant search when it changed sign; for
+    /// perfectly plastic flow, docs/method.md §12.4).
+    #[serde(skip_serializing_if = "LineSearch::is_residual")]
+    pub line_search: LineSearch,
+}
+
+/// `solver.line_search`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LineSearch {
+    /// Halve the step while the residual norm grows.
+    #[default]
+    Residual,
+    /// The energy's directional derivative ([`crate::mechanics::newton::Merit::Energy`]).
+    Energy,
+}
+
+impl LineSearch {
+    fn is_residual(&self) -> bool {
+        *self == LineSearch::Residual
+    }
 }
 
 /// `solver.spectral_radius` when the scene does not give it: mild damping
@@ -596,6 +620,7 @@ impl Default for SolverSpec {
             spectral_radius: None,
             growth: 1.0,
             min_fraction: 0.0,
+            line_search: LineSearch::Residual,
         }
     }
 }

@@ -7,7 +7,7 @@
 
 use crate::support::{add, grid, nodes_where, Mesh};
 use pfem::mechanics::newton::{
-    solve_step, ElementKind, GaussHistory, NewtonOptions, Prescribed, Reuse, StepProblem, StepSolution,
+    solve_step, ElementKind, GaussHistory, Merit, NewtonOptions, Prescribed, Reuse, StepProblem, StepSolution,
 };
 use pfem::mechanics::plasticity::J2;
 use pfem::{Mat2, Point};
@@ -332,6 +332,11 @@ struct PunchRun {
 }
 
 fn punch_on(m: &Mesh, block: Block, element: ElementKind, steps: usize, depth: f64) -> PunchRun {
+    punch_with(m, block, element, steps, depth, Merit::Residual)
+}
+
+/// [`punch_on`] with the line search's merit `merit`.
+fn punch_with(m: &Mesh, block: Block, element: ElementKind, steps: usize, depth: f64, merit: Merit) -> PunchRun {
     let model = J2::new(MU, LAMBDA, 0.2);
     let k = model.yield_stress / 3f64.sqrt();
     let limit = (2.0 + std::f64::consts::PI) * k;
@@ -355,7 +360,11 @@ fn punch_on(m: &Mesh, block: Block, element: ElementKind, steps: usize, depth: f
     for step in 1..=steps {
         let p = StepProblem::new(&xi, &m.tris, &f_old, model, &presc)
             .with_history(Some(&hist))
-            .with_element(element);
+            .with_element(element)
+            .with_options(NewtonOptions {
+                merit,
+                ..Default::default()
+            });
         let sol = solve_step(&p, &mut reuse).unwrap_or_else(|e| panic!("{element:?} step {step}: {e}"));
         let force: f64 = punch.iter().map(|&i| -sol.reactions[i as usize][1]).sum();
         xi = add(&xi, &sol.u);
@@ -478,6 +487,46 @@ fn prandtl_punch_limit_pressure() {
     assert!(fbar_err[2] < 0.045, "{fbar_err:?}");
     if long {
         assert!(fbar_err[3] < 0.03 && fbar_err[4] < 0.03, "{fbar_err:?}");
+    }
+}
+
+/// The energy line search (`Merit::Energy`, docs/method.md §4.4) on the
+/// Prandtl punch of [`prandtl_punch_limit_pressure`] with F-bar: the same
+/// punch pressure after every step to 0.5 % and after the last to 1e-4, in
+/// fewer Newton iterations than the residual-norm search, whose steps of
+/// 1/8..1/32 while Gauss points cross the yield surface cost most of its
+/// iterations. Not to round-off: a step that does not converge in
+/// `max_iter` is cut into sub-increments, and a plastic step taken in two
+/// increments follows another loading path than in one (the backward-Euler
+/// return map's error); the residual search cuts steps the energy search
+/// does in one (measured, L = 4, first step: 0.95229 cut, 0.95088 not).
+/// Measured (release, 2026-12-22): Newton iterations over the 4 steps,
+/// residual against energy search, L = 3: 92 against 63, L = 4: 150 against
+/// 82, L = 5 (`PFEM_STRESS=long`): 447 against 98.
+#[test]
+fn energy_line_search_on_the_prandtl_punch() {
+    let long = std::env::var("PFEM_STRESS").map(|v| v == "long").unwrap_or(false);
+    let levels: &[u32] = if long { &[3, 4, 5] } else { &[3, 4] };
+    for &level in levels {
+        let m = punch_mesh_graded(1.0, level, 2.0, BLOCK);
+        let r = punch_with(&m, BLOCK, ElementKind::FBar, 4, 0.004, Merit::Residual);
+        let e = punch_with(&m, BLOCK, ElementKind::FBar, 4, 0.004, Merit::Energy);
+        let (ir, ie) = (r.iterations.iter().sum::<usize>(), e.iterations.iter().sum::<usize>());
+        eprintln!(
+            "L = {level}: iterations per step residual {:?} ({ir}), energy {:?} ({ie}); p/((2+pi)k) {:?} vs {:?}",
+            r.iterations, e.iterations, r.ratio, e.ratio
+        );
+        for (a, b) in r.ratio.iter().zip(&e.ratio) {
+            assert!(
+                (a - b).abs() <= 5e-3 * a.abs(),
+                "L = {level}: {:?} vs {:?}",
+                r.ratio,
+                e.ratio
+            );
+        }
+        let (a, b) = (r.ratio.last().unwrap(), e.ratio.last().unwrap());
+        assert!((a - b).abs() <= 1e-4 * a.abs(), "L = {level}: {a} vs {b}");
+        assert!(ie < ir, "L = {level}: energy {ie} iterations, residual {ir}");
     }
 }
 

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use pfem::scene::{ElementChoice, MaterialModel, Scene, SceneError};
+use pfem::scene::{ElementChoice, LineSearch, MaterialModel, Scene, SceneError};
 
 fn parse(text: &str) -> Result<Scene, SceneError> {
     Scene::from_str(text, "scene.toml", Path::new("."))
@@ -139,4 +139,23 @@ fn neo_hooke_scene_stores_no_new_key() {
         assert!(!t.contains(key), "{key} in\n{t}");
     }
     assert!(t.contains("model = \"neo-hooke\""), "{t}");
+}
+
+/// `solver.line_search`: `residual` by default and then not stored (every
+/// scene's stored text, and so its hashes, as before the key), `energy`
+/// stored; anything else refused with the key and the choices.
+#[test]
+fn line_search_defaults_to_residual_and_is_stored_only_when_energy() {
+    let s = parse(BASE).unwrap();
+    assert_eq!(s.solver.line_search, LineSearch::Residual);
+    assert!(!s.to_toml().contains("line_search"), "{}", s.to_toml());
+    let s = parse(&format!("{BASE}[solver]\nline_search = \"energy\"\n")).unwrap();
+    assert_eq!(s.solver.line_search, LineSearch::Energy);
+    assert!(s.to_toml().contains("line_search = \"energy\""), "{}", s.to_toml());
+    assert_eq!(parse(&s.to_toml()).unwrap(), s);
+    let m = err_of(&format!("{BASE}[solver]\nline_search = \"armijo\"\n"));
+    assert!(
+        m.contains("solver.line_search") && m.contains("residual") && m.contains("energy"),
+        "{m}"
+    );
 }
