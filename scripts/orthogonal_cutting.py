@@ -28,9 +28,16 @@ moves in -x. Per step it writes:
   a spacing long;
 - thickness_v (kinematic): mass conservation of a steady chip, t_c = h V / w,
   V the cutting speed and w the mean speed of the band's chip particles
-  relative to the tool (`/particles/v` of a dynamic run, minus the tool's
-  velocity). Independent of the particle resolution and of how the chip
-  curls; NaN for a quasi-static run (no velocity);
+  relative to the tool, both over the last spacing of tool travel: t_c = h
+  |d_tool| / mean |d_i - d_tool|, d_i the displacement of particle i (same
+  row, particles keep their rows) and d_tool the tool's over the `lag` =
+  round(s / travel per step) steps before (at least 1). Independent of the
+  particle resolution and of how the chip curls, and of time (so a
+  quasi-static run has it too). Not from `/particles/v`: the Bossak velocity
+  of a step oscillates from step to step, and the mean of |v| is biased up
+  by that noise (measured on the reduced run at 140 steps: V / mean|v| gave
+  1.06 +- 0.50, the displacement over a spacing of travel 1.30 +- 0.12);
+  NaN until `lag` steps exist;
 - phi_deg: the shear-plane angle, from the plastic strain increment of the
   step: particles present in this step and the one before, `d = eps_p(now)
   - eps_p(before)` at the particles (`/particles/eps_p`, the projection of
@@ -83,8 +90,10 @@ def geometry(scene):
             "k": k, "force": 2.0 * k * h, "V": speed, "count": int(steps["count"])}
 
 
-def chip_of(st, g, x_rake):
-    """(n_chip, thickness, thickness_v) of one step (module doc)."""
+def chip_of(st, g, x_rake, before=None, tool_shift=None):
+    """(n_chip, thickness, thickness_v) of one step (module doc); `before` the
+    step `lag` steps back and `tool_shift` the tool's displacement since then
+    (thickness_v is NaN without them)."""
     x, X0 = np.asarray(st.x, float), np.asarray(st.X0, float)
     tris = np.asarray(st.triangles, np.int64)
     meshed = np.zeros(len(x), bool)
@@ -105,12 +114,11 @@ def chip_of(st, g, x_rake):
     layer_extent = g["H"] - float(X0[layer, 1].min())
     thick = float((x_rake - x[band, 0]).max()) / layer_extent * g["h"]
     thick_v = math.nan
-    if "/particles/v" in st.arrays and math.isfinite(g["V"]):
-        v = np.asarray(st.arrays["/particles/v"], float)[band]
-        rel = v + np.array([g["V"], 0.0])  # the tool moves at (-V, 0)
+    if before is not None and len(before.x) == len(x):
+        rel = x[band] - np.asarray(before.x, float)[band] - np.asarray(tool_shift, float)
         w = float(np.hypot(rel[:, 0], rel[:, 1]).mean())
         if w > 0.0:
-            thick_v = g["h"] * g["V"] / w
+            thick_v = g["h"] * float(np.hypot(*tool_shift)) / w
     return n, thick, thick_v
 
 
@@ -140,16 +148,26 @@ def table(run):
     steps = run.steps
     g = geometry(run.step(steps[0]).scene)
     res = {int(r["step"]): r for r in run.results()}
-    rows, before = [], None
+    tx = float(np.asarray(run.step(steps[0]).scene["tool"].get("translate", [0.0, 0.0]))[0])
+    lag = max(1, round(g["s"] / (abs(tx) / g["count"]))) if tx else 1
+    rows, before, kept = [], None, {}
     for k in steps:
         st = run.step(k)
+        poly = np.asarray(st.arrays["/contact/polygon"], float) if k > 0 else None
+        kept[k] = (st, poly)
+        kept.pop(k - lag - 1, None)
         if k == 0:
             before = st
             continue
-        poly = np.asarray(st.arrays["/contact/polygon"], float)
         x_rake = float(poly[0, 0])
         travel = abs(x_rake - g["x_tip0"])
-        n, thick, thick_v = chip_of(st, g, x_rake)
+        back = kept.get(k - lag)
+        if back is not None and back[1] is None:  # step 0: the tool at its start
+            back = (back[0], np.asarray(st.scene["tool"]["polygon"], float))
+        if back is not None:
+            n, thick, thick_v = chip_of(st, g, x_rake, back[0], poly[0] - back[1][0])
+        else:
+            n, thick, thick_v = chip_of(st, g, x_rake)
         r = res.get(k)
         fc = float(r["tool.fx"]) if r is not None else math.nan
         ft = float(r["tool.fy"]) if r is not None else math.nan

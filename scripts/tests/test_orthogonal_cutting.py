@@ -118,17 +118,20 @@ def _grid(x0, x1, y0, y1, s):
 def test_chip_thickness_of_a_straight_chip(ratio):
     """A vertical strip against the rake face x = 3, made of the layer 0.8 <= X0_y <= 1.5
     (extent 0.7), compressed or stretched across to `ratio` times that extent and
-    moving up at V / ratio: both measures give t_c / h = ratio."""
+    moving up at V / ratio relative to the tool (displacements over a step): both
+    measures give t_c / h = ratio; without the step before there is no kinematic one."""
     s, x_rake = 0.1, 3.0
     X0, tris = _grid(0.0, 0.7, 0.8, 1.5, s)  # the removed layer: 8 columns x 8 rows
     # Deformed: the layer's depth H - X0_y becomes the distance from the rake face, stretched by `ratio`,
     # its length along the cut becomes the height above the surface.
     x = np.c_[x_rake - ratio * (1.5 - X0[:, 1]), 1.6 + 4.0 * X0[:, 0]]
-    v = np.tile([-1000.0, 1000.0 / ratio], (len(x), 1))  # moving with the tool (-V) and up at V / ratio
-    n, t, tv = oc.chip_of(_Step(x, X0, tris, v=v), GEOM, x_rake)
+    dt = 2.5e-5  # one step back; the tool moved (-V dt, 0), the chip with it and up at V / ratio
+    before = _Step(x - dt * np.array([-1000.0, 1000.0 / ratio]), X0, tris)
+    n, t, tv = oc.chip_of(_Step(x, X0, tris), GEOM, x_rake, before, np.array([-1000.0 * dt, 0.0]))
     assert n == len(x)
     assert t / GEOM["h"] == pytest.approx(ratio, rel=1e-12)
     assert tv / GEOM["h"] == pytest.approx(ratio, rel=1e-12)
+    assert math.isnan(oc.chip_of(_Step(x, X0, tris), GEOM, x_rake)[2])
 
 
 def test_chip_too_short_has_no_thickness():
