@@ -2,7 +2,7 @@
 """What sets the chip thickness: the measurements of README.md's section
 "What sets the chip thickness (measured)", on the step files of a run.
 
-    diagnose.py RUN FIRST LAST [--lag N]
+    diagnose.py RUN FIRST LAST [--lag N] [--figure OUT.png]
 
 over the steps FIRST..LAST (each needs the step before it in RUN):
 
@@ -24,6 +24,9 @@ over the steps FIRST..LAST (each needs the step before it in RUN):
   history they start from);
 - the angle from the tip of the first uncut-surface particle (from the
   left) with e >= 0.3.
+
+--figure draws the chip of step LAST with each particle's velocity relative
+to the tool (arrows, over the same lag) and its speed / V (colour).
 
 The tool's polygon starts at its tip (vertex 0) and the rake face is x =
 x_tip (scripts/orthogonal_cutting.py's conventions). Reads the HDF5 step
@@ -61,12 +64,40 @@ def in_any(T, x, pts):
     return out
 
 
+def figure(files, g, k, lag, dt, path):
+    """Particles of step k coloured by their speed relative to the tool / V, with arrows."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+    cur, old = h5py.File(files[k], "r"), h5py.File(files[k - lag], "r")
+    x, T, P = cur["particles/x"][:], cur["mesh/triangles"][:], cur["contact/polygon"][:]
+    vel = (x - old["particles/x"][:] - (P[0] - old["contact/polygon"][0])) / (lag * dt) / g["V"]
+    meshed = np.unique(T)
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ax.add_collection(PolyCollection(x[T], facecolors="none", edgecolors="0.8", linewidths=0.3))
+    sp = np.hypot(vel[meshed, 0], vel[meshed, 1])
+    sc = ax.scatter(x[meshed, 0], x[meshed, 1], c=sp, s=6, cmap="viridis", vmin=0.0, vmax=1.2)
+    ax.quiver(x[meshed, 0], x[meshed, 1], vel[meshed, 0], vel[meshed, 1], sp, cmap="viridis", clim=(0.0, 1.2),
+              angles="xy", scale_units="xy", scale=1.0 / (2.0 * g["s"]), width=0.002)
+    ax.fill(P[:, 0], P[:, 1], color="0.6", alpha=0.6, lw=0)
+    xt, yt = P[0]
+    ax.plot([xt, xt - 3 * g["h"]], [yt, yt + 3 * g["h"]], "k--", lw=0.8)
+    ax.set_xlim(xt - 4 * g["h"], xt + 0.5 * g["h"])
+    ax.set_ylim(yt - g["h"], g["H"] + 3.5 * g["h"])
+    ax.set_aspect("equal")
+    ax.set_title(f"step {k}: velocity relative to the tool (arrow of V = 2 spacings), dashed: 45 deg", fontsize=9)
+    fig.colorbar(sc, ax=ax, label="speed relative to the tool / V", shrink=0.8)
+    fig.savefig(path, dpi=110)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("run")
     ap.add_argument("first", type=int)
     ap.add_argument("last", type=int)
     ap.add_argument("--lag", type=int, help="steps of the displacement (default: one spacing of travel)")
+    ap.add_argument("--figure", help="the velocity field of step LAST (PNG)")
     a = ap.parse_args(argv)
     files = {int(os.path.basename(f)[5:9]): f for f in glob.glob(os.path.join(a.run, "step-*.h5"))}
     g = oc.geometry(open_run(a.run).step(0).scene)
@@ -140,6 +171,8 @@ def main(argv=None):
         if es.size and es.max() >= 0.3:
             p = xsurf[np.argmax(es >= 0.3)]
             phis.append(np.degrees(np.arctan2(p[1] - yt, xr - p[0])))
+    if a.figure:
+        figure(files, g, a.last, lag, dt, a.figure)
     n = a.last - a.first + 1
     np.set_printoptions(precision=3, suppress=True, linewidth=160)
     m = nv > 0
