@@ -220,6 +220,7 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
         previous: None,
         previous2: None,
         dynamics: None,
+        pieces: None,
         xi: &pts,
         triangles: &tris,
         f_old: &f_old,

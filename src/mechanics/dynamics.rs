@@ -214,6 +214,51 @@ impl Inertia {
     }
 }
 
+/// The velocity a particle keeps when it leaves the mesh (docs/method.md
+/// §13.4, `tool.release_material`): the mean velocity of the material around
+/// it in the mesh it leaves, the area-weighted mean of the mean velocities
+/// of its triangles,
+///
+/// `v_rel,i = v_i + sum_(T at i) A_T dv_T / sum_(T at i) A_T`,
+/// `dv_T = 1/3 sum_(j in T) (v_j - v_i)`
+///
+/// (`A_T` the triangle's area at `x`; written as `v_i` plus a mean of
+/// differences so that a uniform velocity is returned exactly, bit for bit),
+/// and `v_i` itself for a particle in no triangle (or in triangles of no
+/// area). Its own last velocity is the Newmark update of the step's motion,
+/// which for a particle the contact has just pushed (or the tool's cut has
+/// just freed) is the jump of a fraction of a spacing in one time step; the
+/// material around it carries the motion the body had.
+pub fn material_velocity(x: &[Point], triangles: &[[u32; 3]], v: &[Point]) -> Vec<Point> {
+    let n = v.len();
+    let mut sum = vec![[0.0; 2]; n];
+    let mut area = vec![0.0; n];
+    for t in triangles {
+        let [a, b, c] = t.map(|i| x[i as usize]);
+        let at = 0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])).abs();
+        for &i in t {
+            let vi = v[i as usize];
+            // Differences to v_i: with a uniform velocity every term is 0 exactly.
+            let d = [
+                (v[t[0] as usize][0] - vi[0]) + (v[t[1] as usize][0] - vi[0]) + (v[t[2] as usize][0] - vi[0]),
+                (v[t[0] as usize][1] - vi[1]) + (v[t[1] as usize][1] - vi[1]) + (v[t[2] as usize][1] - vi[1]),
+            ];
+            sum[i as usize][0] += at * d[0] / 3.0;
+            sum[i as usize][1] += at * d[1] / 3.0;
+            area[i as usize] += at;
+        }
+    }
+    (0..n)
+        .map(|i| {
+            if area[i] > 0.0 {
+                [v[i][0] + sum[i][0] / area[i], v[i][1] + sum[i][1] / area[i]]
+            } else {
+                v[i]
+            }
+        })
+        .collect()
+}
+
 /// Kinetic energy `1/2 sum_d m_d v_d^2`.
 pub fn kinetic_energy(mass: &[f64], v: &[f64]) -> f64 {
     0.5 * mass.iter().zip(v).map(|(m, v)| m * v * v).sum::<f64>()
@@ -274,6 +319,33 @@ mod tests {
         let c = i.tangent_factor();
         let fd = (i.force(0, 1.2) - i.force(0, 1.1)) / 0.1;
         assert!((fd - 3.0 * c).abs() < 1e-9 * c);
+    }
+
+    /// A body in uniform motion releases its particles with that motion,
+    /// bit for bit (random mesh, random non-representable velocity); a
+    /// jumped particle takes the mean of its triangles; a particle in no
+    /// triangle keeps its own.
+    #[test]
+    fn material_velocity_keeps_uniform_motion_exactly() {
+        let mut rng = crate::testing::Rng(13);
+        let x: Vec<Point> = (0..60).map(|_| [rng.f(), rng.f()]).collect();
+        let tris: Vec<[u32; 3]> = (0..80)
+            .map(|_| [rng.below(59) as u32, rng.below(59) as u32, rng.below(59) as u32])
+            .collect();
+        let u = [0.1 + rng.f(), -0.3 - 7.0 * rng.f()];
+        let v = vec![u; 60];
+        assert!(material_velocity(&x, &tris, &v).iter().all(|&w| w == u));
+        // Particle 59 is in no triangle: it keeps its velocity.
+        let mut v2 = v.clone();
+        v2[59] = [123.0, -4.0];
+        assert_eq!(material_velocity(&x, &tris, &v2)[59], [123.0, -4.0]);
+        // A fan of two equal triangles around particle 0 at the origin; particle 0 jumped.
+        let x = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]];
+        let tris = [[0, 1, 2], [0, 2, 3]];
+        let v = [[500.0, 0.0], [1.0, 2.0], [1.0, 2.0], [1.0, 2.0]];
+        let w = material_velocity(&x, &tris, &v)[0];
+        // Each triangle's mean: (500 + 2)/3 in x, 4/3 in y.
+        assert!((w[0] - 502.0 / 3.0).abs() < 1e-12 && (w[1] - 4.0 / 3.0).abs() < 1e-12, "{w:?}");
     }
 
     #[test]

@@ -13,6 +13,7 @@ pub mod linear_solver;
 pub mod material;
 pub mod newton;
 pub mod ordering;
+pub mod piece_contact;
 pub mod pieces;
 pub mod plasticity;
 pub mod projection;

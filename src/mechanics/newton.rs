@@ -72,6 +72,7 @@
 use crate::mechanics::assembly::{Pattern, NONE};
 use crate::mechanics::contact::{ContactReport, ContactTerm, StepContact};
 use crate::mechanics::dynamics::{self, Dynamics, Inertia};
+use crate::mechanics::piece_contact::{PieceContact, PieceTerm};
 use crate::mechanics::element::{self, ElementError, ElementState, RefGeometry};
 use crate::mechanics::fbar::{FbarError, J2Step, Patches, Volume};
 use crate::mechanics::linear_solver::LinearSolver;
@@ -218,6 +219,11 @@ pub struct StepProblem<'a> {
     /// each sub-increment is a time step, loose pieces are not held (their
     /// mass holds them) and there is no predicted start. `None`: quasi-static.
     pub dynamics: Option<Dynamics<'a>>,
+    /// Contact between the mesh's pieces ([`crate::mechanics::piece_contact`],
+    /// docs/method.md §7.6): its pairs' penalty term is added to every
+    /// evaluation, the pattern holds their couplings, and the step starts
+    /// with at least its sub-increments. `None`: no such term.
+    pub pieces: Option<&'a PieceContact>,
 }
 
 impl<'a> StepProblem<'a> {
@@ -245,7 +251,13 @@ impl<'a> StepProblem<'a> {
             previous: None,
             previous2: None,
             dynamics: None,
+            pieces: None,
         }
+    }
+
+    /// The same step with contact between its pieces (`None`: without).
+    pub fn with_pieces(self, pieces: Option<&'a PieceContact>) -> StepProblem<'a> {
+        StepProblem { pieces, ..self }
     }
 
     /// The same step with the plastic history `history` (one per triangle).
@@ -633,6 +645,8 @@ struct Ctx<'a> {
     f_ext: Vec<f64>,
     /// Tool contact (None: the code path is skipped entirely).
     contact: Option<ContactTerm<'a>>,
+    /// Contact between pieces (None: the code path is skipped entirely).
+    pieces: Option<PieceTerm<'a>>,
     /// With dynamics: the inertia of the current time (sub-)step, set by
     /// each Newton attempt (None: quasi-static, the code path is skipped).
     inertia: RefCell<Option<Inertia>>,
@@ -808,6 +822,11 @@ impl Ctx<'_> {
         if let Some(cc) = &self.contact {
             contact_energy = cc.add(self.p.xi, x, r_full, k.as_mut().map(|(_, v)| &mut **v));
             energy += contact_energy;
+        }
+        if let Some(pt) = &self.pieces {
+            let e = pt.add(x, r_full, k.as_mut().map(|(_, v)| &mut **v));
+            contact_energy += e;
+            energy += e;
         }
         let mut ext_work = 0.0;
         for d in 0..r_full.len() {
@@ -1374,8 +1393,11 @@ impl<'a> Setup<'a> {
         }
         let (eq, n_eq) = number_equations(&in_mesh, &presc);
         let t_pattern = Instant::now();
+        // Contact between pieces couples particles of different triangles:
+        // the pattern is built over the triangles and its pairs' groups.
+        let groups = p.pieces.map(|pc| [p.triangles, &pc.pattern_groups()].concat());
         reuse.prepare(
-            p.triangles,
+            groups.as_deref().unwrap_or(p.triangles),
             &eq,
             n_eq,
             p.element == ElementKind::FBar,
@@ -1399,6 +1421,10 @@ impl<'a> Setup<'a> {
         let tool_subs = match &term {
             Some(cc) => cc.step().sub_increments(),
             None => 1,
+        };
+        let tool_subs = match p.pieces {
+            Some(pc) if !pc.pairs.is_empty() => tool_subs.max(pc.sub_increments),
+            _ => tool_subs,
         };
         // The predicted start: not with the tool in reach (its sub-increments
         // and active set change over the step).
@@ -1426,6 +1452,12 @@ impl<'a> Setup<'a> {
             // positions of size L = sqrt(area), so each carries ~eps * 1e-16 * L.
             tol_abs += 1e-14 * c.eps * total_area.sqrt() * (n as f64).sqrt();
         }
+        if let (Some(pc), None) = (p.pieces, p.options.tol_abs) {
+            // The same round-off floor for the penalty between pieces.
+            if !pc.pairs.is_empty() {
+                tol_abs += 1e-14 * pc.eps * total_area.sqrt() * (n as f64).sqrt();
+            }
+        }
         let (patches, theta0) = match p.element {
             ElementKind::Linear => (None, Vec::new()),
             ElementKind::FBar => {
@@ -1448,6 +1480,10 @@ impl<'a> Setup<'a> {
             }
             None => Vec::new(),
         };
+        let piece_term = p
+            .pieces
+            .filter(|pc| !pc.pairs.is_empty())
+            .map(|pc| PieceTerm::new(pc, reuse.pattern(), &eq));
         let ctx = Ctx {
             p,
             geoms,
@@ -1455,6 +1491,7 @@ impl<'a> Setup<'a> {
             presc,
             f_ext,
             contact: term,
+            pieces: piece_term,
             inertia: RefCell::new(None),
             mass,
             hist: RwLock::new(match (p.material.has_history(), p.history) {

@@ -242,6 +242,7 @@ fn prepare(input: &State, x: &[Point], scene: &Scene, n: usize) -> Result<Prepar
     set_scene(&mut out, scene);
     carry_increment(input, &mut out, scene, n)?;
     piece_before(input, &mut out, scene, n)?;
+    material_velocity(input, &mut out, scene, n)?;
     Ok(Prepared {
         prev,
         area_before,
@@ -295,6 +296,35 @@ fn piece_before(input: &State, out: &mut State, scene: &Scene, n: usize) -> Resu
     let label = crate::geometry::apart::particle_labels(n, &tris);
     let label: Vec<i64> = label.into_iter().map(i64::from).collect();
     out.set_i64(boundary::PIECE_BEFORE.path, &label);
+    Ok(())
+}
+
+/// With `tool.release_material` (docs/method.md §13.4): the velocity of the
+/// material around every particle in the input's mesh, the mesh the step
+/// starts from ([`crate::mechanics::dynamics::material_velocity`] of
+/// `/particles/v`), as `/boundary/v_material`, for the mesh stage to give it
+/// to the particles that leave the mesh. Nothing without the switch, or
+/// without an input mesh and velocity (after init).
+fn material_velocity(input: &State, out: &mut State, scene: &Scene, n: usize) -> Result<()> {
+    if !scene.tool.as_ref().is_some_and(|t| t.release_material)
+        || !input.has_key(mesh::TRIANGLES)
+        || !input.has_key(particles::V)
+    {
+        return Ok(());
+    }
+    let tris = input.field(mesh::TRIANGLES, n).map_err(Error::Input)?;
+    let x = input.field(particles::X, n).map_err(Error::Input)?;
+    let v = input.field(particles::V, n).map_err(Error::Input)?;
+    if v.len() != n || x.len() != n || tris.iter().flatten().any(|&i| i as usize >= n) {
+        return Err(Error::Input(format!(
+            "{}, {} or {} do not match {n} particles",
+            particles::X.path,
+            particles::V.path,
+            mesh::TRIANGLES.path
+        )));
+    }
+    let w = crate::mechanics::dynamics::material_velocity(&x, &tris, &v);
+    out.set_points(boundary::V_MATERIAL.path, &w);
     Ok(())
 }
 

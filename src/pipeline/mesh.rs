@@ -50,6 +50,7 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
     } = built?;
     let (tris, neighbors, cut_off) = tool_cut(&scene, step as u32, &x, tris, neighbors)?;
     let (tris, neighbors, kept_apart) = keep_apart(input, &scene, x.len(), tris, neighbors)?;
+    let released = release(input, x.len(), &tris)?;
     let figures = topology::triangle_figures(&x, &tris);
     let rep = topology::mesh_report_with_figures(&x, &tris, &neighbors, &figures, &segs);
     drop(neighbors);
@@ -90,6 +91,10 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
     if let Some(welds) = &kept_apart {
         out.set_index_rows(mesh::KEPT_APART.path, welds);
         out.set_attr(mesh::GROUP, mesh::N_KEPT_APART, Attr::I64(welds.len() as i64));
+    }
+    if let Some(v) = &released {
+        out.set_points(particles::V.path, v);
+        out.remove_group(boundary::V_MATERIAL.path);
     }
     let report = Report {
         stage: Stage::Mesh,
@@ -242,6 +247,35 @@ fn keep_apart(input: &State, scene: &Scene, n: usize, tris: Vec<[u32; 3]>, neigh
     let weld = apart::welding(&tris, &label);
     let (kept, kept_neighbors, removed) = remove_flagged(tris, &neighbors, &weld);
     Ok((kept, kept_neighbors, Some(removed)))
+}
+
+/// A particle that leaves the mesh keeps the velocity of the material
+/// around it (docs/method.md §13.4, `tool.release_material`): with
+/// `/boundary/v_material` (written by detect), the velocity `/particles/v`
+/// of every particle in no triangle of the new mesh `tris` and that value
+/// (a particle free before has its own velocity there, so it keeps it).
+/// `None` without the dataset.
+fn release(input: &State, n: usize, tris: &[[u32; 3]]) -> Result<Option<Vec<Point>>> {
+    if !input.has_key(boundary::V_MATERIAL) || !input.has_key(particles::V) {
+        return Ok(None);
+    }
+    let w = input.field(boundary::V_MATERIAL, n).map_err(Error::Input)?;
+    let mut v = input.field(particles::V, n).map_err(Error::Input)?;
+    if w.len() != n || v.len() != n {
+        return Err(Error::Input(format!(
+            "{} or {} has not {n} rows",
+            boundary::V_MATERIAL.path,
+            particles::V.path
+        )));
+    }
+    let mut in_mesh = vec![false; n];
+    for &i in tris.iter().flatten() {
+        in_mesh[i as usize] = true;
+    }
+    for i in (0..n).filter(|&i| !in_mesh[i]) {
+        v[i] = w[i];
+    }
+    Ok(Some(v))
 }
 
 /// The kept triangles, their neighbours within the kept set and the removed

@@ -260,6 +260,7 @@ pub fn run(
         previous: None,
         previous2: None,
         dynamics: None,
+        pieces: None,
     };
     // Rigid tool (docs/method.md §7, [`crate::mechanics::contact`]): from load factor (step-1)/N to step/N.
     let tool_step = scene.tool.as_ref().map(|tool| {
@@ -314,7 +315,21 @@ pub fn run(
         v,
         a: a.as_deref(),
     });
+    // Contact between pieces (docs/method.md §7.6): with `tool.contact_pieces`.
+    let pieces = match (&scene.tool, &tool_step) {
+        (Some(t), Some(c)) if t.contact_pieces => {
+            let travel = super::tool::predicted_travel(
+                n,
+                scene.steps.time_step(),
+                motion.as_ref().map(|(v, _)| v.as_slice()),
+                previous.as_deref(),
+            );
+            super::tool::piece_contact(t, c, &xi, &tris, &travel)
+        }
+        _ => None,
+    };
     let problem = problem
+        .with_pieces(pieces.as_ref())
         .with_contact(tool_step.as_ref())
         .with_previous(previous.as_deref(), previous2.as_deref())
         .with_dynamics(dynamics);

@@ -3,6 +3,7 @@
 //! the scene, so the mapping lives here.
 
 use crate::mechanics::contact::{Keyframe, StepContact, ToolPath};
+use crate::mechanics::piece_contact::PieceContact;
 use crate::scene;
 use crate::Point;
 
@@ -58,4 +59,27 @@ pub fn step_contact(tool: &scene::Tool, step: u32, count: u32, mu: f64, lambda: 
     StepContact::new(tool_path(tool), t0, t1, tool.penalty, mu, lambda, h)
         .with_friction(tool.friction.unwrap_or(0.0))
         .with_corners(tool.corners)
+}
+
+/// The displacement of every particle predicted for a step, for the reach
+/// of the contact between pieces ([`PieceContact::new`]): `dt v` in a
+/// dynamic step (start velocity `v`), else the previous step's increment,
+/// else none (zero). Not `dt v + dt^2/2 a`: the Newmark acceleration of a
+/// particle the contact has just moved is noise (up to 4e10 mm/s^2 in the
+/// dynamic vertical cut at 0.25, a predicted travel of 48 mm in a step of
+/// 5e-5 s, where `dt v` is at most 2.4 mm).
+pub fn predicted_travel(n: usize, dt: Option<f64>, v: Option<&[Point]>, previous: Option<&[Point]>) -> Vec<Point> {
+    match (dt, v) {
+        (Some(dt), Some(v)) => v.iter().map(|q| [dt * q[0], dt * q[1]]).collect(),
+        _ => previous.map_or_else(|| vec![[0.0; 2]; n], <[Point]>::to_vec),
+    }
+}
+
+/// Contact between the pieces of a step's mesh (docs/method.md §7.6) with
+/// `tool.contact_pieces`: the pairs of the mesh `triangles` at `xi` with the
+/// tool's penalty and spacing ([`StepContact::eps`], [`StepContact::spacing`])
+/// and the predicted `travel` ([`predicted_travel`]); `None` without the switch.
+pub fn piece_contact(tool: &scene::Tool, c: &StepContact, xi: &[Point], triangles: &[[u32; 3]], travel: &[Point]) -> Option<PieceContact> {
+    tool.contact_pieces
+        .then(|| PieceContact::new(xi, triangles, c.eps, c.spacing, travel))
 }

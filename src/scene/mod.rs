@@ -636,6 +636,16 @@ pub struct Tool {
     /// Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub keep_apart: bool,
+    /// Contact between the pieces of the mesh (docs/method.md §7.6): the
+    /// boundary particles of one piece against the boundary segments of
+    /// another, frictionless penalty. Needs `keep_apart`. Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub contact_pieces: bool,
+    /// A particle that leaves the mesh keeps the velocity of the material
+    /// around it (docs/method.md §13.4) instead of its own last Newmark
+    /// velocity. Needs `solver.dynamics = "bossak"`. Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub release_material: bool,
     /// `[[tool.keyframe]]`: a piecewise linear path instead of `translate` /
     /// `rotate_deg` (times increasing in `(0, 1]`, after the implicit start
     /// `t = 0` with no motion; held after the last).

@@ -257,6 +257,12 @@ impl Scene {
 
         if let Some(t) = &self.tool {
             validate_tool(&c, t)?;
+            if t.release_material && self.solver.dynamics != super::DynamicsMode::Bossak {
+                return Err(c.err(
+                    "tool.release_material",
+                    "is only for a dynamic solve: set solver.dynamics = \"bossak\" (a quasi-static free particle has no velocity)",
+                ));
+            }
         }
 
         for (i, bc) in self.bc.iter().enumerate() {
@@ -681,6 +687,12 @@ fn validate_tool(c: &Check, t: &Tool) -> Result<(), SceneError> {
         if f < 0.0 {
             return Err(c.err("tool.friction", format!("must be >= 0, got {}", Num(f))));
         }
+    }
+    if t.contact_pieces && !t.keep_apart {
+        return Err(c.err(
+            "tool.contact_pieces",
+            "needs tool.keep_apart = true (without it the pieces that touch are meshed into one)",
+        ));
     }
     validate_keyframes(c, t)?;
     Ok(())

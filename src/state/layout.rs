@@ -207,6 +207,10 @@ pub mod boundary {
     /// mesh the step starts from (the previous step's pieces; a free
     /// particle a label of its own), docs/method.md §7 (pieces stay apart).
     pub const PIECE_BEFORE: Key<i64> = Key::new("/boundary/piece_before");
+    /// Dynamic scenes with `tool.release_material` only, between detect and
+    /// mesh (mesh removes it): per particle, the velocity of the material
+    /// around it in the mesh the step starts from (docs/method.md §13.4).
+    pub const V_MATERIAL: Key<Point> = Key::new("/boundary/v_material");
 }
 
 /// `/mesh`: the alpha-complex.

@@ -12,6 +12,7 @@ mod contact_block;
 mod contact_corner;
 mod contact_friction;
 mod contact_hertz;
+mod contact_pieces;
 mod contact_run;
 mod convergence;
 mod dynamics;

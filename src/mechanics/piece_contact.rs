@@ -1,0 +1,463 @@
+//! Frictionless contact between the pieces of a step's mesh (docs/method.md
+//! §7.6): the boundary particles of one piece against the boundary segments
+//! of another, node-to-segment penalty in the form of the tool's corners
+//! ([`crate::mechanics::contact::corner_term`]), but with all three nodes
+//! moving.
+//!
+//! # Gap
+//! A boundary segment `a -> b` of triangle `(a, b, c)` (the body on its left,
+//! [`BodyBoundary`]) and a particle `p` of another piece: with `e = x_b - x_a`,
+//! `w = x_p - x_a`, `l = |e|`,
+//!
+//! `c = e x w = (x_a x x_b) + (x_b x x_p) + (x_p x x_a)`, `g = c / l`,
+//!
+//! the depth of `p` behind the segment's line (into the body of the segment).
+//! The pair is **active** when `p` lies in the closed triangle `(a, b, c)`
+//! with `c > 0` strictly, all three signs by the exact predicate
+//! [`orient2d`], and the projection `s = w.e / l^2` is in `[0, 1]`: a particle
+//! that has entered the other piece through this segment. Of the active
+//! pairs of a particle only the one of smallest `g` acts (a particle in a
+//! triangle with two boundary edges, or on the bisector at a vertex).
+//!
+//! # Energy, residual, tangent
+//! `E = 1/2 eps g^2` over the six dofs `u = [a_x, a_y, b_x, b_y, p_x, p_y]`:
+//!
+//! * `dc/dx_a = (b_y - p_y, p_x - b_x)`, `dc/dx_b = (p_y - a_y, a_x - p_x)`,
+//!   `dc/dx_p = (-e_y, e_x)`; `c` is a sum of three cross products, so its
+//!   Hessian is constant: the blocks `(a, b)`, `(b, p)`, `(p, a)` are
+//!   `J = [[0, 1], [-1, 0]]` and their transposes `J^T` the blocks
+//!   `(b, a)`, `(p, b)`, `(a, p)`;
+//! * `dl/dx_b = e / l = -dl/dx_a`, `dl/dx_p = 0`;
+//!   `d2l = (I - e e / l^2) / l` on the blocks `(a, a)`, `(b, b)` and minus
+//!   that on `(a, b)`, `(b, a)`, zero in the rows and columns of `p`;
+//! * `dg = dc / l - c dl / l^2`,
+//!   `d2g = d2c / l - (dc dl + dl dc) / l^2 - c d2l / l^2 + 2 c dl dl / l^3`;
+//! * residual `dE/du = eps g dg`, tangent `d2E/du2 = eps (dg dg + g d2g)`:
+//!   symmetric (the Hessian of an energy), so Cholesky still applies.
+//!
+//! `g` is invariant under a translation of all three nodes, so the three
+//! forces `-eps g dg` sum to zero: the particle and the segment carry equal
+//! and opposite forces, and the particle is pushed along `-dg/dx_p =
+//! (e_y, -e_x) / l`, the segment's outward normal. With the penalty of the
+//! tool (`eps = 100 (lambda + 2 mu)`), a pressure `q` over the tributary
+//! length `h` of a particle leaves the gap `g = q h / eps`.
+//!
+//! # Candidates and the pattern
+//! The pairs that may become active in a step are found once, at the step's
+//! start ([`PieceContact::new`]): every boundary particle against every
+//! boundary segment of another piece within the particle's reach (half a
+//! spacing plus twice the larger relative travel of the particle and the
+//! segment's ends predicted for the step). A pair couples a particle to a
+//! segment of another piece, entries the element pattern does not hold: the
+//! solver builds its pattern over the triangles and the groups `[a, b, p]` of
+//! [`PieceContact::pattern_groups`]. A pair the prediction missed is not
+//! seen in that step (the next step finds it). The step starts with
+//! [`PieceContact::sub_increments`] equal sub-increments so that no particle
+//! moves more than a quarter spacing relative to a segment in one
+//! sub-increment: the particle cannot pass the segment's triangle unseen.
+//! Pieces are the node-connected components of the step's mesh
+//! ([`particle_labels`]); with `tool.keep_apart` they are the pieces that
+//! came apart and stay apart, so their boundaries face each other.
+
+use crate::geometry::apart::particle_labels;
+use crate::geometry::predicates::orient2d;
+use crate::mechanics::assembly::{Pattern, NONE};
+use crate::mechanics::contact::BodyBoundary;
+use crate::Point;
+
+/// The gap of particle `p` against the segment `a -> b` of triangle
+/// `(a, b, c)` (body on the left) and the projection `s`: `Some((g, s))` when
+/// active (module doc), else `None`.
+pub fn node_segment_gap(p: Point, a: Point, b: Point, c: Point) -> Option<(f64, f64)> {
+    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+    let l2 = ex * ex + ey * ey;
+    if l2.is_nan() || l2 <= 0.0 {
+        return None;
+    }
+    if !(orient2d(a, b, p) > 0.0 && orient2d(b, c, p) >= 0.0 && orient2d(c, a, p) >= 0.0) {
+        return None;
+    }
+    let s = ((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / l2;
+    let g = (ex * (p[1] - a[1]) - ey * (p[0] - a[0])) / l2.sqrt();
+    ((0.0..=1.0).contains(&s) && g > 0.0).then_some((g, s))
+}
+
+/// Energy `1/2 eps g^2`, residual `dE/du` and tangent `d2E/du2` of particle
+/// `x_p` against the segment `x_a -> x_b`, dofs `[a_x, a_y, b_x, b_y, p_x,
+/// p_y]` (module doc for the equations).
+pub fn node_segment_term(xp: Point, xa: Point, xb: Point, eps: f64) -> (f64, [f64; 6], [[f64; 6]; 6]) {
+    let e = [xb[0] - xa[0], xb[1] - xa[1]];
+    let w = [xp[0] - xa[0], xp[1] - xa[1]];
+    let l = e[0].hypot(e[1]);
+    let c = e[0] * w[1] - e[1] * w[0];
+    let g = c / l;
+    let dc = [xb[1] - xp[1], xp[0] - xb[0], xp[1] - xa[1], xa[0] - xp[0], -e[1], e[0]];
+    let dl = [-e[0] / l, -e[1] / l, e[0] / l, e[1] / l, 0.0, 0.0];
+    // d2c: J on the blocks (a, b), (b, p), (p, a); J^T on their transposes.
+    let mut d2c = [[0.0; 6]; 6];
+    for (u, v) in [(0, 2), (2, 4), (4, 0)] {
+        d2c[u][v + 1] = 1.0;
+        d2c[u + 1][v] = -1.0;
+        d2c[v + 1][u] = 1.0;
+        d2c[v][u + 1] = -1.0;
+    }
+    let mut d2l = [[0.0; 6]; 6];
+    for i in 0..4 {
+        for j in 0..4 {
+            let q = f64::from(u8::from(i % 2 == j % 2)) - e[i % 2] * e[j % 2] / (l * l);
+            let sign = if (i < 2) == (j < 2) { 1.0 } else { -1.0 };
+            d2l[i][j] = sign * q / l;
+        }
+    }
+    let dg: [f64; 6] = std::array::from_fn(|i| dc[i] / l - c * dl[i] / (l * l));
+    let mut r = [0.0; 6];
+    let mut k = [[0.0; 6]; 6];
+    for i in 0..6 {
+        r[i] = eps * g * dg[i];
+        for j in 0..6 {
+            let d2g = d2c[i][j] / l - (dc[i] * dl[j] + dl[i] * dc[j]) / (l * l) - c * d2l[i][j] / (l * l)
+                + 2.0 * c * dl[i] * dl[j] / (l * l * l);
+            k[i][j] = eps * (dg[i] * dg[j] + g * d2g);
+        }
+    }
+    (0.5 * eps * g * g, r, k)
+}
+
+/// Contact between the pieces of one step's mesh: the candidate pairs and
+/// the penalty (module doc).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PieceContact {
+    /// Nodal penalty `eps` (the tool's, force per thickness per unit penetration).
+    pub eps: f64,
+    /// Candidate pairs `[p, a, b, c]`: particle `p` against the segment
+    /// `a -> b` of triangle `(a, b, c)`, sorted by `p`.
+    pub pairs: Vec<[u32; 4]>,
+    /// Equal sub-increments the relative travel needs (>= 1).
+    pub sub_increments: u32,
+}
+
+/// The contact state of the pieces at some positions ([`PieceContact::state`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PieceContactState {
+    /// Particles in contact with another piece.
+    pub n_active: usize,
+    /// Largest gap (penetration of a particle into another piece).
+    pub max_penetration: f64,
+    /// Contact force on each particle (`-eps g dg` of its pair on all three nodes).
+    pub force: Vec<Point>,
+}
+
+impl PieceContact {
+    /// The pairs of the mesh `triangles` at the step-start positions `xi`:
+    /// each boundary particle against the boundary segments of the other
+    /// pieces within `h/2 + 2 t` of it, `t` the larger of `|d_p - d_a|`,
+    /// `|d_p - d_b|` with `d` the displacement `travel` predicted for the
+    /// step (e.g. `dt v + dt^2/2 a`, or the previous step's increment);
+    /// `sub_increments = ceil(t_max / (h/4))` over the pairs, in `[1, 1024]`.
+    pub fn new(xi: &[Point], triangles: &[[u32; 3]], eps: f64, h: f64, travel: &[Point]) -> PieceContact {
+        let n = xi.len();
+        let label = particle_labels(n, triangles);
+        let body = BodyBoundary::of_mesh(xi, triangles);
+        let mut on_boundary = vec![false; n];
+        for s in &body.segments {
+            on_boundary[s[0] as usize] = true;
+            on_boundary[s[1] as usize] = true;
+        }
+        let particles: Vec<u32> = (0..n as u32).filter(|&i| on_boundary[i as usize]).collect();
+        let dist = |p: Point, q: Point| (p[0] - q[0]).hypot(p[1] - q[1]);
+        let t_max = travel.iter().map(|d| d[0].hypot(d[1])).fold(0.0, f64::max);
+        let mut pairs = Vec::new();
+        let mut worst: f64 = 0.0;
+        for s in &body.segments {
+            let (a, b) = (xi[s[0] as usize], xi[s[1] as usize]);
+            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+            let l2 = ex * ex + ey * ey;
+            let grow = 0.5 * h + 4.0 * t_max;
+            let bb = [
+                a[0].min(b[0]) - grow,
+                a[1].min(b[1]) - grow,
+                a[0].max(b[0]) + grow,
+                a[1].max(b[1]) + grow,
+            ];
+            for &p in &particles {
+                if label[p as usize] == label[s[0] as usize] {
+                    continue;
+                }
+                let x = xi[p as usize];
+                if x[0] < bb[0] || x[0] > bb[2] || x[1] < bb[1] || x[1] > bb[3] {
+                    continue;
+                }
+                let t = [s[0], s[1]]
+                    .iter()
+                    .map(|&q| dist(travel[p as usize], travel[q as usize]))
+                    .fold(0.0, f64::max);
+                let sp = (((x[0] - a[0]) * ex + (x[1] - a[1]) * ey) / l2).clamp(0.0, 1.0);
+                let d = dist(x, [a[0] + sp * ex, a[1] + sp * ey]);
+                if d <= 0.5 * h + 2.0 * t {
+                    pairs.push([p, s[0], s[1], s[2]]);
+                    worst = worst.max(t);
+                }
+            }
+        }
+        pairs.sort_unstable();
+        let sub_increments = if pairs.is_empty() || worst <= 0.25 * h {
+            1
+        } else {
+            ((worst / (0.25 * h)).ceil() as u32).clamp(1, 1024)
+        };
+        PieceContact {
+            eps,
+            pairs,
+            sub_increments,
+        }
+    }
+
+    /// The groups `[a, b, p]` of the pairs, for the assembly pattern (each
+    /// couples the three particles' dofs).
+    pub fn pattern_groups(&self) -> Vec<[u32; 3]> {
+        self.pairs.iter().map(|q| [q[1], q[2], q[0]]).collect()
+    }
+
+    /// The ranges of [`PieceContact::pairs`] with one particle each.
+    fn runs(&self) -> Vec<(usize, usize)> {
+        let mut runs = Vec::new();
+        let mut i = 0;
+        while i < self.pairs.len() {
+            let mut j = i + 1;
+            while j < self.pairs.len() && self.pairs[j][0] == self.pairs[i][0] {
+                j += 1;
+            }
+            runs.push((i, j));
+            i = j;
+        }
+        runs
+    }
+
+    /// The acting pair of a run at positions `x`: the active one of
+    /// smallest gap.
+    fn acting(&self, run: (usize, usize), x: &[Point]) -> Option<(usize, f64)> {
+        let mut best: Option<(usize, f64)> = None;
+        for k in run.0..run.1 {
+            let [p, a, b, c] = self.pairs[k].map(|i| x[i as usize]);
+            if let Some((g, _)) = node_segment_gap(p, a, b, c) {
+                if best.is_none_or(|(_, bg)| g < bg) {
+                    best = Some((k, g));
+                }
+            }
+        }
+        best
+    }
+
+    /// The contact state at positions `x`: active particles, the largest
+    /// gap and the force on every particle.
+    pub fn state(&self, x: &[Point]) -> PieceContactState {
+        let mut force = vec![[0.0; 2]; x.len()];
+        let (mut n_active, mut max_penetration) = (0, 0.0f64);
+        for run in self.runs() {
+            let Some((k, g)) = self.acting(run, x) else { continue };
+            let [p, a, b, _] = self.pairs[k];
+            let (_, r, _) = node_segment_term(x[p as usize], x[a as usize], x[b as usize], self.eps);
+            for (m, &q) in [a, b, p].iter().enumerate() {
+                force[q as usize][0] -= r[2 * m];
+                force[q as usize][1] -= r[2 * m + 1];
+            }
+            n_active += 1;
+            max_penetration = max_penetration.max(g);
+        }
+        PieceContactState {
+            n_active,
+            max_penetration,
+            force,
+        }
+    }
+}
+
+/// The term of [`PieceContact`] inside the Newton iteration
+/// ([`crate::mechanics::newton`]): the runs of pairs per particle and the
+/// value slots of each pair's 6x6 block.
+pub(crate) struct PieceTerm<'a> {
+    c: &'a PieceContact,
+    runs: Vec<(usize, usize)>,
+    /// Value slots of `[a_x, a_y, b_x, b_y, p_x, p_y]^2` per pair (row-major; NONE if eliminated).
+    slots: Vec<[u32; 36]>,
+}
+
+impl<'a> PieceTerm<'a> {
+    /// The term of `c` on `pattern` (built over the triangles and
+    /// [`PieceContact::pattern_groups`]) with the equation numbering `eq`.
+    pub(crate) fn new(c: &'a PieceContact, pattern: &Pattern, eq: &[u32]) -> PieceTerm<'a> {
+        let sym = pattern.symbolic();
+        let (cp, ri) = (sym.col_ptr(), sym.row_idx());
+        let slots = c
+            .pairs
+            .iter()
+            .map(|q| {
+                let nodes = [q[1], q[2], q[0]];
+                let mut s = [NONE; 36];
+                for i in 0..6 {
+                    for j in 0..6 {
+                        let (r, col) = (
+                            eq[2 * nodes[i / 2] as usize + i % 2],
+                            eq[2 * nodes[j / 2] as usize + j % 2],
+                        );
+                        if r != NONE && col != NONE {
+                            let (lo, hi) = (cp[col as usize], cp[col as usize + 1]);
+                            if let Ok(pos) = ri[lo..hi].binary_search(&(r as usize)) {
+                                s[6 * i + j] = (lo + pos) as u32;
+                            }
+                        }
+                    }
+                }
+                s
+            })
+            .collect();
+        PieceTerm {
+            c,
+            runs: c.runs(),
+            slots,
+        }
+    }
+
+    /// Adds the residual and the tangent of the acting pairs at `x`; returns the energy.
+    pub(crate) fn add(&self, x: &[Point], r_full: &mut [f64], mut vals: Option<&mut [f64]>) -> f64 {
+        let mut energy = 0.0;
+        for &run in &self.runs {
+            let Some((k, _)) = self.c.acting(run, x) else { continue };
+            let [p, a, b, _] = self.c.pairs[k];
+            let (e, r, kk) = node_segment_term(x[p as usize], x[a as usize], x[b as usize], self.c.eps);
+            energy += e;
+            for (m, &q) in [a, b, p].iter().enumerate() {
+                r_full[2 * q as usize] += r[2 * m];
+                r_full[2 * q as usize + 1] += r[2 * m + 1];
+            }
+            if let Some(v) = vals.as_mut() {
+                for (i, &idx) in self.slots[k].iter().enumerate() {
+                    if idx != NONE {
+                        v[idx as usize] += kk[i / 6][i % 6];
+                    }
+                }
+            }
+        }
+        energy
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::Rng;
+
+    /// Residual = dE/du and tangent = d(residual)/du by central differences
+    /// at random active configurations; the tangent is symmetric and the
+    /// forces sum to zero (equal and opposite on particle and segment).
+    #[test]
+    fn node_segment_term_matches_finite_differences() {
+        let eps = 3.1e3;
+        let h = 1e-6;
+        let mut rng = Rng(41);
+        let mut n = 0;
+        for _ in 0..2000 {
+            let a = [rng.f() - 0.5, rng.f() - 0.5];
+            let b = [a[0] + 0.5 + rng.f(), a[1] + 0.6 * (rng.f() - 0.5)];
+            let c = [0.5 * (a[0] + b[0]), a[1].max(b[1]) + 1.0];
+            let s = 0.05 + 0.9 * rng.f();
+            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+            let l = ex.hypot(ey);
+            let depth = 0.2 * rng.f();
+            let p = [a[0] + s * ex - depth * ey / l, a[1] + s * ey + depth * ex / l];
+            let Some((g, gs)) = node_segment_gap(p, a, b, c) else { continue };
+            assert!((g - depth).abs() < 1e-12 && (gs - s).abs() < 1e-12, "g {g} vs {depth}, s {gs} vs {s}");
+            n += 1;
+            let (e, r, k) = node_segment_term(p, a, b, eps);
+            assert!((e - 0.5 * eps * g * g).abs() <= 1e-12 * eps);
+            let u = [a[0], a[1], b[0], b[1], p[0], p[1]];
+            let at = |u: [f64; 6]| node_segment_term([u[4], u[5]], [u[0], u[1]], [u[2], u[3]], eps);
+            for d in 0..6 {
+                let (mut up, mut um) = (u, u);
+                up[d] += h;
+                um[d] -= h;
+                let ((ep, rp, _), (em, rm, _)) = (at(up), at(um));
+                let fd = (ep - em) / (2.0 * h);
+                assert!((fd - r[d]).abs() <= 1e-6 * eps, "residual {d}: {} vs fd {fd}", r[d]);
+                for q in 0..6 {
+                    let fdk = (rp[q] - rm[q]) / (2.0 * h);
+                    assert!((fdk - k[q][d]).abs() <= 1e-5 * eps, "tangent ({q},{d}): {} vs fd {fdk}", k[q][d]);
+                    assert!((k[q][d] - k[d][q]).abs() <= 1e-12 * eps);
+                }
+            }
+            for comp in 0..2 {
+                let sum = r[comp] + r[2 + comp] + r[4 + comp];
+                assert!(sum.abs() < 1e-12 * eps, "forces sum to {sum}");
+            }
+            // The particle is pushed out along the segment's outward normal by eps g.
+            let nout = [ey / l, -ex / l];
+            assert!((-r[4] - eps * g * nout[0]).abs() < 1e-9 * eps && (-r[5] - eps * g * nout[1]).abs() < 1e-9 * eps);
+        }
+        assert!(n > 1500, "{n} active");
+    }
+
+    /// Inactive outside the body of the segment, beyond its triangle and
+    /// outside `[0, 1]`; active on the closed triangle's other edges.
+    #[test]
+    fn node_segment_gap_activity() {
+        // Segment (0,0) -> (1,0) with the body above: triangle (a, b, c) counter-clockwise.
+        let (a, b, c) = ([0.0, 0.0], [1.0, 0.0], [0.0, 1.0]);
+        assert!(node_segment_gap([0.5, 0.1], a, b, c).is_some());
+        assert!(node_segment_gap([0.5, -0.1], a, b, c).is_none(), "outside the body");
+        assert!(node_segment_gap([0.5, 0.0], a, b, c).is_none(), "on the segment: g = 0");
+        assert!(node_segment_gap([0.9, 0.2], a, b, c).is_none(), "beyond the triangle's edge b -> c");
+        assert!(node_segment_gap([0.0, 0.1], a, b, c).is_some(), "on edge c -> a (closed), s = 0");
+        assert!(node_segment_gap([-0.01, 0.1], a, b, c).is_none(), "s < 0");
+        assert!(node_segment_gap([0.5, 0.5], a, b, c).is_some(), "on edge b -> c");
+        assert!(node_segment_gap([0.5, 0.1], a, a, c).is_none(), "degenerate segment");
+    }
+
+    /// A unit square beside a taller one with a gap: the pairs join
+    /// particles of one to segments of the other only, within the reach; the
+    /// travel widens the reach and sets the sub-increments; pressed into
+    /// each other, the forces are equal and opposite.
+    #[test]
+    fn candidate_pairs_between_pieces() {
+        // Square A [0,1]^2 (particles 0..4), B [1.1, 2.1] x [-0.5, 1.5] (4..8).
+        let xi = [
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [1.0, 1.0],
+            [0.0, 1.0],
+            [1.1, -0.5],
+            [2.1, -0.5],
+            [2.1, 1.5],
+            [1.1, 1.5],
+        ];
+        let tris = [[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]];
+        let still = [[0.0; 2]; 8];
+        let pc = PieceContact::new(&xi, &tris, 1.0, 0.25, &still);
+        // Reach h/2 = 0.125: A's particles 1, 2 against B's left side 7 -> 4 only.
+        assert_eq!(pc.pairs, vec![[1, 7, 4, 6], [2, 7, 4, 6]]);
+        assert_eq!(pc.sub_increments, 1);
+        assert_eq!(pc.pattern_groups(), vec![[7, 4, 1], [7, 4, 2]]);
+        assert!(pc.state(&xi).n_active == 0);
+        // A moving right by 0.3 and B still: the reach 0.125 + 0.6 takes in
+        // more pairs (all between the pieces); 0.3 / 0.0625 -> 5 sub-increments.
+        let mut travel = still;
+        for t in travel.iter_mut().take(4) {
+            *t = [0.3, 0.0];
+        }
+        let wide = PieceContact::new(&xi, &tris, 1.0, 0.25, &travel);
+        assert_eq!(wide.sub_increments, 5);
+        assert!(wide.pairs.len() > 4);
+        assert!(wide.pairs.iter().all(|q| (q[0] < 4) != (q[1] < 4)), "{:?}", wide.pairs);
+        // A moved into B by 0.05: its particles 1, 2 are in B, B's corners are outside A.
+        let mut x = xi;
+        for p in x.iter_mut().take(4) {
+            p[0] += 0.15;
+        }
+        let st = PieceContact::new(&xi, &tris, 2.0, 0.25, &still).state(&x);
+        assert_eq!(st.n_active, 2);
+        assert!((st.max_penetration - 0.05).abs() < 1e-12);
+        let total: Point = st.force.iter().fold([0.0; 2], |s, f| [s[0] + f[0], s[1] + f[1]]);
+        assert!(total[0].abs() < 1e-12 && total[1].abs() < 1e-12);
+        let on_a: f64 = st.force[..4].iter().map(|f| f[0]).sum();
+        assert!((on_a + 2.0 * 2.0 * 0.05).abs() < 1e-12, "A pushed back by 2 eps g: {on_a}");
+    }
+}
