@@ -215,7 +215,7 @@ impl Inertia {
 }
 
 /// The velocity a particle keeps when it leaves the mesh (docs/method.md
-/// §13.4, `tool.release_material`): the mean velocity of the material around
+/// §13 (released particles), `tool.release_material`): the mean velocity of the material around
 /// it in the mesh it leaves, the area-weighted mean of the mean velocities
 /// of its triangles,
 ///

@@ -220,7 +220,7 @@ pub struct StepProblem<'a> {
     /// mass holds them) and there is no predicted start. `None`: quasi-static.
     pub dynamics: Option<Dynamics<'a>>,
     /// Contact between the mesh's pieces ([`crate::mechanics::piece_contact`],
-    /// docs/method.md §7.6): its pairs' penalty term is added to every
+    /// docs/method.md §7 (contact between pieces)): its pairs' penalty term is added to every
     /// evaluation, the pattern holds their couplings, and the step starts
     /// with at least its sub-increments. `None`: no such term.
     pub pieces: Option<&'a PieceContact>,

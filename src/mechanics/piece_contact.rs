@@ -1,5 +1,5 @@
 //! Frictionless contact between the pieces of a step's mesh (docs/method.md
-//! §7.6): the boundary particles of one piece against the boundary segments
+//! §7 (contact between pieces)): the boundary particles of one piece against the boundary segments
 //! of another, node-to-segment penalty in the form of the tool's corners
 //! ([`crate::mechanics::contact::corner_term`]), but with all three nodes
 //! moving.

@@ -299,7 +299,7 @@ fn piece_before(input: &State, out: &mut State, scene: &Scene, n: usize) -> Resu
     Ok(())
 }
 
-/// With `tool.release_material` (docs/method.md §13.4): the velocity of the
+/// With `tool.release_material` (docs/method.md §13 (released particles)): the velocity of the
 /// material around every particle in the input's mesh, the mesh the step
 /// starts from ([`crate::mechanics::dynamics::material_velocity`] of
 /// `/particles/v`), as `/boundary/v_material`, for the mesh stage to give it

@@ -250,7 +250,7 @@ fn keep_apart(input: &State, scene: &Scene, n: usize, tris: Vec<[u32; 3]>, neigh
 }
 
 /// A particle that leaves the mesh keeps the velocity of the material
-/// around it (docs/method.md §13.4, `tool.release_material`): with
+/// around it (docs/method.md §13 (released particles), `tool.release_material`): with
 /// `/boundary/v_material` (written by detect), the velocity `/particles/v`
 /// of every particle in no triangle of the new mesh `tris` and that value
 /// (a particle free before has its own velocity there, so it keeps it).

@@ -315,7 +315,7 @@ pub fn run(
         v,
         a: a.as_deref(),
     });
-    // Contact between pieces (docs/method.md §7.6): with `tool.contact_pieces`.
+    // Contact between pieces (docs/method.md §7 (contact between pieces)): with `tool.contact_pieces`.
     let pieces = match (&scene.tool, &tool_step) {
         (Some(t), Some(c)) if t.contact_pieces => {
             let travel = super::tool::predicted_travel(

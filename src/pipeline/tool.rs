@@ -75,7 +75,7 @@ pub fn predicted_travel(n: usize, dt: Option<f64>, v: Option<&[Point]>, previous
     }
 }
 
-/// Contact between the pieces of a step's mesh (docs/method.md §7.6) with
+/// Contact between the pieces of a step's mesh (docs/method.md §7 (contact between pieces)) with
 /// `tool.contact_pieces`: the pairs of the mesh `triangles` at `xi` with the
 /// tool's penalty and spacing ([`StepContact::eps`], [`StepContact::spacing`])
 /// and the predicted `travel` ([`predicted_travel`]); `None` without the switch.

@@ -636,13 +636,13 @@ pub struct Tool {
     /// Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub keep_apart: bool,
-    /// Contact between the pieces of the mesh (docs/method.md §7.6): the
+    /// Contact between the pieces of the mesh (docs/method.md §7 (contact between pieces)): the
     /// boundary particles of one piece against the boundary segments of
     /// another, frictionless penalty. Needs `keep_apart`. Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub contact_pieces: bool,
     /// A particle that leaves the mesh keeps the velocity of the material
-    /// around it (docs/method.md §13.4) instead of its own last Newmark
+    /// around it (docs/method.md §13 (released particles)) instead of its own last Newmark
     /// velocity. Needs `solver.dynamics = "bossak"`. Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub release_material: bool,

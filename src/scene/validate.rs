@@ -890,6 +890,39 @@ mod tests {
         assert!(self_intersection(&bow).is_some());
     }
 
+    /// `tool.contact_pieces` needs `tool.keep_apart`; `tool.release_material`
+    /// a dynamic solve; a value that is not a boolean is refused by name.
+    #[test]
+    fn tool_contact_pieces_and_release_material() {
+        let base =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/contact_scenes/press.toml")).unwrap();
+        let parse = |tool: &str, extra: &str| {
+            let text: String = base
+                .lines()
+                .map(|l| {
+                    if l.starts_with("[tool]") {
+                        format!("{l}\n{tool}\n")
+                    } else {
+                        format!("{l}\n")
+                    }
+                })
+                .collect();
+            Scene::from_str(&format!("{text}\n{extra}"), "s.toml", std::path::Path::new("."))
+        };
+        let t = parse("keep_apart = true\ncontact_pieces = true", "").unwrap_or_else(|e| panic!("{e}")).tool.unwrap();
+        assert!(t.contact_pieces && t.keep_apart && !t.release_material);
+        let e = parse("contact_pieces = true", "").unwrap_err().to_string();
+        assert!(e.contains("tool.contact_pieces") && e.contains("keep_apart"), "{e}");
+        let e = parse("contact_pieces = 1", "").unwrap_err().to_string();
+        assert!(e.contains("contact_pieces"), "{e}");
+        let e = parse("release_material = true", "").unwrap_err().to_string();
+        assert!(e.contains("tool.release_material") && e.contains("bossak"), "{e}");
+        let e = parse("release_material = \"yes\"", "").unwrap_err().to_string();
+        assert!(e.contains("release_material"), "{e}");
+        let plain = parse("", "").unwrap().tool.unwrap();
+        assert!(!plain.contact_pieces && !plain.release_material);
+    }
+
     /// `[[tool.keyframe]]` and `tool.friction`: the accepted form, and one
     /// error per rule naming its key.
     #[test]

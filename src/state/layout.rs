@@ -209,7 +209,7 @@ pub mod boundary {
     pub const PIECE_BEFORE: Key<i64> = Key::new("/boundary/piece_before");
     /// Dynamic scenes with `tool.release_material` only, between detect and
     /// mesh (mesh removes it): per particle, the velocity of the material
-    /// around it in the mesh the step starts from (docs/method.md §13.4).
+    /// around it in the mesh the step starts from (docs/method.md §13 (released particles)).
     pub const V_MATERIAL: Key<Point> = Key::new("/boundary/v_material");
 }
 

@@ -1,4 +1,4 @@
-//! Contact accuracy against Hertz' line contact (docs/method.md §7.6): a
+//! Contact accuracy against Hertz' line contact (docs/method.md §7 (contact between pieces)): a
 //! rigid cylinder of radius `R` (a polygon of many vertices) pressed
 //! frictionlessly into an elastic block, plane strain, small strain. With the
 //! force per thickness `P` the tool carries, Hertz gives the half-width and
