@@ -345,7 +345,10 @@ mod tests {
         let v = [[500.0, 0.0], [1.0, 2.0], [1.0, 2.0], [1.0, 2.0]];
         let w = material_velocity(&x, &tris, &v)[0];
         // Each triangle's mean: (500 + 2)/3 in x, 4/3 in y.
-        assert!((w[0] - 502.0 / 3.0).abs() < 1e-12 && (w[1] - 4.0 / 3.0).abs() < 1e-12, "{w:?}");
+        assert!(
+            (w[0] - 502.0 / 3.0).abs() < 1e-12 && (w[1] - 4.0 / 3.0).abs() < 1e-12,
+            "{w:?}"
+        );
     }
 
     #[test]

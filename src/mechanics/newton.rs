@@ -72,11 +72,11 @@
 use crate::mechanics::assembly::{Pattern, NONE};
 use crate::mechanics::contact::{ContactReport, ContactTerm, StepContact};
 use crate::mechanics::dynamics::{self, Dynamics, Inertia};
-use crate::mechanics::piece_contact::{PieceContact, PieceTerm};
 use crate::mechanics::element::{self, ElementError, ElementState, RefGeometry};
 use crate::mechanics::fbar::{FbarError, J2Step, Patches, Volume};
 use crate::mechanics::linear_solver::LinearSolver;
 use crate::mechanics::material::MaterialError;
+use crate::mechanics::piece_contact::{PieceContact, PieceTerm};
 use crate::mechanics::plasticity::{History, J2State, PlasticityError};
 use crate::mechanics::tensor::det;
 use crate::{Mat2, Point};

@@ -365,8 +365,13 @@ mod tests {
             let l = ex.hypot(ey);
             let depth = 0.2 * rng.f();
             let p = [a[0] + s * ex - depth * ey / l, a[1] + s * ey + depth * ex / l];
-            let Some((g, gs)) = node_segment_gap(p, a, b, c) else { continue };
-            assert!((g - depth).abs() < 1e-12 && (gs - s).abs() < 1e-12, "g {g} vs {depth}, s {gs} vs {s}");
+            let Some((g, gs)) = node_segment_gap(p, a, b, c) else {
+                continue;
+            };
+            assert!(
+                (g - depth).abs() < 1e-12 && (gs - s).abs() < 1e-12,
+                "g {g} vs {depth}, s {gs} vs {s}"
+            );
             n += 1;
             let (e, r, k) = node_segment_term(p, a, b, eps);
             assert!((e - 0.5 * eps * g * g).abs() <= 1e-12 * eps);
@@ -381,7 +386,11 @@ mod tests {
                 assert!((fd - r[d]).abs() <= 1e-6 * eps, "residual {d}: {} vs fd {fd}", r[d]);
                 for q in 0..6 {
                     let fdk = (rp[q] - rm[q]) / (2.0 * h);
-                    assert!((fdk - k[q][d]).abs() <= 1e-5 * eps, "tangent ({q},{d}): {} vs fd {fdk}", k[q][d]);
+                    assert!(
+                        (fdk - k[q][d]).abs() <= 1e-5 * eps,
+                        "tangent ({q},{d}): {} vs fd {fdk}",
+                        k[q][d]
+                    );
                     assert!((k[q][d] - k[d][q]).abs() <= 1e-12 * eps);
                 }
             }
@@ -405,8 +414,14 @@ mod tests {
         assert!(node_segment_gap([0.5, 0.1], a, b, c).is_some());
         assert!(node_segment_gap([0.5, -0.1], a, b, c).is_none(), "outside the body");
         assert!(node_segment_gap([0.5, 0.0], a, b, c).is_none(), "on the segment: g = 0");
-        assert!(node_segment_gap([0.9, 0.2], a, b, c).is_none(), "beyond the triangle's edge b -> c");
-        assert!(node_segment_gap([0.0, 0.1], a, b, c).is_some(), "on edge c -> a (closed), s = 0");
+        assert!(
+            node_segment_gap([0.9, 0.2], a, b, c).is_none(),
+            "beyond the triangle's edge b -> c"
+        );
+        assert!(
+            node_segment_gap([0.0, 0.1], a, b, c).is_some(),
+            "on edge c -> a (closed), s = 0"
+        );
         assert!(node_segment_gap([-0.01, 0.1], a, b, c).is_none(), "s < 0");
         assert!(node_segment_gap([0.5, 0.5], a, b, c).is_some(), "on edge b -> c");
         assert!(node_segment_gap([0.5, 0.1], a, a, c).is_none(), "degenerate segment");
@@ -458,6 +473,9 @@ mod tests {
         let total: Point = st.force.iter().fold([0.0; 2], |s, f| [s[0] + f[0], s[1] + f[1]]);
         assert!(total[0].abs() < 1e-12 && total[1].abs() < 1e-12);
         let on_a: f64 = st.force[..4].iter().map(|f| f[0]).sum();
-        assert!((on_a + 2.0 * 2.0 * 0.05).abs() < 1e-12, "A pushed back by 2 eps g: {on_a}");
+        assert!(
+            (on_a + 2.0 * 2.0 * 0.05).abs() < 1e-12,
+            "A pushed back by 2 eps g: {on_a}"
+        );
     }
 }

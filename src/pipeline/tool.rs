@@ -79,7 +79,13 @@ pub fn predicted_travel(n: usize, dt: Option<f64>, v: Option<&[Point]>, previous
 /// `tool.contact_pieces`: the pairs of the mesh `triangles` at `xi` with the
 /// tool's penalty and spacing ([`StepContact::eps`], [`StepContact::spacing`])
 /// and the predicted `travel` ([`predicted_travel`]); `None` without the switch.
-pub fn piece_contact(tool: &scene::Tool, c: &StepContact, xi: &[Point], triangles: &[[u32; 3]], travel: &[Point]) -> Option<PieceContact> {
+pub fn piece_contact(
+    tool: &scene::Tool,
+    c: &StepContact,
+    xi: &[Point],
+    triangles: &[[u32; 3]],
+    travel: &[Point],
+) -> Option<PieceContact> {
     tool.contact_pieces
         .then(|| PieceContact::new(xi, triangles, c.eps, c.spacing, travel))
 }

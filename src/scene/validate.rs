@@ -909,7 +909,10 @@ mod tests {
                 .collect();
             Scene::from_str(&format!("{text}\n{extra}"), "s.toml", std::path::Path::new("."))
         };
-        let t = parse("keep_apart = true\ncontact_pieces = true", "").unwrap_or_else(|e| panic!("{e}")).tool.unwrap();
+        let t = parse("keep_apart = true\ncontact_pieces = true", "")
+            .unwrap_or_else(|e| panic!("{e}"))
+            .tool
+            .unwrap();
         assert!(t.contact_pieces && t.keep_apart && !t.release_material);
         let e = parse("contact_pieces = true", "").unwrap_err().to_string();
         assert!(e.contains("tool.contact_pieces") && e.contains("keep_apart"), "{e}");

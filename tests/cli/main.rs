@@ -15,6 +15,7 @@
 mod support;
 
 mod cli_trust;
+mod contact_pieces;
 mod dynamics;
 mod errors;
 mod files;

@@ -97,7 +97,10 @@ fn two_blocks_pressed_together_carry_the_load() {
     let h = 1.0 / 7.0;
     let pc = PieceContact::new(&x, &tris, eps, h, &vec![[0.0; 2]; x.len()]);
     assert!(!pc.pairs.is_empty());
-    assert!(pc.pairs.iter().all(|q| ((q[0] as usize) < na) != ((q[1] as usize) < na)));
+    assert!(pc
+        .pairs
+        .iter()
+        .all(|q| ((q[0] as usize) < na) != ((q[1] as usize) < na)));
     let d = 0.01;
     let presc = pressed(&x, na, d);
     let p = StepProblem::new(&x, &tris, &f_old, MAT, &presc)
@@ -106,7 +109,10 @@ fn two_blocks_pressed_together_carry_the_load() {
     let sol = solve_step(&p, &mut Reuse::default()).expect("the pressed blocks converge");
     let xe = add(&x, &sol.u);
     // The applied load: the reactions on B's top (y) and on A's bottom.
-    let load_b: f64 = (na..x.len()).filter(|&i| x[i][1] == 1.5).map(|i| sol.reactions[i][1]).sum();
+    let load_b: f64 = (na..x.len())
+        .filter(|&i| x[i][1] == 1.5)
+        .map(|i| sol.reactions[i][1])
+        .sum();
     let load_a: f64 = (0..na).filter(|&i| x[i][1] == 0.0).map(|i| sol.reactions[i][1]).sum();
     // The contact forces on each block.
     let st = pc.state(&xe);
@@ -118,14 +124,29 @@ fn two_blocks_pressed_together_carry_the_load() {
     );
     assert!(load_b < -10.0, "B is pressed down: {load_b}");
     let tol = 1e-8 * load_b.abs();
-    assert!((on_a[0] + on_b[0]).abs() < tol && (on_a[1] + on_b[1]).abs() < tol, "equal and opposite");
-    assert!((on_b[1] + load_b).abs() < tol, "B: contact {} vs load {load_b}", on_b[1]);
-    assert!((on_a[1] + load_a).abs() < tol, "A: contact {} vs load {load_a}", on_a[1]);
+    assert!(
+        (on_a[0] + on_b[0]).abs() < tol && (on_a[1] + on_b[1]).abs() < tol,
+        "equal and opposite"
+    );
+    assert!(
+        (on_b[1] + load_b).abs() < tol,
+        "B: contact {} vs load {load_b}",
+        on_b[1]
+    );
+    assert!(
+        (on_a[1] + load_a).abs() < tol,
+        "A: contact {} vs load {load_a}",
+        on_a[1]
+    );
     // Frictionless: the forces follow the segments' normals, which the
     // deformation tilts slightly (the two meshes do not match), so the
     // tangential resultant is small, and the rollers on A's left carry it.
     let rx_a: f64 = (0..na).map(|i| sol.reactions[i][0]).sum();
-    assert!((on_a[0] + rx_a).abs() < tol, "A in equilibrium along x: {} vs {rx_a}", on_a[0]);
+    assert!(
+        (on_a[0] + rx_a).abs() < tol,
+        "A in equilibrium along x: {} vs {rx_a}",
+        on_a[0]
+    );
     assert!(on_a[0].abs() < 2e-3 * load_b.abs(), "tangential force {}", on_a[0]);
     // The gap of a particle carrying the mean pressure q over its spacing h is q h / eps.
     let q = load_b.abs() / 1.0;
@@ -137,11 +158,17 @@ fn two_blocks_pressed_together_carry_the_load() {
     );
     // Every particle inside the other block is one the contact resists:
     // the deepest is the largest active gap (measured 8.77e-6).
-    assert!((depth - st.max_penetration).abs() <= 1e-9 * depth, "an unresisted particle: {depth}");
+    assert!(
+        (depth - st.max_penetration).abs() <= 1e-9 * depth,
+        "an unresisted particle: {depth}"
+    );
     // The pressure is uniform only on average: the two meshes do not match
     // and both blocks' particles act, so a particle's share of the load
     // varies (measured 1.30 q h / eps at the largest).
-    assert!(depth <= 1.5 * expected, "depth {depth} above 1.5 times the penalty's gap {expected}");
+    assert!(
+        depth <= 1.5 * expected,
+        "depth {depth} above 1.5 times the penalty's gap {expected}"
+    );
     assert!(st.max_penetration > 0.5 * expected);
     assert!(st.n_active >= 8);
     // Without the contact, B's bottom passes into A (the two move as one
@@ -205,7 +232,9 @@ fn assembled_tangent_with_piece_contact_matches_finite_differences() {
             }
         }
     }
-    eprintln!("pieces: assembled tangent vs FD: max error / max entry {worst:.1e}, {coupled} couplings between the blocks");
+    eprintln!(
+        "pieces: assembled tangent vs FD: max error / max entry {worst:.1e}, {coupled} couplings between the blocks"
+    );
     assert!(coupled > 0, "the contact couples the blocks");
     assert!(worst < 1e-6, "{worst}");
 }
