@@ -240,7 +240,7 @@ impl PieceContact {
         for k in run.0..run.1 {
             let [p, a, b, c] = self.pairs[k].map(|i| x[i as usize]);
             if let Some((g, _)) = node_segment_gap(p, a, b, c) {
-                if best.is_none_or(|(_, bg)| g < bg) {
+                if best.map_or(true, |(_, bg)| g < bg) {
                     best = Some((k, g));
                 }
             }
