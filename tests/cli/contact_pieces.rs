@@ -104,6 +104,13 @@ fn the_off_cut_bounces_off_the_clamped_part() {
         let meshed = read(&run.join(format!("stages/step-{k:04}-mesh.h5")));
         let v = meshed.field(particles::V, n).unwrap();
         assert!(!meshed.has("/boundary/v_material"), "step {k}: mesh removes v_material");
+        // Detect's output carries it, and it is in the schema (validate: exit 0).
+        let detected = run.join(format!("stages/step-{k:04}-detect.h5"));
+        assert!(
+            read(&detected).has("/boundary/v_material"),
+            "step {k}: detect writes v_material"
+        );
+        pfem(p, &["validate", detected.to_str().unwrap()]).ok();
         let mut was = vec![false; n];
         for &i in tb.iter().flatten() {
             was[i as usize] = true;
