@@ -10,6 +10,21 @@
 //!
 //! Options: `--m M --runs K [--write DIR]` (one size; `M x M` nodes).
 //!
+//! Matrix export for other sparse Cholesky codes (`scripts/bench_cholmod.sh`):
+//! `--m M --export-matrix PATH` writes the tangent at the converged state
+//! (the matrix of the timed iterations) as its lower triangle in CSC,
+//! little-endian: `n`, `nnz` (u64), the column pointers (`n + 1` i64), the
+//! row indices (`nnz` i64, sorted in each column), the values (`nnz` f64).
+//! `--factor-matrix PATH --runs K [--threads N] [--perm NAME=FILE]...`
+//! reads such a file and times faer's numeric LL^T with each setting of its
+//! symbolic parameters (AMD's dense-row threshold and aggressive absorption,
+//! the supernode relaxation, simplicial against supernodal; `--perm` adds a
+//! fill-reducing permutation read from `FILE`, `n` i64 with `perm[new] =
+//! old`, e.g. the METIS ordering CHOLMOD chose), the settings interleaved
+//! run by run; it prints per setting the median numeric factorisation,
+//! its calling thread's CPU time (`cpu`, meaningful for 1 thread), the symbolic time, faer's `len_val` and the residual `||K x - b|| / ||b||`
+//! of `b = 1`.
+//!
 //! The problem: the unit square, `M x M` nodes `(i h, j h)`, `h = 1/(M-1)`,
 //! node `j M + i`; each cell split along its `(i,j)-(i+1,j+1)` diagonal into
 //! two counter-clockwise linear triangles. Plane strain neo-Hooke of
@@ -209,6 +224,254 @@ struct Opts {
     threads: usize,
     ordering: FillOrdering,
     orderings: bool,
+    export: Option<String>,
+}
+
+/// Writes the lower triangle of the symmetric `a` (both triangles stored)
+/// in the format of `--export-matrix` (module doc).
+fn export_lower_csc(path: &str, a: faer::sparse::SparseColMatRef<'_, usize, f64>) {
+    let n = a.ncols();
+    let mut col_ptr = vec![0i64; n + 1];
+    let mut rows: Vec<i64> = Vec::new();
+    let mut vals: Vec<f64> = Vec::new();
+    for j in 0..n {
+        let mut col: Vec<(usize, f64)> = a
+            .row_idx_of_col(j)
+            .zip(a.val_of_col(j))
+            .filter(|(i, _)| *i >= j)
+            .map(|(i, v)| (i, *v))
+            .collect();
+        col.sort_by_key(|e| e.0);
+        rows.extend(col.iter().map(|e| e.0 as i64));
+        vals.extend(col.iter().map(|e| e.1));
+        col_ptr[j + 1] = rows.len() as i64;
+    }
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("create matrix file"));
+    f.write_all(&(n as u64).to_le_bytes()).unwrap();
+    f.write_all(&(rows.len() as u64).to_le_bytes()).unwrap();
+    for v in &col_ptr {
+        f.write_all(&v.to_le_bytes()).unwrap();
+    }
+    for v in &rows {
+        f.write_all(&v.to_le_bytes()).unwrap();
+    }
+    for v in &vals {
+        f.write_all(&v.to_le_bytes()).unwrap();
+    }
+    eprintln!("exported {path}: n={n} nnz(lower)={}", rows.len());
+}
+
+fn read_le_u64s(b: &[u8]) -> impl Iterator<Item = u64> + '_ {
+    b.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap()))
+}
+
+/// The matrix written by [`export_lower_csc`], as faer's lower triangle.
+fn import_lower_csc(path: &str) -> faer::sparse::SparseColMat<usize, f64> {
+    let b = std::fs::read(path).expect("read matrix file");
+    let mut w = read_le_u64s(&b);
+    let n = w.next().unwrap() as usize;
+    let nnz = w.next().unwrap() as usize;
+    let col_ptr: Vec<usize> = w.by_ref().take(n + 1).map(|v| v as usize).collect();
+    let rows: Vec<usize> = w.by_ref().take(nnz).map(|v| v as usize).collect();
+    let vals: Vec<f64> = w.take(nnz).map(f64::from_bits).collect();
+    assert_eq!(vals.len(), nnz, "{path}: truncated");
+    let sym = faer::sparse::SymbolicSparseColMat::new_checked(n, n, col_ptr, None, rows);
+    faer::sparse::SparseColMat::new(sym, vals)
+}
+
+/// `||K x - b|| / ||b||` with `K` given by its lower triangle `a`.
+fn residual_lower(a: faer::sparse::SparseColMatRef<'_, usize, f64>, x: &[f64], b: &[f64]) -> f64 {
+    let mut r: Vec<f64> = b.iter().map(|v| -v).collect();
+    for j in 0..a.ncols() {
+        for (i, &v) in a.row_idx_of_col(j).zip(a.val_of_col(j)) {
+            r[i] += v * x[j];
+            if i != j {
+                r[j] += v * x[i];
+            }
+        }
+    }
+    let nrm = |v: &[f64]| v.iter().map(|t| t * t).sum::<f64>().sqrt();
+    nrm(&r) / nrm(b)
+}
+
+/// CPU time of the calling thread in seconds (`/proc/thread-self/schedstat`,
+/// nanoseconds on the CPU; NaN where unavailable). For a 1-thread
+/// factorisation its difference is the time the machine's load did not take.
+fn thread_cpu() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|t| t.parse::<f64>().ok()))
+        .map_or(f64::NAN, |ns| 1e-9 * ns)
+}
+
+/// `--factor-matrix`: faer's symbolic parameters on one exported matrix
+/// (module doc). The settings run interleaved: run `r` of every setting
+/// before run `r + 1` of any, after one warm-up factorisation each.
+fn factor_file(path: &str, runs: usize, threads: usize, perms: &[(String, String)]) {
+    use faer::sparse::linalg::amd;
+    use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
+    use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
+    let a = import_lower_csc(path);
+    let n = a.nrows();
+    let par = if threads > 1 { Par::rayon(threads) } else { Par::Seq };
+    let perms: Vec<(String, Vec<usize>, Vec<usize>)> = perms
+        .iter()
+        .map(|(name, file)| {
+            let b = std::fs::read(file).expect("read permutation file");
+            let fwd: Vec<usize> = read_le_u64s(&b).map(|v| v as usize).collect();
+            assert_eq!(fwd.len(), n, "{file}: not a permutation of {n}");
+            let mut inv = vec![usize::MAX; n];
+            for (new, &old) in fwd.iter().enumerate() {
+                inv[old] = new;
+            }
+            assert!(inv.iter().all(|&v| v < n), "{file}: not a permutation");
+            (name.clone(), fwd, inv)
+        })
+        .collect();
+    // faer's default relaxation is [(4, 1.0), (16, 0.8), (48, 0.1), (MAX, 0.05)].
+    const RELAX_X2: &[(usize, f64)] = &[(8, 1.0), (32, 0.8), (96, 0.2), (usize::MAX, 0.1)];
+    const RELAX_X4: &[(usize, f64)] = &[(16, 1.0), (64, 0.8), (192, 0.4), (usize::MAX, 0.2)];
+    const RELAX_HALF: &[(usize, f64)] = &[(4, 1.0), (16, 0.4), (48, 0.05), (usize::MAX, 0.02)];
+    let base = CholeskySymbolicParams::default();
+    let with_relax = |r: Option<&'static [(usize, f64)]>| CholeskySymbolicParams {
+        supernodal_params: SymbolicSupernodalParams { relax: r },
+        ..Default::default()
+    };
+    let mut settings: Vec<(String, SymmetricOrdering<'_, usize>, CholeskySymbolicParams<'_>)> = vec![
+        ("default".into(), SymmetricOrdering::Amd, base),
+        ("relax-none".into(), SymmetricOrdering::Amd, with_relax(None)),
+        ("relax-half".into(), SymmetricOrdering::Amd, with_relax(Some(RELAX_HALF))),
+        ("relax-x2".into(), SymmetricOrdering::Amd, with_relax(Some(RELAX_X2))),
+        ("relax-x4".into(), SymmetricOrdering::Amd, with_relax(Some(RELAX_X4))),
+        (
+            "amd-no-aggressive".into(),
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams {
+                amd_params: amd::Control {
+                    aggressive: false,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+        ),
+        (
+            "amd-dense-off".into(),
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams {
+                amd_params: amd::Control {
+                    dense: f64::INFINITY,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+        ),
+        (
+            "simplicial".into(),
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
+                ..Default::default()
+            },
+        ),
+    ];
+    for (name, fwd, inv) in &perms {
+        for (tag, r) in [("", Some(SymbolicSupernodalParams::default().relax.unwrap())), ("+relax-x2", Some(RELAX_X2))] {
+            settings.push((
+                format!("perm-{name}{tag}"),
+                SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
+                with_relax(r),
+            ));
+        }
+    }
+    struct Case {
+        name: String,
+        sym: faer::sparse::linalg::cholesky::SymbolicCholesky<usize>,
+        t_sym: f64,
+        mem: MemBuffer,
+        l_values: Vec<f64>,
+        times: Vec<f64>,
+        cpu: Vec<f64>,
+    }
+    let mut cases: Vec<Case> = settings
+        .into_iter()
+        .map(|(name, ord, params)| {
+            let t0 = Instant::now();
+            let sym = factorize_symbolic_cholesky(a.symbolic(), Side::Lower, ord, params).expect("symbolic Cholesky");
+            let t_sym = t0.elapsed().as_secs_f64();
+            let mem = MemBuffer::new(StackReq::any_of(&[
+                sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+                sym.solve_in_place_scratch::<f64>(1, par),
+            ]));
+            let l_values = vec![0.0; sym.len_val()];
+            Case {
+                name,
+                sym,
+                t_sym,
+                mem,
+                l_values,
+                times: Vec::new(),
+                cpu: Vec::new(),
+            }
+        })
+        .collect();
+    let b = vec![1.0; n];
+    let mut resid = vec![f64::NAN; cases.len()];
+    for r in 0..=runs {
+        for (k, c) in cases.iter_mut().enumerate() {
+            let c0 = thread_cpu();
+            let t0 = Instant::now();
+            let llt = c
+                .sym
+                .factorize_numeric_llt::<f64>(
+                    &mut c.l_values,
+                    a.as_ref(),
+                    Side::Lower,
+                    Default::default(),
+                    par,
+                    MemStack::new(&mut c.mem),
+                    Default::default(),
+                )
+                .expect("positive definite");
+            let t = t0.elapsed().as_secs_f64();
+            let cpu = thread_cpu() - c0;
+            if r == 0 {
+                // Warm-up (first touch of the factor's pages); checked once.
+                let mut x = b.clone();
+                llt.solve_in_place_with_conj(
+                    Conj::No,
+                    MatMut::from_column_major_slice_mut(&mut x, n, 1),
+                    par,
+                    MemStack::new(&mut c.mem),
+                );
+                resid[k] = residual_lower(a.as_ref(), &x, &b);
+            } else {
+                c.times.push(t);
+                c.cpu.push(cpu);
+            }
+        }
+    }
+    for (c, res) in cases.iter().zip(&resid) {
+        let (kind, count) = match c.sym.raw() {
+            SymbolicCholeskyRaw::Supernodal(s) => ("supernodal", s.n_supernodes()),
+            SymbolicCholeskyRaw::Simplicial(_) => ("simplicial", 0),
+        };
+        println!(
+            "faer setting={} threads={} n={} nnzA_lower={} runs={} fact={:.6} fact_min={:.6} cpu={:.6} sym={:.6} len_val={} kind={} supernodes={} resid={:.3e}",
+            c.name,
+            threads,
+            n,
+            a.compute_nnz(),
+            runs,
+            median(c.times.clone()),
+            c.times.iter().cloned().fold(f64::INFINITY, f64::min),
+            median(c.cpu.clone()),
+            c.t_sym,
+            c.sym.len_val(),
+            kind,
+            count,
+            res
+        );
+    }
 }
 
 fn case(m: usize, o: &Opts, write: Option<&str>) {
@@ -347,6 +610,10 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
     let fact = median(its_t.iter().map(|t| t.fact).collect());
     let solve = median(its_t.iter().map(|t| t.solve).collect());
     let iter = median(its_t.iter().map(|t| t.asm + t.fact + t.solve).collect());
+    if let Some(path) = &o.export {
+        // kvals holds the tangent of the last timed iteration: the converged state's.
+        export_lower_csc(path, pat.matrix(&kvals));
+    }
     let umax = sol.u.iter().flat_map(|u| u.iter()).fold(0.0f64, |a, v| a.max(v.abs()));
     // Reaction of the pulled top row (y component).
     let reaction: f64 = ((m - 1) * m..m * m).map(|i| sol.reactions[i][1]).sum();
@@ -481,6 +748,19 @@ fn main() {
     };
     let threads: usize = get("--threads").map_or(1, |s| s.parse().expect("--threads N"));
     let orderings = args.iter().any(|a| a == "--orderings");
+    if let Some(path) = get("--factor-matrix") {
+        let runs: usize = get("--runs").map_or(5, |s| s.parse().expect("--runs K"));
+        let perms: Vec<(String, String)> = args
+            .windows(2)
+            .filter(|w| w[0] == "--perm")
+            .map(|w| {
+                let (name, file) = w[1].split_once('=').expect("--perm NAME=FILE");
+                (name.to_string(), file.to_string())
+            })
+            .collect();
+        factor_file(&path, runs, threads, &perms);
+        return;
+    }
     if let Some(m) = get("--m") {
         let m: usize = m.parse().expect("--m M");
         assert!(m >= 2, "--m must be at least 2");
@@ -490,6 +770,7 @@ fn main() {
             threads,
             ordering,
             orderings,
+            export: get("--export-matrix"),
         };
         case(m, &o, get("--write").as_deref());
         return;
@@ -503,6 +784,7 @@ fn main() {
             threads,
             ordering,
             orderings,
+            export: None,
         };
         case(m, &o, None);
     }
