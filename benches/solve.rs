@@ -15,13 +15,15 @@
 //! (the matrix of the timed iterations) as its lower triangle in CSC,
 //! little-endian: `n`, `nnz` (u64), the column pointers (`n + 1` i64), the
 //! row indices (`nnz` i64, sorted in each column), the values (`nnz` f64).
-//! `--factor-matrix PATH --runs K [--threads N] [--perm NAME=FILE]...`
+//! `--factor-matrix PATH --runs K [--threads N] [--perm NAME=FILE]... [--settings A,B,...]`
 //! reads such a file and times faer's numeric LL^T with each setting of its
 //! symbolic parameters (AMD's dense-row threshold and aggressive absorption,
 //! the supernode relaxation, simplicial against supernodal; `--perm` adds a
 //! fill-reducing permutation read from `FILE`, `n` i64 with `perm[new] =
 //! old`, e.g. the METIS ordering CHOLMOD chose), the settings interleaved
-//! run by run; it prints per setting the median numeric factorisation,
+//! run by run (`--settings` keeps only the named ones: `default`, `relax-none`,
+//! `relax-half`, `relax-x2`, `relax-x4`, `amd-no-aggressive`, `amd-dense-off`,
+//! `simplicial`, `perm-NAME`, `perm-NAME+relax-x2`); it prints per setting the median numeric factorisation,
 //! its calling thread's CPU time (`cpu`, meaningful for 1 thread), the symbolic time, faer's `len_val` and the residual `||K x - b|| / ||b||`
 //! of `b = 1`.
 //!
@@ -48,7 +50,7 @@
 //!   apart as `sym` and `pattern`.
 
 mod common;
-use common::median;
+use common::{export_lower_csc, median};
 use std::io::Write;
 use std::time::Instant;
 
@@ -227,45 +229,11 @@ struct Opts {
     export: Option<String>,
 }
 
-/// Writes the lower triangle of the symmetric `a` (both triangles stored)
-/// in the format of `--export-matrix` (module doc).
-fn export_lower_csc(path: &str, a: faer::sparse::SparseColMatRef<'_, usize, f64>) {
-    let n = a.ncols();
-    let mut col_ptr = vec![0i64; n + 1];
-    let mut rows: Vec<i64> = Vec::new();
-    let mut vals: Vec<f64> = Vec::new();
-    for j in 0..n {
-        let mut col: Vec<(usize, f64)> = a
-            .row_idx_of_col(j)
-            .zip(a.val_of_col(j))
-            .filter(|(i, _)| *i >= j)
-            .map(|(i, v)| (i, *v))
-            .collect();
-        col.sort_by_key(|e| e.0);
-        rows.extend(col.iter().map(|e| e.0 as i64));
-        vals.extend(col.iter().map(|e| e.1));
-        col_ptr[j + 1] = rows.len() as i64;
-    }
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("create matrix file"));
-    f.write_all(&(n as u64).to_le_bytes()).unwrap();
-    f.write_all(&(rows.len() as u64).to_le_bytes()).unwrap();
-    for v in &col_ptr {
-        f.write_all(&v.to_le_bytes()).unwrap();
-    }
-    for v in &rows {
-        f.write_all(&v.to_le_bytes()).unwrap();
-    }
-    for v in &vals {
-        f.write_all(&v.to_le_bytes()).unwrap();
-    }
-    eprintln!("exported {path}: n={n} nnz(lower)={}", rows.len());
-}
-
 fn read_le_u64s(b: &[u8]) -> impl Iterator<Item = u64> + '_ {
     b.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap()))
 }
 
-/// The matrix written by [`export_lower_csc`], as faer's lower triangle.
+/// The matrix written by `export_lower_csc`, as faer's lower triangle.
 fn import_lower_csc(path: &str) -> faer::sparse::SparseColMat<usize, f64> {
     let b = std::fs::read(path).expect("read matrix file");
     let mut w = read_le_u64s(&b);
@@ -307,7 +275,7 @@ fn thread_cpu() -> f64 {
 /// `--factor-matrix`: faer's symbolic parameters on one exported matrix
 /// (module doc). The settings run interleaved: run `r` of every setting
 /// before run `r + 1` of any, after one warm-up factorisation each.
-fn factor_file(path: &str, runs: usize, threads: usize, perms: &[(String, String)]) {
+fn factor_file(path: &str, runs: usize, threads: usize, perms: &[(String, String)], only: Option<&str>) {
     use faer::sparse::linalg::amd;
     use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
     use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
@@ -340,7 +308,11 @@ fn factor_file(path: &str, runs: usize, threads: usize, perms: &[(String, String
     let mut settings: Vec<(String, SymmetricOrdering<'_, usize>, CholeskySymbolicParams<'_>)> = vec![
         ("default".into(), SymmetricOrdering::Amd, base),
         ("relax-none".into(), SymmetricOrdering::Amd, with_relax(None)),
-        ("relax-half".into(), SymmetricOrdering::Amd, with_relax(Some(RELAX_HALF))),
+        (
+            "relax-half".into(),
+            SymmetricOrdering::Amd,
+            with_relax(Some(RELAX_HALF)),
+        ),
         ("relax-x2".into(), SymmetricOrdering::Amd, with_relax(Some(RELAX_X2))),
         ("relax-x4".into(), SymmetricOrdering::Amd, with_relax(Some(RELAX_X4))),
         (
@@ -375,13 +347,21 @@ fn factor_file(path: &str, runs: usize, threads: usize, perms: &[(String, String
         ),
     ];
     for (name, fwd, inv) in &perms {
-        for (tag, r) in [("", Some(SymbolicSupernodalParams::default().relax.unwrap())), ("+relax-x2", Some(RELAX_X2))] {
+        for (tag, r) in [
+            ("", Some(SymbolicSupernodalParams::default().relax.unwrap())),
+            ("+relax-x2", Some(RELAX_X2)),
+        ] {
             settings.push((
                 format!("perm-{name}{tag}"),
                 SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
                 with_relax(r),
             ));
         }
+    }
+    if let Some(only) = only {
+        let keep: Vec<&str> = only.split(',').collect();
+        settings.retain(|(name, _, _)| keep.contains(&name.as_str()));
+        assert!(!settings.is_empty(), "--settings {only}: no such setting");
     }
     struct Case {
         name: String,
@@ -758,7 +738,7 @@ fn main() {
                 (name.to_string(), file.to_string())
             })
             .collect();
-        factor_file(&path, runs, threads, &perms);
+        factor_file(&path, runs, threads, &perms, get("--settings").as_deref());
         return;
     }
     if let Some(m) = get("--m") {

@@ -6,6 +6,8 @@
 //! (defaults: pipelines/punched-strip/scene.toml, spacing 0.04255319149 mm (235 cells across)
 //! particles, K = 5 measured steps of N = 40 in the scene, the fresh path run, all cores).
 //! `--no-fresh` skips the fresh path (the 1e6 case of the scaling table);
+//! `--export-matrix PATH` writes the last step's last matrix at the end (format of
+//! `benches/solve.rs --export-matrix`, for scripts/bench_cholmod.sh);
 //! `--threads T` sizes the thread pool as `pfem --threads T` does.
 //!
 //! After each warm step it also times one numeric factorisation of that
@@ -25,7 +27,7 @@
 //! `scripts/bench_step.sh` runs it; the table is in docs/benchmarks-step.md.
 
 mod common;
-use common::{arg, median, time};
+use common::{arg, export_lower_csc, median, time};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -364,4 +366,10 @@ fn main() {
         ft.flops,
         reuse.last_matrix().map_or(0, |(p, _)| p.n_eq())
     );
+    if let Some(path) = arg("--export-matrix") {
+        let (p, v) = reuse
+            .last_matrix()
+            .expect("the last step's matrix (kept by keep_matrix)");
+        export_lower_csc(&path, p.matrix(v));
+    }
 }
