@@ -2,7 +2,7 @@
 //! the fresh path measured beside it in the same process on the same input.
 //!
 //! `cargo bench --bench step -- [--scene PATH] [--spacing H] [--steps K] [--count N] [--set KEY=VALUE ...]
-//! [--no-fresh] [--threads T] [--malloc-default] [--ordering amd|node-amd|nd]`
+//! [--no-fresh] [--threads T] [--malloc-default]`
 //! (defaults: pipelines/punched-strip/scene.toml, spacing 0.04255319149 mm (235 cells across)
 //! particles, K = 5 measured steps of N = 40 in the scene, the fresh path run, all cores).
 //! `--no-fresh` skips the fresh path (the 1e6 case of the scaling table);
@@ -14,7 +14,7 @@
 //!
 //! After each warm step it also times one numeric factorisation of that
 //! step's last matrix ([`Reuse::keep_matrix`], [`Reuse::time_last_factorization`]:
-//! the same pattern, AMD ordering and thread count as the solve), and prints
+//! the same pattern, ordering and thread count as the solve), and prints
 //! the step file's size, the Newton iterations and the ratio
 //! `step / ((iterations + 1) x factorisation)`. The last line,
 //! `scaling particles=... detect=...`, holds the medians over the warm steps
@@ -33,7 +33,7 @@ use common::{arg, export_lower_csc, median, time};
 use std::path::PathBuf;
 use std::time::Instant;
 
-use pfem::mechanics::linear_solver::{FactorTiming, FillOrdering};
+use pfem::mechanics::linear_solver::FactorTiming;
 use pfem::mechanics::newton::Reuse;
 use pfem::pipeline::{self, detect, mesh, project, solve, GeomCache, Loaded, Report};
 use pfem::state::State;
@@ -127,15 +127,7 @@ fn main() {
     );
     let dir = tempfile::tempdir().unwrap();
     let mut geom = GeomCache::default();
-    // `--ordering amd|node-amd|nd`: the fill-reducing ordering of the
-    // solve (and of the fresh path's), default AMD as in pfem.
-    let ordering = match arg("--ordering").as_deref() {
-        None | Some("amd") => FillOrdering::Amd,
-        Some("node-amd") => FillOrdering::NodeAmd,
-        Some("nd") => FillOrdering::NestedDissection,
-        Some(o) => panic!("--ordering {o}: expected amd, node-amd or nd"),
-    };
-    let mut reuse = Reuse::with_ordering(ordering);
+    let mut reuse = Reuse::default();
     reuse.keep_matrix(true);
     // columns: detect, mesh, solve, project, hash, write (warm) | detect, mesh, solve (fresh)
     let mut rows: Vec<[f64; 9]> = Vec::new();
@@ -217,9 +209,8 @@ fn main() {
             ] {
                 assert_eq!(a, b, "step {step}: the warm path changed {what}");
             }
-            let ((mut s0, rs0), t_solve0) = time(|| {
-                solve::run(m_in.clone(), &Default::default(), &mut Reuse::with_ordering(ordering)).expect("solve")
-            });
+            let ((mut s0, rs0), t_solve0) =
+                time(|| solve::run(m_in.clone(), &Default::default(), &mut Reuse::default()).expect("solve"));
             stamp(&mut s0.state, &rs0, &m_in.state, false);
             assert!(
                 s0.state.data_hash() == s_state.data_hash(),

@@ -190,6 +190,16 @@ impl std::fmt::Debug for Reuse {
 }
 
 impl Reuse {
+    /// Orders the next factorisations with `ordering`: a different one
+    /// drops the pattern and the symbolic factorisation, so the next
+    /// [`crate::mechanics::newton::solve_step`] builds them anew.
+    pub fn set_ordering(&mut self, ordering: FillOrdering) {
+        if ordering != self.ordering {
+            self.ordering = ordering;
+            self.pattern = None;
+        }
+    }
+
     /// An empty cache that orders the factorisation with `ordering`.
     pub fn with_ordering(ordering: FillOrdering) -> Reuse {
         Reuse {
@@ -205,7 +215,8 @@ impl Reuse {
     /// With `patches` the pattern is that of the F-bar triangle
     /// ([`Pattern::with_patches`]); it is part of the key.
     ///
-    /// The symbolic Cholesky factorisation of a new pattern starts at once on
+    /// The symbolic Cholesky factorisation of a new pattern, with its
+    /// fill-reducing ordering, starts at once on
     /// a thread of its own when `threads > 1` (the solver's thread count is
     /// set to `threads` first), so that it runs while the Newton iteration
     /// evaluates its start and assembles its first tangent; the first
@@ -224,11 +235,21 @@ impl Reuse {
             self.key_eq = eq.to_vec();
             self.key_patches = patches;
             self.solver.reset();
-            self.solver.perm = self.ordering.permutation(triangles, eq, n_eq);
             self.stats.pattern_builds += 1;
             if threads > 1 {
+                // The ordering too runs on the symbolic factorisation's thread.
+                let order = (self.ordering != FillOrdering::Amd).then(|| {
+                    std::sync::Arc::new(OrderingInput {
+                        ordering: self.ordering,
+                        triangles: triangles.to_vec(),
+                        eq: eq.to_vec(),
+                        n_eq,
+                    })
+                });
                 let p = self.pattern.as_ref().unwrap();
-                self.solver.start_symbolic(p);
+                self.solver.start_symbolic(p, order);
+            } else {
+                self.solver.perm = self.ordering.permutation(triangles, eq, n_eq);
             }
         }
     }
@@ -331,12 +352,33 @@ pub(crate) struct LinearSolver {
     pending: Option<std::thread::JoinHandle<Result<Prepared, String>>>,
     /// Seconds the pending symbolic factorisation took on its own thread.
     background_time: f64,
+    /// The ordering's input handed to that thread (to compute the same
+    /// permutation here if the thread is lost).
+    order: Option<std::sync::Arc<OrderingInput>>,
 }
 
-/// A symbolic Cholesky factorisation made on a thread of its own.
+/// A symbolic Cholesky factorisation made on a thread of its own, with the
+/// permutation it used (`None`: AMD).
 struct Prepared {
     symbolic: SymbolicCholesky<usize>,
+    perm: Option<Vec<usize>>,
     seconds: f64,
+}
+
+/// What a fill-reducing ordering other than AMD is computed from
+/// ([`FillOrdering::permutation`]), handed to the symbolic factorisation's
+/// thread.
+struct OrderingInput {
+    ordering: FillOrdering,
+    triangles: Vec<[u32; 3]>,
+    eq: Vec<u32>,
+    n_eq: usize,
+}
+
+impl OrderingInput {
+    fn permutation(&self) -> Option<Vec<usize>> {
+        self.ordering.permutation(&self.triangles, &self.eq, self.n_eq)
+    }
 }
 
 impl Default for LinearSolver {
@@ -359,6 +401,7 @@ impl Default for LinearSolver {
             last_values: Vec::new(),
             pending: None,
             background_time: 0.0,
+            order: None,
         }
     }
 }
@@ -367,14 +410,16 @@ impl LinearSolver {
     /// Starts the symbolic Cholesky factorisation of `p` (with the
     /// permutation set, or AMD) on a thread of its own; the next
     /// [`LinearSolver::solve`] that needs it waits for it.
-    fn start_symbolic(&mut self, p: &Pattern) {
+    fn start_symbolic(&mut self, p: &Pattern, order: Option<std::sync::Arc<OrderingInput>>) {
         let sym = p.symbolic_shared();
-        let perm = self.perm.clone();
+        self.order = order.clone();
         self.pending = Some(std::thread::spawn(move || {
             let t0 = Instant::now();
+            let perm = order.map(|o| o.permutation()).unwrap_or_default();
             let symbolic = symbolic_of(&sym, perm.as_deref())?;
             Ok(Prepared {
                 symbolic,
+                perm,
                 seconds: t0.elapsed().as_secs_f64(),
             })
         }));
@@ -501,11 +546,18 @@ impl LinearSolver {
             Some(Ok(made)) => {
                 let made = made?;
                 self.background_time += made.seconds;
+                self.perm = made.perm;
                 made.symbolic
             }
             // No thread started, or it panicked: here.
-            _ => symbolic(p, self.perm.as_deref())?,
+            _ => {
+                if let Some(o) = self.order.take() {
+                    self.perm = o.permutation();
+                }
+                symbolic(p, self.perm.as_deref())?
+            }
         };
+        self.order = None;
         // The factor's storage: the one kept from the last pattern when it is
         // large enough (faer zeroes it before each factorisation).
         let len = s.len_val();

@@ -337,6 +337,11 @@ pub fn run(
         .with_contact(tool_step.as_ref())
         .with_previous(previous.as_deref(), previous2.as_deref())
         .with_dynamics(dynamics);
+    reuse.set_ordering(match scene.solver.ordering {
+        crate::scene::OrderingChoice::Amd => crate::mechanics::linear_solver::FillOrdering::Amd,
+        crate::scene::OrderingChoice::Nd => crate::mechanics::linear_solver::FillOrdering::NestedDissection,
+        crate::scene::OrderingChoice::NodeAmd => crate::mechanics::linear_solver::FillOrdering::NodeAmd,
+    });
     let before = reuse.stats;
     let sol = crate::mechanics::newton::solve_step(&problem, reuse).map_err(|e| {
         let ids = input

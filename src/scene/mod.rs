@@ -546,6 +546,34 @@ pub struct SolverSpec {
     /// perfectly plastic flow, docs/method.md §12.4).
     #[serde(skip_serializing_if = "LineSearch::is_residual")]
     pub line_search: LineSearch,
+    /// The fill-reducing ordering of the sparse Cholesky factorisation
+    /// (docs/method.md §4.4): `"amd"` (the default, not stored), `"nd"`
+    /// (nested dissection of the node graph) or `"node-amd"` (AMD on the
+    /// node graph). The same answer to round-off; which is faster depends on
+    /// the mesh (docs/benchmarks-step.md).
+    #[serde(skip_serializing_if = "OrderingChoice::is_amd")]
+    pub ordering: OrderingChoice,
+}
+
+/// `solver.ordering`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum OrderingChoice {
+    /// faer's approximate minimum degree on the equations.
+    #[default]
+    #[serde(rename = "amd")]
+    Amd,
+    /// Nested dissection of the node graph.
+    #[serde(rename = "nd")]
+    Nd,
+    /// Approximate minimum degree on the node graph.
+    #[serde(rename = "node-amd")]
+    NodeAmd,
+}
+
+impl OrderingChoice {
+    fn is_amd(&self) -> bool {
+        *self == OrderingChoice::Amd
+    }
 }
 
 /// `solver.line_search`.
@@ -621,6 +649,7 @@ impl Default for SolverSpec {
             growth: 1.0,
             min_fraction: 0.0,
             line_search: LineSearch::Residual,
+            ordering: OrderingChoice::Amd,
         }
     }
 }

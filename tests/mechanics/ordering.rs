@@ -226,6 +226,49 @@ fn a_load_step_with_either_ordering_gives_the_same_answer() {
     assert_eq!(add(&m.x, &a.u).len(), m.x.len());
 }
 
+/// `Reuse::set_ordering` with another ordering drops the cached pattern and
+/// symbolic factorisation (the next solve builds them, with that ordering:
+/// the same answer), with the same one keeps them; on two threads the
+/// ordering runs on the symbolic factorisation's thread and gives the same
+/// bits as on one.
+#[test]
+fn set_ordering_rebuilds_the_factorisation() {
+    let m = grid(30, 30, 1.0, 1.0, 0.0, 1);
+    let bottom = nodes_where(&m.x, |p| p[1] == 0.0);
+    let top = nodes_where(&m.x, |p| p[1] == 1.0);
+    let mut bc = fix(&bottom, 1, 0.0);
+    bc.extend(fix(&[0], 0, 0.0));
+    bc.extend(fix(&top, 0, 0.0));
+    bc.extend(fix(&top, 1, 0.05));
+    let f_old = vec![Mat2::identity(); m.tris.len()];
+    let pb = problem(&m.x, &m.tris, &f_old, &bc, Default::default());
+    let mut reuse = Reuse::default();
+    let a = solve_step(&pb, &mut reuse).unwrap();
+    assert_eq!(reuse.stats.pattern_builds, 1);
+    reuse.set_ordering(FillOrdering::Amd);
+    solve_step(&pb, &mut reuse).unwrap();
+    assert_eq!(reuse.stats.pattern_builds, 1, "the same ordering keeps the pattern");
+    for o in [FillOrdering::NestedDissection, FillOrdering::NodeAmd] {
+        reuse.set_ordering(o);
+        let before = reuse.stats;
+        let n = solve_step(&pb, &mut reuse).unwrap();
+        assert_eq!(reuse.stats.pattern_builds, before.pattern_builds + 1, "{o:?}");
+        assert_eq!(reuse.stats.symbolic_cholesky, before.symbolic_cholesky + 1, "{o:?}");
+        same_answer(&a, &n, &top, o);
+        // The ordering on the symbolic factorisation's thread (two threads):
+        // the same permutation, so the same bits.
+        let pb2 = problem(&m.x, &m.tris, &f_old, &bc, Default::default()).with_options(
+            pfem::mechanics::newton::NewtonOptions {
+                threads: 2,
+                factor_threads: 2,
+                ..Default::default()
+            },
+        );
+        let t = solve_step(&pb2, &mut Reuse::with_ordering(o)).unwrap();
+        assert_eq!(t.u, n.u, "{o:?}: the ordering's thread changed the bits");
+    }
+}
+
 /// `n` (ordering `o`) took as many iterations as `a` (AMD) to the same
 /// displacement (1e-10 of the largest) and top reaction (1e-10 relative).
 fn same_answer(

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use pfem::scene::{ElementChoice, LineSearch, MaterialModel, Scene, SceneError};
+use pfem::scene::{ElementChoice, LineSearch, MaterialModel, OrderingChoice, Scene, SceneError};
 
 fn parse(text: &str) -> Result<Scene, SceneError> {
     Scene::from_str(text, "scene.toml", Path::new("."))
@@ -156,6 +156,30 @@ fn line_search_defaults_to_residual_and_is_stored_only_when_energy() {
     let m = err_of(&format!("{BASE}[solver]\nline_search = \"armijo\"\n"));
     assert!(
         m.contains("solver.line_search") && m.contains("residual") && m.contains("energy"),
+        "{m}"
+    );
+}
+
+/// `solver.ordering`: `amd` by default and then not stored, `nd` and
+/// `node-amd` stored; anything else refused with the key and the choices.
+#[test]
+fn ordering_defaults_to_amd_and_is_stored_only_when_another() {
+    let s = parse(BASE).unwrap();
+    assert_eq!(s.solver.ordering, OrderingChoice::Amd);
+    assert!(!s.to_toml().contains("ordering"), "{}", s.to_toml());
+    for (name, o) in [("nd", OrderingChoice::Nd), ("node-amd", OrderingChoice::NodeAmd)] {
+        let s = parse(&format!("{BASE}[solver]\nordering = \"{name}\"\n")).unwrap();
+        assert_eq!(s.solver.ordering, o);
+        assert!(
+            s.to_toml().contains(&format!("ordering = \"{name}\"")),
+            "{}",
+            s.to_toml()
+        );
+        assert_eq!(parse(&s.to_toml()).unwrap(), s);
+    }
+    let m = err_of(&format!("{BASE}[solver]\nordering = \"metis\"\n"));
+    assert!(
+        m.contains("solver.ordering") && m.contains("amd") && m.contains("nd"),
         "{m}"
     );
 }
