@@ -2229,30 +2229,18 @@ impl Newton<'_, '_> {
     /// in `w.x_trial` / `w.r_trial`; returns its evaluation, `||R_f||` and
     /// the step length.
     fn line_search(&mut self, it: u32, ev: &Eval, rnorm: f64) -> Result<(Eval, f64, f64), AttemptError> {
-        let ctx = self.ctx;
-        let opts = ctx.p.options;
+        let opts = self.ctx.p.options;
         if opts.line_search && opts.merit == Merit::Energy {
             return self.energy_line_search(it);
         }
-        let w = &mut self.w;
         let mut s = 1.0f64;
         let mut best: Option<(f64, f64)> = None; // (s, rnorm)
         let mut residual_cuts = 0;
         for _ in 0..40 {
-            ctx.trial(w, s, None);
-            let t_res = Instant::now();
-            let trial = ctx.evaluate(&w.x_trial, &mut w.r_trial, None, None);
-            self.timings.residual += t_res.elapsed().as_secs_f64();
-            self.timings.residuals += 1;
-            let Ok(evt) = trial else {
+            let Some((evt, rt)) = self.evaluate_trial(s) else {
                 s *= 0.5;
                 continue;
             };
-            let rt = ctx.residual_norm(&w.r_trial);
-            if !rt.is_finite() {
-                s *= 0.5;
-                continue;
-            }
             let energy_ok = !opts.energy_check || evt.energy <= ev.energy + 1e-12 * ev.energy.abs();
             let decreased = rt < rnorm && energy_ok;
             if !opts.line_search || decreased || residual_cuts >= 10 {
@@ -2260,11 +2248,7 @@ impl Newton<'_, '_> {
                     // Take the best admissible trial seen.
                     if let Some((sb, rb)) = best {
                         if rb < rt {
-                            ctx.trial(w, sb, None);
-                            let evb = ctx
-                                .evaluate(&w.x_trial, &mut w.r_trial, None, None)
-                                .map_err(|e| AttemptError::element(it, e))?;
-                            return Ok((evb, rb, sb));
+                            return Ok((self.reevaluate(it, sb)?, rb, sb));
                         }
                     }
                 }
@@ -2282,6 +2266,31 @@ impl Newton<'_, '_> {
         ))
     }
 
+    /// The trial state `w.x + s w.du` evaluated into `w.x_trial` /
+    /// `w.r_trial` (timed as a residual evaluation): its evaluation and
+    /// `||R_f||`, or `None` when it inverts an element or its residual is
+    /// not finite (the line searches then halve `s`).
+    fn evaluate_trial(&mut self, s: f64) -> Option<(Eval, f64)> {
+        let ctx = self.ctx;
+        ctx.trial(&mut self.w, s, None);
+        let t_res = Instant::now();
+        let trial = ctx.evaluate(&self.w.x_trial, &mut self.w.r_trial, None, None);
+        self.timings.residual += t_res.elapsed().as_secs_f64();
+        self.timings.residuals += 1;
+        let evt = trial.ok()?;
+        let rt = ctx.residual_norm(&self.w.r_trial);
+        rt.is_finite().then_some((evt, rt))
+    }
+
+    /// The trial state `w.x + s w.du` of a step length already found
+    /// admissible, evaluated again into `w.x_trial` / `w.r_trial`.
+    fn reevaluate(&mut self, it: u32, s: f64) -> Result<Eval, AttemptError> {
+        let ctx = self.ctx;
+        ctx.trial(&mut self.w, s, None);
+        ctx.evaluate(&self.w.x_trial, &mut self.w.r_trial, None, None)
+            .map_err(|e| AttemptError::element(it, e))
+    }
+
     /// The line search of [`Merit::Energy`] along `w.du` from `w.x` (whose
     /// residual is `w.r_full`): trial states that invert an element halve
     /// `s` as always; see [`Merit::Energy`] for the test. Leaves the
@@ -2289,7 +2298,6 @@ impl Newton<'_, '_> {
     /// `||R_f||` and the step length.
     fn energy_line_search(&mut self, it: u32) -> Result<(Eval, f64, f64), AttemptError> {
         let ctx = self.ctx;
-        let w = &mut self.w;
         // g(s) = du . R(x + s du) over the free dofs, from the full residual r.
         let slope = |du: &[f64], r: &[f64]| -> f64 {
             ctx.eq
@@ -2299,26 +2307,16 @@ impl Newton<'_, '_> {
                 .map(|(d, &e)| du[e as usize] * r[d])
                 .sum()
         };
-        let g0 = slope(&w.du, &w.r_full);
+        let g0 = slope(&self.w.du, &self.w.r_full);
         let mut s = 1.0f64;
         let mut best: Option<(f64, f64)> = None; // (s, |g|)
         let mut secants = 0;
         for _ in 0..40 {
-            ctx.trial(w, s, None);
-            let t_res = Instant::now();
-            let trial = ctx.evaluate(&w.x_trial, &mut w.r_trial, None, None);
-            self.timings.residual += t_res.elapsed().as_secs_f64();
-            self.timings.residuals += 1;
-            let Ok(evt) = trial else {
+            let Some((evt, rt)) = self.evaluate_trial(s) else {
                 s *= 0.5;
                 continue;
             };
-            let rt = ctx.residual_norm(&w.r_trial);
-            if !rt.is_finite() {
-                s *= 0.5;
-                continue;
-            }
-            let gs = slope(&w.du, &w.r_trial);
+            let gs = slope(&self.w.du, &self.w.r_trial);
             // Not a descent direction (an indefinite tangent): nothing to
             // bracket, take the step as the residual search would at its end.
             if !(g0 < 0.0) || gs < 0.0 || gs.abs() <= ENERGY_LS_ETA * g0.abs() {
@@ -2332,11 +2330,8 @@ impl Newton<'_, '_> {
                 if sb == s {
                     return Ok((evt, rt, s));
                 }
-                ctx.trial(w, sb, None);
-                let evb = ctx
-                    .evaluate(&w.x_trial, &mut w.r_trial, None, None)
-                    .map_err(|e| AttemptError::element(it, e))?;
-                let rb = ctx.residual_norm(&w.r_trial);
+                let evb = self.reevaluate(it, sb)?;
+                let rb = ctx.residual_norm(&self.w.r_trial);
                 return Ok((evb, rb, sb));
             }
             secants += 1;
