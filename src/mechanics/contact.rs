@@ -498,7 +498,6 @@ pub fn corner_term(v: Point, xa: Point, xb: Point, eps: f64) -> (f64, [f64; 4], 
     let w = [v[0] - xa[0], v[1] - xa[1]];
     let l = e[0].hypot(e[1]);
     let c = e[0] * w[1] - e[1] * w[0];
-    let g = c / l;
     let dc = [e[1] - w[1], w[0] - e[0], w[1], -w[0]];
     let dl = [-e[0] / l, -e[1] / l, e[0] / l, e[1] / l];
     let mut d2c = [[0.0; 4]; 4];
@@ -506,7 +505,27 @@ pub fn corner_term(v: Point, xa: Point, xb: Point, eps: f64) -> (f64, [f64; 4], 
     d2c[1][2] = -1.0;
     d2c[3][0] = 1.0;
     d2c[2][1] = -1.0;
-    let mut d2l = [[0.0; 4]; 4];
+    gap_penalty(eps, e, l, c, dc, dl, d2c)
+}
+
+/// The penalty energy `1/2 eps g^2` of the gap `g = c / l` to a segment
+/// whose end positions are the first 4 of the `N` dofs (`e = x_b - x_a`,
+/// `l = |e|`), with its residual `eps g dg` and tangent `eps (dg dg + g d2g)`,
+/// from the derivatives `dc`, `d2c` of `c` and `dl` of `l` over the `N` dofs
+/// (the equations: [`corner_term`]; `d2l` lives on the segment's 4 dofs).
+/// Shared by the tool corners ([`corner_term`], `N = 4`) and the contact
+/// between pieces (`piece_contact::node_segment_term`, `N = 6`).
+pub(crate) fn gap_penalty<const N: usize>(
+    eps: f64,
+    e: [f64; 2],
+    l: f64,
+    c: f64,
+    dc: [f64; N],
+    dl: [f64; N],
+    d2c: [[f64; N]; N],
+) -> (f64, [f64; N], [[f64; N]; N]) {
+    let g = c / l;
+    let mut d2l = [[0.0; N]; N];
     for i in 0..4 {
         for j in 0..4 {
             let p = f64::from(u8::from(i % 2 == j % 2)) - e[i % 2] * e[j % 2] / (l * l);
@@ -514,12 +533,12 @@ pub fn corner_term(v: Point, xa: Point, xb: Point, eps: f64) -> (f64, [f64; 4], 
             d2l[i][j] = sign * p / l;
         }
     }
-    let dg: [f64; 4] = std::array::from_fn(|i| dc[i] / l - c * dl[i] / (l * l));
-    let mut r = [0.0; 4];
-    let mut k = [[0.0; 4]; 4];
-    for i in 0..4 {
+    let dg: [f64; N] = std::array::from_fn(|i| dc[i] / l - c * dl[i] / (l * l));
+    let mut r = [0.0; N];
+    let mut k = [[0.0; N]; N];
+    for i in 0..N {
         r[i] = eps * g * dg[i];
-        for j in 0..4 {
+        for j in 0..N {
             let d2g = d2c[i][j] / l - (dc[i] * dl[j] + dl[i] * dc[j]) / (l * l) - c * d2l[i][j] / (l * l)
                 + 2.0 * c * dl[i] * dl[j] / (l * l * l);
             k[i][j] = eps * (dg[i] * dg[j] + g * d2g);

@@ -90,7 +90,6 @@ pub fn node_segment_term(xp: Point, xa: Point, xb: Point, eps: f64) -> (f64, [f6
     let w = [xp[0] - xa[0], xp[1] - xa[1]];
     let l = e[0].hypot(e[1]);
     let c = e[0] * w[1] - e[1] * w[0];
-    let g = c / l;
     let dc = [xb[1] - xp[1], xp[0] - xb[0], xp[1] - xa[1], xa[0] - xp[0], -e[1], e[0]];
     let dl = [-e[0] / l, -e[1] / l, e[0] / l, e[1] / l, 0.0, 0.0];
     // d2c: J on the blocks (a, b), (b, p), (p, a); J^T on their transposes.
@@ -101,26 +100,7 @@ pub fn node_segment_term(xp: Point, xa: Point, xb: Point, eps: f64) -> (f64, [f6
         d2c[v + 1][u] = 1.0;
         d2c[v][u + 1] = -1.0;
     }
-    let mut d2l = [[0.0; 6]; 6];
-    for i in 0..4 {
-        for j in 0..4 {
-            let q = f64::from(u8::from(i % 2 == j % 2)) - e[i % 2] * e[j % 2] / (l * l);
-            let sign = if (i < 2) == (j < 2) { 1.0 } else { -1.0 };
-            d2l[i][j] = sign * q / l;
-        }
-    }
-    let dg: [f64; 6] = std::array::from_fn(|i| dc[i] / l - c * dl[i] / (l * l));
-    let mut r = [0.0; 6];
-    let mut k = [[0.0; 6]; 6];
-    for i in 0..6 {
-        r[i] = eps * g * dg[i];
-        for j in 0..6 {
-            let d2g = d2c[i][j] / l - (dc[i] * dl[j] + dl[i] * dc[j]) / (l * l) - c * d2l[i][j] / (l * l)
-                + 2.0 * c * dl[i] * dl[j] / (l * l * l);
-            k[i][j] = eps * (dg[i] * dg[j] + g * d2g);
-        }
-    }
-    (0.5 * eps * g * g, r, k)
+    crate::mechanics::contact::gap_penalty(eps, e, l, c, dc, dl, d2c)
 }
 
 /// Contact between the pieces of one step's mesh: the candidate pairs and
