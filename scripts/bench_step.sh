@@ -48,7 +48,7 @@ SIZES=${SIZES:-"74 235 744"}
 BIN=${BIN:-$(cargo bench --locked --bench step --no-run 2>&1 | sed -n 's/.*Executable.*(\(.*\)).*/\1/p' | tail -1)}
 [ -x "$BIN" ] || { echo "bench binary not found" >&2; exit 1; }
 PFEM=${PFEM:-target/release/pfem}
-[ -n "${PFEM_BUILT:-}" ] || cargo build --release --locked --bin pfem 2>/dev/null
+[ -n "${PFEM_BUILT:-}" ] || cargo build --release --locked --quiet --bin pfem
 THR=()
 [ -n "${THREADS:-}" ] && THR=(--threads "$THREADS")
 

@@ -1255,43 +1255,20 @@ mod tests {
     #[test]
     fn corner_term_matches_finite_differences() {
         let eps = 2.9e3;
-        let h = 1e-6;
         let mut rng = Rng(23);
         let mut n = 0;
         for _ in 0..2000 {
-            let a = [rng.f() - 0.5, rng.f() - 0.5];
-            let b = [a[0] + 0.5 + rng.f(), a[1] + 0.6 * (rng.f() - 0.5)];
-            let c = [0.5 * (a[0] + b[0]), a[1].max(b[1]) + 1.0];
-            let s = 0.05 + 0.9 * rng.f();
-            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
-            let l = ex.hypot(ey);
-            let depth = 0.2 * rng.f();
-            let v = [a[0] + s * ex - depth * ey / l, a[1] + s * ey + depth * ex / l];
+            let (a, b, c, v, _, depth) = segment_fd::random_configuration(&mut rng);
             let Some((g, _)) = corner_gap(v, a, b, c) else { continue };
             assert!((g - depth).abs() < 1e-12, "g {g} vs depth {depth}");
             n += 1;
             let (_, r, k) = corner_term(v, a, b, eps);
             let u = [a[0], a[1], b[0], b[1]];
-            let at = |u: [f64; 4]| corner_term(v, [u[0], u[1]], [u[2], u[3]], eps);
-            for d in 0..4 {
-                let (mut up, mut um) = (u, u);
-                up[d] += h;
-                um[d] -= h;
-                let ((ep, rp, _), (em, rm, _)) = (at(up), at(um));
-                let fd = (ep - em) / (2.0 * h);
-                assert!((fd - r[d]).abs() <= 1e-6 * eps, "residual {d}: {} vs fd {fd}", r[d]);
-                for q in 0..4 {
-                    let fdk = (rp[q] - rm[q]) / (2.0 * h);
-                    assert!(
-                        (fdk - k[q][d]).abs() <= 1e-5 * eps,
-                        "tangent ({q},{d}): {} vs fd {fdk}",
-                        k[q][d]
-                    );
-                    assert!((k[q][d] - k[d][q]).abs() <= 1e-12 * eps);
-                }
-            }
+            segment_fd::check_term(u, r, k, eps, |u| corner_term(v, [u[0], u[1]], [u[2], u[3]], eps));
             // The forces on the segment push it out of the corner's way, into
             // the body: their sum is eps g along the inward normal.
+            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+            let l = ex.hypot(ey);
             let nin = [-ey / l, ex / l];
             let fsum = [-(r[0] + r[2]), -(r[1] + r[3])];
             assert!((fsum[0] - eps * g * nin[0]).abs() < 1e-9 * eps && (fsum[1] - eps * g * nin[1]).abs() < 1e-9 * eps);
@@ -1470,5 +1447,59 @@ mod tests {
         assert_eq!(corner_inside_triangle(&above, &x, &tris, 0.0), None);
         assert_eq!(corner_penetration(&above, &x, &tris, &b), 0.0);
         assert_eq!(convex_vertices(&L), vec![0, 1, 2, 4, 5]);
+    }
+}
+
+/// Test helpers shared by the segment-contact terms' tests (here and in
+/// `piece_contact`).
+#[cfg(test)]
+pub(crate) mod segment_fd {
+    use crate::testing::Rng;
+    use crate::Point;
+
+    /// A random segment `a -> b` (length 0.5-1.5, within 0.3 of horizontal),
+    /// the third corner `c` of its body triangle above it, and a point at
+    /// the parameter `s` in `[0.05, 0.95]` along it and `depth` in `[0, 0.2)`
+    /// on the body's side; returns `(a, b, c, point, s, depth)`.
+    pub fn random_configuration(rng: &mut Rng) -> (Point, Point, Point, Point, f64, f64) {
+        let a = [rng.f() - 0.5, rng.f() - 0.5];
+        let b = [a[0] + 0.5 + rng.f(), a[1] + 0.6 * (rng.f() - 0.5)];
+        let c = [0.5 * (a[0] + b[0]), a[1].max(b[1]) + 1.0];
+        let s = 0.05 + 0.9 * rng.f();
+        let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+        let l = ex.hypot(ey);
+        let depth = 0.2 * rng.f();
+        let p = [a[0] + s * ex - depth * ey / l, a[1] + s * ey + depth * ex / l];
+        (a, b, c, p, s, depth)
+    }
+
+    /// The residual `r` is `dE/du` and the tangent `k` is `dr/du` of the
+    /// term `at` at the dofs `u`, by central differences of step 1e-6
+    /// (to `1e-6 eps` and `1e-5 eps`), and `k` is symmetric (to `1e-12 eps`).
+    pub fn check_term<const N: usize>(
+        u: [f64; N],
+        r: [f64; N],
+        k: [[f64; N]; N],
+        eps: f64,
+        at: impl Fn([f64; N]) -> (f64, [f64; N], [[f64; N]; N]),
+    ) {
+        let h = 1e-6;
+        for d in 0..N {
+            let (mut up, mut um) = (u, u);
+            up[d] += h;
+            um[d] -= h;
+            let ((ep, rp, _), (em, rm, _)) = (at(up), at(um));
+            let fd = (ep - em) / (2.0 * h);
+            assert!((fd - r[d]).abs() <= 1e-6 * eps, "residual {d}: {} vs fd {fd}", r[d]);
+            for q in 0..N {
+                let fdk = (rp[q] - rm[q]) / (2.0 * h);
+                assert!(
+                    (fdk - k[q][d]).abs() <= 1e-5 * eps,
+                    "tangent ({q},{d}): {} vs fd {fdk}",
+                    k[q][d]
+                );
+                assert!((k[q][d] - k[d][q]).abs() <= 1e-12 * eps);
+            }
+        }
     }
 }

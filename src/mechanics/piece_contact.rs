@@ -325,6 +325,7 @@ impl<'a> PieceTerm<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mechanics::contact::segment_fd;
     use crate::testing::Rng;
 
     /// Residual = dE/du and tangent = d(residual)/du by central differences
@@ -333,18 +334,10 @@ mod tests {
     #[test]
     fn node_segment_term_matches_finite_differences() {
         let eps = 3.1e3;
-        let h = 1e-6;
         let mut rng = Rng(41);
         let mut n = 0;
         for _ in 0..2000 {
-            let a = [rng.f() - 0.5, rng.f() - 0.5];
-            let b = [a[0] + 0.5 + rng.f(), a[1] + 0.6 * (rng.f() - 0.5)];
-            let c = [0.5 * (a[0] + b[0]), a[1].max(b[1]) + 1.0];
-            let s = 0.05 + 0.9 * rng.f();
-            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
-            let l = ex.hypot(ey);
-            let depth = 0.2 * rng.f();
-            let p = [a[0] + s * ex - depth * ey / l, a[1] + s * ey + depth * ex / l];
+            let (a, b, c, p, s, depth) = segment_fd::random_configuration(&mut rng);
             let Some((g, gs)) = node_segment_gap(p, a, b, c) else {
                 continue;
             };
@@ -356,29 +349,16 @@ mod tests {
             let (e, r, k) = node_segment_term(p, a, b, eps);
             assert!((e - 0.5 * eps * g * g).abs() <= 1e-12 * eps);
             let u = [a[0], a[1], b[0], b[1], p[0], p[1]];
-            let at = |u: [f64; 6]| node_segment_term([u[4], u[5]], [u[0], u[1]], [u[2], u[3]], eps);
-            for d in 0..6 {
-                let (mut up, mut um) = (u, u);
-                up[d] += h;
-                um[d] -= h;
-                let ((ep, rp, _), (em, rm, _)) = (at(up), at(um));
-                let fd = (ep - em) / (2.0 * h);
-                assert!((fd - r[d]).abs() <= 1e-6 * eps, "residual {d}: {} vs fd {fd}", r[d]);
-                for q in 0..6 {
-                    let fdk = (rp[q] - rm[q]) / (2.0 * h);
-                    assert!(
-                        (fdk - k[q][d]).abs() <= 1e-5 * eps,
-                        "tangent ({q},{d}): {} vs fd {fdk}",
-                        k[q][d]
-                    );
-                    assert!((k[q][d] - k[d][q]).abs() <= 1e-12 * eps);
-                }
-            }
+            segment_fd::check_term(u, r, k, eps, |u| {
+                node_segment_term([u[4], u[5]], [u[0], u[1]], [u[2], u[3]], eps)
+            });
             for comp in 0..2 {
                 let sum = r[comp] + r[2 + comp] + r[4 + comp];
                 assert!(sum.abs() < 1e-12 * eps, "forces sum to {sum}");
             }
             // The particle is pushed out along the segment's outward normal by eps g.
+            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+            let l = ex.hypot(ey);
             let nout = [ey / l, -ex / l];
             assert!((-r[4] - eps * g * nout[0]).abs() < 1e-9 * eps && (-r[5] - eps * g * nout[1]).abs() < 1e-9 * eps);
         }

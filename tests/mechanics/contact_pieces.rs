@@ -6,9 +6,9 @@
 //! assembled tangent (whose pattern holds the couplings between the blocks)
 //! matches finite differences of the residual.
 
-use crate::support::{add, fix, grid, nodes_where, tight, MAT};
+use crate::support::{add, fix, grid, nodes_where, tangent_fd_error, tight, MAT};
 use pfem::mechanics::contact::DEFAULT_PENALTY_FACTOR;
-use pfem::mechanics::newton::{solve_step, system_at, Prescribed, Reuse, StepProblem, NO_EQUATION};
+use pfem::mechanics::newton::{solve_step, Prescribed, Reuse, StepProblem};
 use pfem::mechanics::piece_contact::PieceContact;
 use pfem::{Mat2, Point};
 
@@ -200,38 +200,15 @@ fn assembled_tangent_with_piece_contact_matches_finite_differences() {
         .collect();
     let active = pc.state(&xs).n_active;
     assert!(active >= 6, "{active} active pairs");
-    let sys = system_at(&p, &xs).unwrap();
-    let n_eq = sys.eq.iter().filter(|&&e| e != NO_EQUATION).count();
-    let mut k = vec![vec![0.0; n_eq]; n_eq];
-    for &(r, c, v) in &sys.entries {
-        k[r][c] += v;
-    }
-    let kscale = sys.entries.iter().map(|e| e.2.abs()).fold(0.0, f64::max);
-    let h = 1e-7;
-    let mut worst = 0.0f64;
-    let mut coupled = 0;
-    for (d, &ed) in sys.eq.iter().enumerate() {
-        if ed == NO_EQUATION {
-            continue;
-        }
-        let (mut xp, mut xm) = (xs.clone(), xs.clone());
-        xp[d / 2][d % 2] += h;
-        xm[d / 2][d % 2] -= h;
-        let (rp, rm) = (
-            system_at(&p, &xp).unwrap().residual,
-            system_at(&p, &xm).unwrap().residual,
-        );
-        for (i, &ei) in sys.eq.iter().enumerate() {
-            if ei == NO_EQUATION {
-                continue;
-            }
-            let fd = (rp[i] - rm[i]) / (2.0 * h);
-            worst = worst.max((fd - k[ei as usize][ed as usize]).abs() / kscale);
-            if ((i / 2) < na) != ((d / 2) < na) && fd.abs() > 1e-6 * kscale {
-                coupled += 1;
-            }
-        }
-    }
+    // The couplings between the blocks: FD entries between a dof of one and a
+    // dof of the other (only the contact makes them).
+    let mut fd_entries = Vec::new();
+    let check = tangent_fd_error(&p, &xs, |i, d, fd| fd_entries.push((i, d, fd)));
+    let (worst, kscale) = (check.worst, check.kscale);
+    let coupled = fd_entries
+        .iter()
+        .filter(|&&(i, d, fd)| ((i / 2) < na) != ((d / 2) < na) && fd.abs() > 1e-6 * kscale)
+        .count();
     eprintln!(
         "pieces: assembled tangent vs FD: max error / max entry {worst:.1e}, {coupled} couplings between the blocks"
     );

@@ -5,7 +5,7 @@
 //! restored when a sub-increment is cut, and quadratic convergence of
 //! Newton in the plastic range, for the linear and the F-bar triangle.
 
-use crate::support::{add, grid, nodes_where, Mesh};
+use crate::support::{add, grid, nodes_where, tangent_fd_error, Mesh};
 use pfem::mechanics::newton::{
     solve_step, ElementKind, GaussHistory, Merit, NewtonOptions, Prescribed, Reuse, StepProblem, StepSolution,
 };
@@ -590,7 +590,6 @@ fn graded_punch_mesh_is_conforming() {
 /// F-bar triangle (whose pattern holds the patch couplings).
 #[test]
 fn assembled_tangent_matches_finite_differences() {
-    use pfem::mechanics::newton::{system_at, NO_EQUATION};
     let m = punch_mesh(1);
     let model = J2::new(MU, LAMBDA, 0.2);
     for element in [ElementKind::Linear, ElementKind::FBar] {
@@ -615,37 +614,11 @@ fn assembled_tangent_matches_finite_differences() {
             .zip(&sol.u)
             .map(|(q, u)| [q[0] + 0.9 * u[0] + 1e-4 * rng.s(), q[1] + 0.9 * u[1] + 1e-4 * rng.s()])
             .collect();
-        let sys = system_at(&p, &x).unwrap();
-        let n_eq = sys.eq.iter().filter(|&&e| e != NO_EQUATION).count();
-        let mut k = vec![vec![0.0; n_eq]; n_eq];
-        for &(r, c, v) in &sys.entries {
-            k[r][c] += v;
-        }
-        let kscale = sys.entries.iter().map(|e| e.2.abs()).fold(0.0, f64::max);
-        let h = 1e-7;
-        let mut worst = 0.0f64;
-        for (d, &ed) in sys.eq.iter().enumerate() {
-            if ed == NO_EQUATION {
-                continue;
-            }
-            let (mut xp, mut xm) = (x.clone(), x.clone());
-            xp[d / 2][d % 2] += h;
-            xm[d / 2][d % 2] -= h;
-            let (rp, rm) = (
-                system_at(&p, &xp).unwrap().residual,
-                system_at(&p, &xm).unwrap().residual,
-            );
-            for (i, &ei) in sys.eq.iter().enumerate() {
-                if ei == NO_EQUATION {
-                    continue;
-                }
-                let fd = (rp[i] - rm[i]) / (2.0 * h);
-                worst = worst.max((fd - k[ei as usize][ed as usize]).abs() / kscale);
-            }
-        }
+        let check = tangent_fd_error(&p, &x, |_, _, _| {});
+        let worst = check.worst;
         eprintln!(
             "{element:?}: assembled tangent vs FD of the residual: max error / max entry {worst:.1e} ({} entries in the pattern)",
-            sys.nnz
+            check.nnz
         );
         assert!(worst < 1e-6, "{element:?}: {worst}");
     }

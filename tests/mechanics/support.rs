@@ -162,3 +162,52 @@ pub fn plate_problem(nr: usize, s: f64) -> (Mesh, Vec<Prescribed>) {
     }
     (m, p)
 }
+
+/// What [`tangent_fd_error`] measured.
+pub struct TangentCheck {
+    /// The largest `|fd - K|` over the largest `|K|` entry.
+    pub worst: f64,
+    /// The largest `|K|` entry.
+    pub kscale: f64,
+    /// Entries in the assembly pattern.
+    pub nnz: usize,
+}
+
+/// The assembled tangent of `p` at the positions `x` against central
+/// differences (step 1e-7) of its residual, over the free dofs; `each(i, d,
+/// fd)` sees the difference `fd` of the residual's dof `i` for the perturbed
+/// dof `d` (both mesh dofs `2 node + comp`).
+pub fn tangent_fd_error(p: &StepProblem, x: &[Point], mut each: impl FnMut(usize, usize, f64)) -> TangentCheck {
+    use pfem::mechanics::newton::{system_at, NO_EQUATION};
+    let sys = system_at(p, x).unwrap();
+    let n_eq = sys.eq.iter().filter(|&&e| e != NO_EQUATION).count();
+    let mut k = vec![vec![0.0; n_eq]; n_eq];
+    for &(r, c, v) in &sys.entries {
+        k[r][c] += v;
+    }
+    let kscale = sys.entries.iter().map(|e| e.2.abs()).fold(0.0, f64::max);
+    let h = 1e-7;
+    let mut worst = 0.0f64;
+    for (d, &ed) in sys.eq.iter().enumerate() {
+        if ed == NO_EQUATION {
+            continue;
+        }
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+        xp[d / 2][d % 2] += h;
+        xm[d / 2][d % 2] -= h;
+        let (rp, rm) = (system_at(p, &xp).unwrap().residual, system_at(p, &xm).unwrap().residual);
+        for (i, &ei) in sys.eq.iter().enumerate() {
+            if ei == NO_EQUATION {
+                continue;
+            }
+            let fd = (rp[i] - rm[i]) / (2.0 * h);
+            worst = worst.max((fd - k[ei as usize][ed as usize]).abs() / kscale);
+            each(i, d, fd);
+        }
+    }
+    TangentCheck {
+        worst,
+        kscale,
+        nnz: sys.nnz,
+    }
+}
