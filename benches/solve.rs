@@ -600,7 +600,12 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
     let reaction: f64 = ((m - 1) * m..m * m).map(|i| sol.reactions[i][1]).sum();
     if o.orderings {
         // Fill and one numeric factorisation per ordering, of this matrix.
-        for ord in [FillOrdering::Amd, FillOrdering::NodeAmd, FillOrdering::NestedDissection] {
+        for ord in [
+            FillOrdering::Amd,
+            FillOrdering::NodeAmd,
+            FillOrdering::NestedDissection,
+            FillOrdering::Metis,
+        ] {
             let mut t = Vec::new();
             let mut last = None;
             for _ in 0..runs.max(3) {
@@ -726,7 +731,8 @@ fn main() {
         None | Some("amd") => FillOrdering::Amd,
         Some("nd") => FillOrdering::NestedDissection,
         Some("node-amd") => FillOrdering::NodeAmd,
-        Some(o) => panic!("--ordering {o}: expected amd, node-amd or nd"),
+        Some("metis") => FillOrdering::Metis,
+        Some(o) => panic!("--ordering {o}: expected amd, node-amd, nd or metis"),
     };
     let threads: usize = get("--threads").map_or(1, |s| s.parse().expect("--threads N"));
     let orderings = args.iter().any(|a| a == "--orderings");

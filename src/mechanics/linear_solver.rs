@@ -63,6 +63,9 @@ pub enum FillOrdering {
     /// ([`crate::mechanics::ordering::node_amd`]): a node's two equations
     /// together.
     NodeAmd,
+    /// METIS' multilevel nested dissection of the node graph
+    /// ([`crate::mechanics::ordering::node_metis`]).
+    Metis,
 }
 
 impl FillOrdering {
@@ -72,6 +75,7 @@ impl FillOrdering {
             FillOrdering::Amd => "amd",
             FillOrdering::NestedDissection => "nd",
             FillOrdering::NodeAmd => "node-amd",
+            FillOrdering::Metis => "metis",
         }
     }
 
@@ -82,6 +86,7 @@ impl FillOrdering {
         match self {
             FillOrdering::NestedDissection => Some(crate::mechanics::ordering::nested_dissection(triangles, eq, n_eq)),
             FillOrdering::NodeAmd => Some(crate::mechanics::ordering::node_amd(triangles, eq, n_eq)),
+            FillOrdering::Metis => Some(crate::mechanics::ordering::node_metis(triangles, eq, n_eq)),
             FillOrdering::Amd => None,
         }
     }

@@ -96,6 +96,153 @@ pub fn node_amd(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize> {
     perm
 }
 
+/// The equation permutation of METIS' multilevel nested dissection
+/// (`METIS_NodeND`, Karypis & Kumar 1998) of the node graph: `perm[new] =
+/// old`, both equations of a node together (x before y), nodes in METIS'
+/// elimination order.
+///
+/// METIS coarsens the graph by heavy-edge matching, bisects the coarsest
+/// graph, and refines the vertex separator on the way back up with
+/// Fiduccia-Mattheyses moves, at every level of the dissection; its
+/// separators are smaller and better balanced than the breadth-first
+/// levels of [`nested_dissection`]. Each vertex weighs its number of
+/// equations (1 or 2), so a separator is balanced by equations, not nodes.
+/// METIS' options are its defaults (random seed fixed at its default), and
+/// the calls are serialised (METIS' random generator is global), so the
+/// order is a function of the graph only: deterministic, and the same for
+/// every thread count. The order is then rearranged into a postorder of its
+/// elimination tree ([`postorder`]), as CHOLMOD does with METIS' orders. The vendored METIS 5.1 of `metis-sys` (32-bit
+/// indices) is compiled with the crate; no system library is needed.
+pub fn node_metis(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize> {
+    use metis_sys::{idx_t, METIS_NodeND, METIS_SetDefaultOptions, METIS_NOPTIONS};
+    let g = NodeGraph::new(triangles, eq);
+    let nv = g.node.len();
+    let mut order: Vec<usize> = (0..nv).collect();
+    // METIS needs at least one edge; a graph without any keeps the node order.
+    if nv > 1 && !g.adj.is_empty() {
+        let idx = |x: usize| idx_t::try_from(x).expect("node graph larger than METIS' 32-bit indices");
+        let mut n = idx(nv);
+        let mut xadj: Vec<idx_t> = g.start.iter().map(|&s| idx(s)).collect();
+        let mut adjncy: Vec<idx_t> = g.adj.iter().map(|&w| idx(w as usize)).collect();
+        let mut vwgt: Vec<idx_t> = g
+            .node
+            .iter()
+            .map(|&v| (0..2).filter(|&c| eq[2 * v as usize + c] != crate::mechanics::assembly::NONE).count() as idx_t)
+            .collect();
+        let mut options = [0 as idx_t; METIS_NOPTIONS as usize];
+        let (mut perm, mut iperm) = (vec![0 as idx_t; nv], vec![0 as idx_t; nv]);
+        // METIS keeps its random generator in global state (reseeded at the
+        // start of every call): one call at a time, or two threads' calls
+        // interleave their random numbers and the order is no longer a
+        // function of the graph.
+        static METIS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _one_at_a_time = METIS.lock().unwrap_or_else(|e| e.into_inner());
+        // SAFETY: the arrays have the lengths METIS_NodeND reads and writes
+        // (xadj nv + 1, adjncy xadj[nv], vwgt, perm and iperm nv, options
+        // METIS_NOPTIONS); the graph is symmetric without self loops
+        // (NodeGraph::new), as METIS requires; METIS keeps no pointer; the
+        // lock above serialises the calls.
+        let rc = unsafe {
+            METIS_SetDefaultOptions(options.as_mut_ptr());
+            METIS_NodeND(
+                &mut n,
+                xadj.as_mut_ptr(),
+                adjncy.as_mut_ptr(),
+                vwgt.as_mut_ptr(),
+                options.as_mut_ptr(),
+                perm.as_mut_ptr(),
+                iperm.as_mut_ptr(),
+            )
+        };
+        assert_eq!(rc, metis_sys::rstatus_et_METIS_OK, "METIS_NodeND failed ({rc}) on a valid node graph");
+        order = postorder(&g, &perm.iter().map(|&v| v as u32).collect::<Vec<_>>())
+            .into_iter()
+            .map(|v| v as usize)
+            .collect();
+    }
+    let mut out = Vec::with_capacity(n_eq);
+    for v in order {
+        let node = g.node[v] as usize;
+        for c in 0..2 {
+            let e = eq[2 * node + c];
+            if e != crate::mechanics::assembly::NONE {
+                out.push(e as usize);
+            }
+        }
+    }
+    debug_assert_eq!(out.len(), n_eq);
+    out
+}
+
+/// `order` (graph vertices in elimination order) rearranged into a
+/// postorder of its elimination tree: the same fill and flops, and the
+/// columns of every fundamental supernode consecutive.
+///
+/// The elimination tree of `P A P^T` (Liu 1986): the parent of `j` is the
+/// smallest `k > j` with `L_kj != 0`. Built by Liu's algorithm, for each `k`
+/// in order and each neighbour `i` of `k` eliminated before it, the root of
+/// `i`'s current subtree (found through path-compressed `ancestor` links)
+/// becomes a child of `k`. Any topological order of the tree (children
+/// before parents) gives the same factor up to a symmetric permutation
+/// (Liu 1990, "The role of elimination trees in sparse factorization");
+/// the depth-first postorder (children in their elimination order) also
+/// puts every subtree's columns together, which is what a supernodal
+/// factorisation needs: faer groups *consecutive* columns into supernodes
+/// and does not reorder them itself. Deterministic.
+pub fn postorder(g: &NodeGraph, order: &[u32]) -> Vec<u32> {
+    const NONE: u32 = u32::MAX;
+    let n = order.len();
+    let mut pos = vec![NONE; g.node.len()];
+    for (k, &v) in order.iter().enumerate() {
+        pos[v as usize] = k as u32;
+    }
+    let (mut parent, mut ancestor) = (vec![NONE; n], vec![NONE; n]);
+    for k in 0..n {
+        for &w in g.neighbours(order[k]) {
+            let mut i = pos[w as usize];
+            if i == NONE || i as usize >= k {
+                continue;
+            }
+            // Climb to the root of i's subtree, compressing the path to k.
+            while ancestor[i as usize] != NONE && ancestor[i as usize] != k as u32 {
+                let next = ancestor[i as usize];
+                ancestor[i as usize] = k as u32;
+                i = next;
+            }
+            if ancestor[i as usize] == NONE {
+                ancestor[i as usize] = k as u32;
+                parent[i as usize] = k as u32;
+            }
+        }
+    }
+    // Children lists in elimination order (head/next, filled backwards).
+    let (mut head, mut next) = (vec![NONE; n], vec![NONE; n]);
+    for j in (0..n).rev() {
+        let p = parent[j];
+        if p != NONE {
+            next[j] = head[p as usize];
+            head[p as usize] = j as u32;
+        }
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut stack = Vec::new();
+    for root in (0..n).filter(|&j| parent[j] == NONE) {
+        stack.push(root as u32);
+        while let Some(&j) = stack.last() {
+            let c = head[j as usize];
+            if c == NONE {
+                stack.pop();
+                out.push(order[j as usize]);
+            } else {
+                head[j as usize] = next[c as usize];
+                stack.push(c);
+            }
+        }
+    }
+    debug_assert_eq!(out.len(), n);
+    out
+}
+
 /// The node graph of the nodes with equations: compressed adjacency lists,
 /// sorted, without self loops.
 pub struct NodeGraph {

@@ -548,7 +548,8 @@ pub struct SolverSpec {
     pub line_search: LineSearch,
     /// The fill-reducing ordering of the sparse Cholesky factorisation
     /// (docs/method.md §4.4): `"amd"` (the default, not stored), `"nd"`
-    /// (nested dissection of the node graph) or `"node-amd"` (AMD on the
+    /// (nested dissection of the node graph), `"node-amd"` (AMD on the
+    /// node graph) or `"metis"` (METIS' multilevel nested dissection of the
     /// node graph). The same answer to round-off; which is faster depends on
     /// the mesh (docs/benchmarks-step.md).
     #[serde(skip_serializing_if = "OrderingChoice::is_amd")]
@@ -568,6 +569,9 @@ pub enum OrderingChoice {
     /// Approximate minimum degree on the node graph.
     #[serde(rename = "node-amd")]
     NodeAmd,
+    /// METIS' multilevel nested dissection of the node graph.
+    #[serde(rename = "metis")]
+    Metis,
 }
 
 impl OrderingChoice {

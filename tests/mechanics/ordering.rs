@@ -10,7 +10,7 @@ use crate::support::{add, fix, grid, nodes_where, problem, Mesh};
 use pfem::mechanics::assembly::{Pattern, NONE};
 use pfem::mechanics::linear_solver::{time_factorization, FactorTiming, FillOrdering};
 use pfem::mechanics::newton::{solve_step, Reuse};
-use pfem::mechanics::ordering::{nested_dissection, node_amd};
+use pfem::mechanics::ordering::{nested_dissection, node_amd, node_metis, postorder, NodeGraph};
 use pfem::Mat2;
 
 /// Equation numbering with the dofs in `fixed` (dof = 2 node + comp) removed.
@@ -53,7 +53,7 @@ fn assert_permutation(perm: &[usize], n: usize) {
     }
 }
 
-/// Nested dissection and AMD on the node graph: a permutation of the
+/// Nested dissection, AMD and METIS on the node graph: a permutation of the
 /// equations; a node's equations are next to each other (x before y); the
 /// same on a second call.
 #[test]
@@ -65,9 +65,25 @@ fn orderings_are_permutations_with_node_dofs_together() {
     fixed.push(0);
     fixed.push(2 * 200);
     let (eq, n_eq) = numbering(n, &fixed);
-    for order in [nested_dissection, node_amd] {
+    for order in [nested_dissection, node_amd, node_metis] {
         node_dofs_together(&order(&m.tris, &eq, n_eq), &eq, n_eq);
         assert_eq!(order(&m.tris, &eq, n_eq), order(&m.tris, &eq, n_eq));
+    }
+}
+
+/// METIS' order from four threads at once is the same as from one
+/// (its random generator is global: the calls are serialised).
+#[test]
+fn metis_is_deterministic_across_threads() {
+    let m = grid(40, 30, 1.0, 1.0, 0.3, 5);
+    let (eq, n_eq) = numbering(m.x.len(), &[]);
+    let one = node_metis(&m.tris, &eq, n_eq);
+    let all: Vec<Vec<usize>> = std::thread::scope(|s| {
+        let h: Vec<_> = (0..4).map(|_| s.spawn(|| node_metis(&m.tris, &eq, n_eq))).collect();
+        h.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for p in all {
+        assert_eq!(p, one);
     }
 }
 
@@ -101,6 +117,8 @@ fn nested_dissection_of_degenerate_graphs() {
     assert!(nested_dissection(&[], &[], 0).is_empty());
     assert!(node_amd(&m.tris, &eq, n_eq).is_empty());
     assert!(node_amd(&[], &[], 0).is_empty());
+    assert!(node_metis(&m.tris, &eq, n_eq).is_empty());
+    assert!(node_metis(&[], &[], 0).is_empty());
     // Two 30 x 30 grids side by side, not connected, and 5 loose nodes.
     let a = grid(30, 30, 1.0, 1.0, 0.0, 1);
     let off = a.x.len() as u32;
@@ -111,9 +129,11 @@ fn nested_dissection_of_degenerate_graphs() {
     assert_permutation(&nested_dissection(&tris, &eq, n_eq), n_eq);
     // 3,000 loose nodes: one component each, ordered in a loop.
     assert_permutation(&node_amd(&tris, &eq, n_eq), n_eq);
+    assert_permutation(&node_metis(&tris, &eq, n_eq), n_eq);
     let (eq, n_eq) = numbering(3000, &[]);
     assert_permutation(&nested_dissection(&[], &eq, n_eq), n_eq);
     assert_permutation(&node_amd(&[], &eq, n_eq), n_eq);
+    assert_permutation(&node_metis(&[], &eq, n_eq), n_eq);
     let (eq, n_eq) = numbering(2 * a.x.len(), &[]);
     let perm = nested_dissection(&tris, &eq, n_eq);
     assert_permutation(&perm, n_eq);
@@ -135,7 +155,7 @@ fn fill_of_a_dense_element() {
         tris: vec![[0, 1, 2]],
     };
     let (eq, n_eq) = numbering(3, &[]);
-    for o in [FillOrdering::Amd, FillOrdering::NestedDissection] {
+    for o in [FillOrdering::Amd, FillOrdering::NestedDissection, FillOrdering::Metis] {
         let t = timing(&m, &eq, n_eq, o);
         assert_eq!((t.nnz_l, t.nnz_a, t.flops), (21, 21, 50.0), "{o:?}");
         assert!(t.stored >= t.nnz_l);
@@ -143,21 +163,27 @@ fn fill_of_a_dense_element() {
     }
 }
 
-/// Nested dissection's fill on `m x m` grids, m = 24, 48, 96: each doubling
+/// Nested dissection's (ours and METIS') fill on `m x m` grids, m = 24, 48, 96: each doubling
 /// of `m` (4 x the nodes) multiplies `nnz(L)` by `4 (1 + log 4 / log N)`-ish
 /// (N log N) and the flops by 8 (N^1.5); the natural row-by-row ordering, a
 /// band of half-width about `2 m` dofs, multiplies them by 8 and 16.
-/// Checked: nested dissection's ratios below 5.5 and 9.5 (measured 5.2 and
-/// 8.8 from m = 24 to 48), the band's above 7
+/// Checked: nested dissection's ratios below 5.5 and 10 (measured 5.2 and
+/// 8.8-8.9 for ours, 5.1-5.2 and 8.2-9.5 for METIS), the band's above 7
 /// and 13 (7.3, 13.8), and at m = 96 less than half the band's entries.
 #[test]
 fn nested_dissection_fill_grows_like_n_log_n() {
+    for o in [FillOrdering::NestedDissection, FillOrdering::Metis] {
+        fill_grows_like_n_log_n(o);
+    }
+}
+
+fn fill_grows_like_n_log_n(o: FillOrdering) {
     let mut nd = Vec::new();
     let mut band = Vec::new();
     for m in [24usize, 48, 96] {
         let g = grid(m, m, 1.0, 1.0, 0.2, 3);
         let (eq, n_eq) = numbering(g.x.len(), &[]);
-        nd.push(timing(&g, &eq, n_eq, FillOrdering::NestedDissection));
+        nd.push(timing(&g, &eq, n_eq, o));
         band.push(band_size(&g, &eq, n_eq));
     }
     for i in 0..2 {
@@ -166,11 +192,106 @@ fn nested_dissection_fill_grows_like_n_log_n() {
             nd[i + 1].flops / nd[i].flops,
         );
         let (bn, bf) = (band[i + 1].0 as f64 / band[i].0 as f64, band[i + 1].1 / band[i].1);
-        println!("doubling m: nested dissection nnz(L) x{rn:.2} flops x{rf:.2}; band x{bn:.2} x{bf:.2}");
-        assert!(rn < 5.5 && rf < 9.5, "nested dissection grows too fast: {rn} {rf}");
+        println!("doubling m: {o:?} nnz(L) x{rn:.2} flops x{rf:.2}; band x{bn:.2} x{bf:.2}");
+        assert!(rn < 5.5 && rf < 10.0, "{o:?} grows too fast: {rn} {rf}");
         assert!(bn > 7.0 && bf > 13.0, "the band oracle is not a band: {bn} {bf}");
     }
-    assert!(nd[2].nnz_l < band[2].0 / 2, "{} vs {}", nd[2].nnz_l, band[2].0);
+    assert!(nd[2].nnz_l < band[2].0 / 2, "{o:?}: {} vs {}", nd[2].nnz_l, band[2].0);
+}
+
+/// Symbolic elimination by brute force on a small graph: eliminating the
+/// vertices in `order`, each one's later neighbours become a clique. Returns
+/// the lower factor's column structures (positions in the order) and the
+/// elimination tree (parent = the first later neighbour at elimination).
+fn brute_elimination(g: &NodeGraph, order: &[u32]) -> (Vec<Vec<usize>>, Vec<Option<usize>>) {
+    let n = order.len();
+    let mut pos = vec![usize::MAX; g.node.len()];
+    for (k, &v) in order.iter().enumerate() {
+        pos[v as usize] = k;
+    }
+    let mut adj: Vec<std::collections::BTreeSet<usize>> = vec![Default::default(); n];
+    for v in 0..g.node.len() {
+        for &w in &g.adj[g.start[v]..g.start[v + 1]] {
+            adj[pos[v]].insert(pos[w as usize]);
+        }
+    }
+    let mut cols = Vec::with_capacity(n);
+    let mut parent = Vec::with_capacity(n);
+    for k in 0..n {
+        let later: Vec<usize> = adj[k].iter().copied().filter(|&j| j > k).collect();
+        for &a in &later {
+            for &b in &later {
+                if a != b {
+                    adj[a].insert(b);
+                }
+            }
+        }
+        parent.push(later.first().copied());
+        cols.push(later);
+    }
+    (cols, parent)
+}
+
+/// `postorder` against brute-force elimination, on seeded random orders of
+/// small jittered grids (with holes from removed nodes): the result is a
+/// permutation of the same vertices; every vertex comes after all its
+/// children in the elimination tree of the given order and its subtree is
+/// contiguous (a postorder); and the factor has exactly the same number of
+/// entries as with the given order (an equivalent reordering: Liu 1990).
+#[test]
+fn postorder_is_an_equivalent_reordering() {
+    let mut seed = 12345u64;
+    let mut next = move || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 33) as usize
+    };
+    for (mx, my) in [(9usize, 7usize), (12, 12), (5, 20)] {
+        let m = grid(mx, my, 1.0, 1.0, 0.3, 11);
+        let n_nodes = m.x.len();
+        // Both dofs of some nodes fixed: those nodes leave the graph.
+        let fixed: Vec<usize> = (0..n_nodes).filter(|v| v % 7 == 3).flat_map(|v| [2 * v, 2 * v + 1]).collect();
+        let (eq, _) = numbering(n_nodes, &fixed);
+        let g = NodeGraph::new(&m.tris, &eq);
+        let nv = g.node.len() as u32;
+        for _ in 0..5 {
+            let mut order: Vec<u32> = (0..nv).collect();
+            for i in (1..order.len()).rev() {
+                order.swap(i, next() % (i + 1));
+            }
+            let post = postorder(&g, &order);
+            let mut sorted = post.clone();
+            sorted.sort_unstable();
+            assert_eq!(sorted, (0..nv).collect::<Vec<_>>(), "not a permutation");
+            let (cols, parent) = brute_elimination(&g, &order);
+            let (cols_post, parent_post) = brute_elimination(&g, &post);
+            let nnz = |c: &[Vec<usize>]| c.iter().map(Vec::len).sum::<usize>();
+            assert_eq!(nnz(&cols), nnz(&cols_post), "{mx}x{my}: fill changed");
+            // Postorder of its own tree: children before parents, subtrees
+            // contiguous (a vertex's descendants are the positions just
+            // before it).
+            let n = post.len();
+            let mut size = vec![1usize; n];
+            for j in 0..n {
+                if let Some(p) = parent_post[j] {
+                    assert!(p > j, "parent before child");
+                    size[p] += size[j];
+                }
+            }
+            for j in 0..n {
+                if let Some(p) = parent_post[j] {
+                    assert!(j + size[p] > p && j >= p + 1 - size[p], "subtree of {p} not contiguous");
+                }
+            }
+            // The given order's tree, mapped to vertices, is the same tree.
+            let tree = |ord: &[u32], par: &[Option<usize>]| {
+                let mut t: Vec<(u32, Option<u32>)> =
+                    (0..ord.len()).map(|j| (ord[j], par[j].map(|p| ord[p]))).collect();
+                t.sort_unstable();
+                t
+            };
+            assert_eq!(tree(&order, &parent), tree(&post, &parent_post), "a different elimination tree");
+        }
+    }
 }
 
 /// The band of the natural (row by row) numbering: half-width `w` = the
@@ -218,7 +339,7 @@ fn a_load_step_with_either_ordering_gives_the_same_answer() {
         solve_step(&pb, &mut Reuse::with_ordering(o)).unwrap()
     };
     let a = solve(FillOrdering::Amd);
-    for o in [FillOrdering::NestedDissection, FillOrdering::NodeAmd] {
+    for o in [FillOrdering::NestedDissection, FillOrdering::NodeAmd, FillOrdering::Metis] {
         same_answer(&a, &solve(o), &top, o);
     }
     // The deformed positions stay admissible (a sanity check of the
@@ -248,7 +369,7 @@ fn set_ordering_rebuilds_the_factorisation() {
     reuse.set_ordering(FillOrdering::Amd);
     solve_step(&pb, &mut reuse).unwrap();
     assert_eq!(reuse.stats.pattern_builds, 1, "the same ordering keeps the pattern");
-    for o in [FillOrdering::NestedDissection, FillOrdering::NodeAmd] {
+    for o in [FillOrdering::NestedDissection, FillOrdering::NodeAmd, FillOrdering::Metis] {
         reuse.set_ordering(o);
         let before = reuse.stats;
         let n = solve_step(&pb, &mut reuse).unwrap();

@@ -160,14 +160,18 @@ fn line_search_defaults_to_residual_and_is_stored_only_when_energy() {
     );
 }
 
-/// `solver.ordering`: `amd` by default and then not stored, `nd` and
-/// `node-amd` stored; anything else refused with the key and the choices.
+/// `solver.ordering`: `amd` by default and then not stored, `nd`,
+/// `node-amd` and `metis` stored; anything else refused with the key and the choices.
 #[test]
 fn ordering_defaults_to_amd_and_is_stored_only_when_another() {
     let s = parse(BASE).unwrap();
     assert_eq!(s.solver.ordering, OrderingChoice::Amd);
     assert!(!s.to_toml().contains("ordering"), "{}", s.to_toml());
-    for (name, o) in [("nd", OrderingChoice::Nd), ("node-amd", OrderingChoice::NodeAmd)] {
+    for (name, o) in [
+        ("nd", OrderingChoice::Nd),
+        ("node-amd", OrderingChoice::NodeAmd),
+        ("metis", OrderingChoice::Metis),
+    ] {
         let s = parse(&format!("{BASE}[solver]\nordering = \"{name}\"\n")).unwrap();
         assert_eq!(s.solver.ordering, o);
         assert!(
@@ -177,9 +181,9 @@ fn ordering_defaults_to_amd_and_is_stored_only_when_another() {
         );
         assert_eq!(parse(&s.to_toml()).unwrap(), s);
     }
-    let m = err_of(&format!("{BASE}[solver]\nordering = \"metis\"\n"));
+    let m = err_of(&format!("{BASE}[solver]\nordering = \"scotch\"\n"));
     assert!(
-        m.contains("solver.ordering") && m.contains("amd") && m.contains("nd"),
+        m.contains("solver.ordering") && m.contains("amd") && m.contains("metis"),
         "{m}"
     );
 }
