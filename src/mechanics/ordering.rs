@@ -127,7 +127,11 @@ pub fn node_metis(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize>
         let mut vwgt: Vec<idx_t> = g
             .node
             .iter()
-            .map(|&v| (0..2).filter(|&c| eq[2 * v as usize + c] != crate::mechanics::assembly::NONE).count() as idx_t)
+            .map(|&v| {
+                (0..2)
+                    .filter(|&c| eq[2 * v as usize + c] != crate::mechanics::assembly::NONE)
+                    .count() as idx_t
+            })
             .collect();
         let mut options = [0 as idx_t; METIS_NOPTIONS as usize];
         let (mut perm, mut iperm) = (vec![0 as idx_t; nv], vec![0 as idx_t; nv]);
@@ -154,7 +158,11 @@ pub fn node_metis(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize>
                 iperm.as_mut_ptr(),
             )
         };
-        assert_eq!(rc, metis_sys::rstatus_et_METIS_OK, "METIS_NodeND failed ({rc}) on a valid node graph");
+        assert_eq!(
+            rc,
+            metis_sys::rstatus_et_METIS_OK,
+            "METIS_NodeND failed ({rc}) on a valid node graph"
+        );
         order = postorder(&g, &perm.iter().map(|&v| v as u32).collect::<Vec<_>>())
             .into_iter()
             .map(|v| v as usize)
@@ -197,8 +205,8 @@ pub fn postorder(g: &NodeGraph, order: &[u32]) -> Vec<u32> {
         pos[v as usize] = k as u32;
     }
     let (mut parent, mut ancestor) = (vec![NONE; n], vec![NONE; n]);
-    for k in 0..n {
-        for &w in g.neighbours(order[k]) {
+    for (k, &v) in order.iter().enumerate() {
+        for &w in g.neighbours(v) {
             let mut i = pos[w as usize];
             if i == NONE || i as usize >= k {
                 continue;

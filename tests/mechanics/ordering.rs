@@ -249,7 +249,10 @@ fn postorder_is_an_equivalent_reordering() {
         let m = grid(mx, my, 1.0, 1.0, 0.3, 11);
         let n_nodes = m.x.len();
         // Both dofs of some nodes fixed: those nodes leave the graph.
-        let fixed: Vec<usize> = (0..n_nodes).filter(|v| v % 7 == 3).flat_map(|v| [2 * v, 2 * v + 1]).collect();
+        let fixed: Vec<usize> = (0..n_nodes)
+            .filter(|v| v % 7 == 3)
+            .flat_map(|v| [2 * v, 2 * v + 1])
+            .collect();
         let (eq, _) = numbering(n_nodes, &fixed);
         let g = NodeGraph::new(&m.tris, &eq);
         let nv = g.node.len() as u32;
@@ -277,19 +280,22 @@ fn postorder_is_an_equivalent_reordering() {
                     size[p] += size[j];
                 }
             }
-            for j in 0..n {
-                if let Some(p) = parent_post[j] {
+            for (j, p) in parent_post.iter().enumerate() {
+                if let Some(p) = *p {
                     assert!(j + size[p] > p && j >= p + 1 - size[p], "subtree of {p} not contiguous");
                 }
             }
             // The given order's tree, mapped to vertices, is the same tree.
             let tree = |ord: &[u32], par: &[Option<usize>]| {
-                let mut t: Vec<(u32, Option<u32>)> =
-                    (0..ord.len()).map(|j| (ord[j], par[j].map(|p| ord[p]))).collect();
+                let mut t: Vec<(u32, Option<u32>)> = (0..ord.len()).map(|j| (ord[j], par[j].map(|p| ord[p]))).collect();
                 t.sort_unstable();
                 t
             };
-            assert_eq!(tree(&order, &parent), tree(&post, &parent_post), "a different elimination tree");
+            assert_eq!(
+                tree(&order, &parent),
+                tree(&post, &parent_post),
+                "a different elimination tree"
+            );
         }
     }
 }
@@ -339,7 +345,11 @@ fn a_load_step_with_either_ordering_gives_the_same_answer() {
         solve_step(&pb, &mut Reuse::with_ordering(o)).unwrap()
     };
     let a = solve(FillOrdering::Amd);
-    for o in [FillOrdering::NestedDissection, FillOrdering::NodeAmd, FillOrdering::Metis] {
+    for o in [
+        FillOrdering::NestedDissection,
+        FillOrdering::NodeAmd,
+        FillOrdering::Metis,
+    ] {
         same_answer(&a, &solve(o), &top, o);
     }
     // The deformed positions stay admissible (a sanity check of the
@@ -369,7 +379,11 @@ fn set_ordering_rebuilds_the_factorisation() {
     reuse.set_ordering(FillOrdering::Amd);
     solve_step(&pb, &mut reuse).unwrap();
     assert_eq!(reuse.stats.pattern_builds, 1, "the same ordering keeps the pattern");
-    for o in [FillOrdering::NestedDissection, FillOrdering::NodeAmd, FillOrdering::Metis] {
+    for o in [
+        FillOrdering::NestedDissection,
+        FillOrdering::NodeAmd,
+        FillOrdering::Metis,
+    ] {
         reuse.set_ordering(o);
         let before = reuse.stats;
         let n = solve_step(&pb, &mut reuse).unwrap();
