@@ -2,13 +2,15 @@
 //! the fresh path measured beside it in the same process on the same input.
 //!
 //! `cargo bench --bench step -- [--scene PATH] [--spacing H] [--steps K] [--count N] [--set KEY=VALUE ...]
-//! [--no-fresh] [--threads T] [--malloc-default]`
+//! [--no-fresh] [--threads T] [--factor-threads T] [--malloc-default]`
 //! (defaults: pipelines/punched-strip/scene.toml, spacing 0.04255319149 mm (235 cells across)
 //! particles, K = 5 measured steps of N = 40 in the scene, the fresh path run, all cores).
 //! `--no-fresh` skips the fresh path (the 1e6 case of the scaling table);
 //! `--export-matrix PATH` writes the last step's last matrix at the end (format of
 //! `benches/solve.rs --export-matrix`, for scripts/bench_cholmod.sh);
 //! `--threads T` sizes the thread pool as `pfem --threads T` does;
+//! `--factor-threads T` sets the factorisation's threads as
+//! `pfem --factor-threads T` does (default: the pool's);
 //! `--malloc-default` leaves glibc's malloc settings as they are (`pfem` and
 //! the bench otherwise keep freed memory: `pfem::cli::keep_freed_memory`).
 //!
@@ -107,7 +109,11 @@ fn main() {
             .build_global()
             .expect("thread pool");
     }
+    if let Some(t) = arg("--factor-threads") {
+        pfem::pipeline::solve::set_factor_threads(t.parse().expect("--factor-threads T"));
+    }
     let threads = rayon::current_num_threads();
+    let factor_threads = pfem::pipeline::solve::factor_threads();
     let fresh = !std::env::args().any(|a| a == "--no-fresh");
     let spacing = arg("--spacing").unwrap_or_else(|| "0.04255319149".into());
     let steps: u32 = arg("--steps").and_then(|s| s.parse().ok()).unwrap_or(5);
@@ -184,7 +190,7 @@ fn main() {
         let ft = if step > 1 {
             Some(
                 reuse
-                    .time_last_factorization(threads)
+                    .time_last_factorization(pfem::pipeline::solve::factor_threads())
                     .expect("a kept matrix")
                     .expect("factorisation"),
             )
@@ -304,7 +310,7 @@ fn main() {
     let ft = extra.last().map(|e| e.3).expect("a warm step (--steps of at least 2)");
     println!(
         "  step (all stages, write included) {step_s:.3} s, without the write {step_nowrite:.3} s; Newton iterations {its}; \
-         one numeric factorisation {fact:.3} s ({threads} threads); step / ((iterations + 1) x factorisation) = {ratio:.2} \
+         one numeric factorisation {fact:.3} s ({factor_threads} threads); step / ((iterations + 1) x factorisation) = {ratio:.2} \
          (per step {ratios:.2?}); file {:.2} MB",
         bytes / 1e6
     );

@@ -47,6 +47,10 @@ pub struct Cli {
     /// parallel factorisation), within the Newton tolerance.
     #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
     pub threads: Option<u16>,
+    /// Threads for the sparse factorisation and its triangular solves only;
+    /// default: the same as --threads. The element loops keep --threads.
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    pub factor_threads: Option<u16>,
 }
 #[derive(Subcommand, Debug)]
 pub enum Command {
@@ -240,6 +244,9 @@ pub fn main(cli: Cli) -> Result<u8> {
             .num_threads(n as usize)
             .build_global()
             .map_err(|e| crate::error::Error::Input(format!("--threads {n}: {e}")))?;
+    }
+    if let Some(n) = cli.factor_threads {
+        crate::pipeline::solve::set_factor_threads(n as usize);
     }
     match cli.command {
         Command::Init { scene, out, set } => stage::init(&scene, &out, &set),

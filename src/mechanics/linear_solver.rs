@@ -220,14 +220,22 @@ impl Reuse {
     /// With `patches` the pattern is that of the F-bar triangle
     /// ([`Pattern::with_patches`]); it is part of the key.
     ///
-    /// The symbolic Cholesky factorisation of a new pattern, with its
-    /// fill-reducing ordering, starts at once on
-    /// a thread of its own when `threads > 1` (the solver's thread count is
-    /// set to `threads` first), so that it runs while the Newton iteration
+    /// The solver's thread count is set to `threads` first. The symbolic
+    /// Cholesky factorisation of a new pattern, with its fill-reducing
+    /// ordering, starts at once on a thread of its own when `background`
+    /// (the caller has more than one thread), so that it runs while the Newton iteration
     /// evaluates its start and assembles its first tangent; the first
     /// solve waits for it. It is the same computation as on the calling
     /// thread (same ordering, same structure), so the results do not change.
-    pub(crate) fn prepare(&mut self, triangles: &[[u32; 3]], eq: &[u32], n_eq: usize, patches: bool, threads: usize) {
+    pub(crate) fn prepare(
+        &mut self,
+        triangles: &[[u32; 3]],
+        eq: &[u32],
+        n_eq: usize,
+        patches: bool,
+        threads: usize,
+        background: bool,
+    ) {
         self.solver.set_threads(threads);
         if self.pattern.is_none() || self.key_triangles != triangles || self.key_eq != eq || self.key_patches != patches
         {
@@ -241,7 +249,7 @@ impl Reuse {
             self.key_patches = patches;
             self.solver.reset();
             self.stats.pattern_builds += 1;
-            if threads > 1 {
+            if background {
                 // The ordering too runs on the symbolic factorisation's thread.
                 let order = (self.ordering != FillOrdering::Amd).then(|| {
                     std::sync::Arc::new(OrderingInput {

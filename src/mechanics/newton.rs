@@ -1449,6 +1449,7 @@ impl<'a> Setup<'a> {
             n_eq,
             p.element == ElementKind::FBar,
             p.options.factor_threads,
+            p.options.threads.max(p.options.factor_threads) > 1,
         );
         let t_pattern = t_pattern.elapsed().as_secs_f64();
         let (f_ext, total_area) = external_forces(p, &geoms);

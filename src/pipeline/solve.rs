@@ -224,7 +224,7 @@ pub fn run(
         // particles, above that one count run twice gives the same bits and
         // different counts agree to round-off (mechanics::linear_solver).
         threads: rayon::current_num_threads(),
-        factor_threads: rayon::current_num_threads(),
+        factor_threads: factor_threads(),
         growth: scene.solver.growth,
         min_fraction: scene.solver.min_fraction,
         merit: match scene.solver.line_search {
@@ -975,6 +975,27 @@ fn work_lists(
         reused.into_iter().map(String::from).collect(),
         skipped.into_iter().map(String::from).collect(),
     )
+}
+
+/// Threads of the sparse factorisation and its triangular solves, set by
+/// `pfem --factor-threads N`; 0 (the default): the pool's count
+/// (`--threads`, default all cores).
+static FACTOR_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Sets the factorisation's thread count for the solves of this process
+/// (`pfem --factor-threads N`); 0 restores the default, the pool's count.
+/// The element loops keep the pool's count. One count gives the same bits
+/// every time; two counts agree to round-off (`mechanics::linear_solver`).
+pub fn set_factor_threads(n: usize) {
+    FACTOR_THREADS.store(n, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The factorisation's thread count: [`set_factor_threads`]'s, or the pool's.
+pub fn factor_threads() -> usize {
+    match FACTOR_THREADS.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => rayon::current_num_threads(),
+        n => n,
+    }
 }
 
 #[cfg(test)]

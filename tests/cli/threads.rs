@@ -1,5 +1,5 @@
-//! `pfem --threads N`: the same step files (data hashes) for every thread
-//! count, and the predicted start (docs/method.md §4.6) through the real binary.
+//! `pfem --threads N` (and `--factor-threads N`): the same step files (data
+//! hashes) for every thread count, and the predicted start (docs/method.md §4.6) through the real binary.
 
 use crate::support::*;
 
@@ -47,10 +47,28 @@ fn every_thread_count_gives_the_same_step_files() {
         )
         .ok();
     }
+    // The element loops on 2 threads, the factorisation on 1.
+    pfem(
+        d.path(),
+        &[
+            "--threads",
+            "2",
+            "--factor-threads",
+            "1",
+            "run",
+            "scene.toml",
+            "-o",
+            "t2f1",
+            "--until",
+            "3",
+            "-q",
+        ],
+    )
+    .ok();
     for s in 1..=3 {
         let name = format!("step-{s:04}.h5");
         let h1 = data_hash(&d.path().join("t1").join(&name));
-        for t in ["2", "3"] {
+        for t in ["2", "3", "2f1"] {
             assert_eq!(
                 h1,
                 data_hash(&d.path().join(format!("t{t}")).join(&name)),
@@ -69,6 +87,9 @@ fn threads_must_be_a_positive_count() {
     let r = pfem(d.path(), &["--threads", "0", "run", "scene.toml", "-o", "x"]);
     assert_eq!(r.code, 2, "{}", r.stderr);
     assert!(r.stderr.contains("--threads"), "{}", r.stderr);
+    let r = pfem(d.path(), &["--factor-threads", "0", "run", "scene.toml", "-o", "x"]);
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(r.stderr.contains("--factor-threads"), "{}", r.stderr);
 }
 
 /// With the predictor the positions agree with the run without it to about
