@@ -895,6 +895,9 @@ pub(crate) struct ContactTerm<'a> {
     corners: Vec<usize>,
     /// Value slots of the 4x4 block `[a_x, a_y, b_x, b_y]^2` per boundary segment.
     seg_slots: Vec<[u32; 16]>,
+    /// The last assembled tangent holds a sliding particle's friction
+    /// tangent, which is not symmetric.
+    nonsymmetric: std::cell::Cell<bool>,
 }
 
 impl<'a> ContactTerm<'a> {
@@ -935,7 +938,14 @@ impl<'a> ContactTerm<'a> {
                 Vec::new()
             },
             seg_slots,
+            nonsymmetric: std::cell::Cell::new(false),
         }
+    }
+
+    /// Whether the tangent of the last assembly is not symmetric (a
+    /// particle sliding with friction).
+    pub(crate) fn nonsymmetric(&self) -> bool {
+        self.nonsymmetric.get()
     }
 
     /// The tool of the step.
@@ -951,6 +961,9 @@ impl<'a> ContactTerm<'a> {
 
     /// Adds the contact (and stabilisation) residual and tangent; returns the energy.
     pub(crate) fn add(&self, xi: &[Point], x: &[Point], r_full: &mut [f64], mut vals: Option<&mut [f64]>) -> f64 {
+        if vals.is_some() {
+            self.nonsymmetric.set(false);
+        }
         let poly = self.poly.borrow();
         let eps = self.c.eps;
         let b = self.bbox;
@@ -976,19 +989,17 @@ impl<'a> ContactTerm<'a> {
                     // tool point the particle started the step on.
                     let q = self.c.carried(xi[i as usize], self.s.get());
                     let w = [xp[0] - q[0], xp[1] - q[1]];
-                    let (rf, _, slip) = friction_term(gp.n, gp.g, w, eps, eps, self.c.friction);
+                    let (rf, kf, slip) = friction_term(gp.n, gp.g, w, eps, eps, self.c.friction);
                     r_full[2 * i as usize] += rf[0];
                     r_full[2 * i as usize + 1] += rf[1];
-                    // Assembled: the symmetric stick tangent; when slipping,
-                    // nothing (the consistent slip tangent is not symmetric,
-                    // and the Cholesky factorisation reads one triangle only).
-                    if let (Some(v), false) = (vals.as_mut(), slip) {
-                        let tau = [-gp.n[1], gp.n[0]];
-                        let kt = [
-                            [eps * tau[0] * tau[0], eps * tau[0] * tau[1]],
-                            [eps * tau[1] * tau[0], eps * tau[1] * tau[1]],
-                        ];
-                        add_block(v, &self.slots[k], &kt);
+                    // Assembled: the consistent tangent, symmetric in stick;
+                    // in slip it is not (the friction force follows the
+                    // normal force), and the step solves with LU.
+                    if let Some(v) = vals.as_mut() {
+                        add_block(v, &self.slots[k], &kf);
+                        if slip {
+                            self.nonsymmetric.set(true);
+                        }
                     }
                 }
             }

@@ -351,7 +351,7 @@ impl Reuse {
 pub fn solve_once(p: &Pattern, values: &[f64], rhs: &mut [f64], threads: usize) -> Result<Factorization, String> {
     let mut s = LinearSolver::default();
     s.set_threads(threads);
-    s.solve(p, values, rhs, &mut ReuseStats::default())
+    s.solve(p, values, rhs, &mut ReuseStats::default(), true)
 }
 
 /// Seconds of one [`LinearSolver::timed_solve`]: in all, and of it the
@@ -495,13 +495,17 @@ impl LinearSolver {
         }
     }
 
-    /// Solves `K x = rhs` in place; returns the factorisation used.
+    /// Solves `K x = rhs` in place; returns the factorisation used. With
+    /// `symmetric` false (`values` hold a non-symmetric matrix: the
+    /// consistent tangent of sliding friction, docs/method.md §7) LL^T and
+    /// LDL^T, which read one triangle, are skipped for LU.
     pub(crate) fn solve(
         &mut self,
         p: &Pattern,
         values: &[f64],
         rhs: &mut [f64],
         stats: &mut ReuseStats,
+        symmetric: bool,
     ) -> Result<Factorization, String> {
         let n = p.n_eq();
         if n == 0 {
@@ -513,6 +517,11 @@ impl LinearSolver {
             self.last_values.extend_from_slice(values);
         }
         let a = p.matrix(values);
+        if !symmetric {
+            self.rhs_copy.clear();
+            self.rhs_copy.extend_from_slice(rhs);
+            return self.solve_lu(p, values, rhs, stats);
+        }
         if self.chol.is_none() {
             self.symbolic_cholesky(p, stats)?;
         }
@@ -561,6 +570,19 @@ impl LinearSolver {
         }
         // LU with partial pivoting.
         rhs.copy_from_slice(&self.rhs_copy);
+        self.solve_lu(p, values, rhs, stats)
+    }
+
+    /// LU with partial pivoting of `values` on `p`, solving `rhs` in place
+    /// (its copy in `rhs_copy` for the accuracy check).
+    fn solve_lu(
+        &mut self,
+        p: &Pattern,
+        values: &[f64],
+        rhs: &mut [f64],
+        stats: &mut ReuseStats,
+    ) -> Result<Factorization, String> {
+        let (n, par, a) = (p.n_eq(), self.par, p.matrix(values));
         if self.lu.is_none() {
             self.symbolic_lu(p, stats)?;
         }
@@ -647,13 +669,14 @@ impl LinearSolver {
         values: &[f64],
         rhs: &mut [f64],
         stats: &mut ReuseStats,
+        symmetric: bool,
     ) -> (Result<Factorization, String>, SolveTimes) {
         let t0 = Instant::now();
         self.symbolic_time = 0.0;
         self.numeric_time = 0.0;
         self.triangular_time = 0.0;
         self.background_time = 0.0;
-        let r = self.solve(p, values, rhs, stats);
+        let r = self.solve(p, values, rhs, stats, symmetric);
         let total = t0.elapsed().as_secs_f64();
         (
             r,
@@ -964,14 +987,14 @@ mod tests {
         let mut solver = LinearSolver::default();
         let mut stats = ReuseStats::default();
         let mut rhs = vec![2.0, 3.0];
-        let f = solver.solve(&p, &vals, &mut rhs, &mut stats).unwrap();
+        let f = solver.solve(&p, &vals, &mut rhs, &mut stats, true).unwrap();
         assert_eq!(f, Factorization::Lu);
         assert_eq!(rhs, vec![3.0, 2.0]);
         // SPD: Cholesky.
         let vals = vec![4.0, 1.0, 1.0, 3.0];
         let mut rhs = vec![1.0, 2.0];
         assert_eq!(
-            solver.solve(&p, &vals, &mut rhs, &mut stats).unwrap(),
+            solver.solve(&p, &vals, &mut rhs, &mut stats, true).unwrap(),
             Factorization::Cholesky
         );
         assert!((4.0 * rhs[0] + rhs[1] - 1.0).abs() < 1e-15 && (rhs[0] + 3.0 * rhs[1] - 2.0).abs() < 1e-15);
@@ -979,14 +1002,14 @@ mod tests {
         let vals = vec![1.0, 2.0, 2.0, 1.0];
         let mut rhs = vec![3.0, 3.0];
         assert_eq!(
-            solver.solve(&p, &vals, &mut rhs, &mut stats).unwrap(),
+            solver.solve(&p, &vals, &mut rhs, &mut stats, true).unwrap(),
             Factorization::Ldlt
         );
         assert!((rhs[0] - 1.0).abs() < 1e-14 && (rhs[1] - 1.0).abs() < 1e-14);
         // Singular: a clean error.
         let vals = vec![1.0, 1.0, 1.0, 1.0];
         let mut rhs = vec![1.0, 2.0];
-        assert!(solver.solve(&p, &vals, &mut rhs, &mut stats).is_err());
+        assert!(solver.solve(&p, &vals, &mut rhs, &mut stats, true).is_err());
         assert_eq!(stats.symbolic_cholesky, 1);
         assert_eq!(stats.symbolic_lu, 1);
     }

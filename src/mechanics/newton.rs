@@ -2347,9 +2347,11 @@ impl Newton<'_, '_> {
     /// Solves `K du = rhs` in place in `w.rhs` (the factorisation is
     /// recorded and timed).
     fn solve(&mut self, it: u32) -> Result<Factorization, AttemptError> {
+        // Sliding friction's consistent tangent is not symmetric.
+        let symmetric = self.ctx.contact.as_ref().is_none_or(|c| !c.nonsymmetric());
         let (r, t) = self
             .solver
-            .timed_solve(self.pattern, &self.w.kvals, &mut self.w.rhs, self.stats);
+            .timed_solve(self.pattern, &self.w.kvals, &mut self.w.rhs, self.stats, symmetric);
         self.timings.symbolic += t.symbolic;
         self.timings.symbolic_background += t.background;
         self.timings.factor_solve += t.total - t.symbolic;

@@ -5,7 +5,8 @@
 //! exactly `mu_f` times its normal force; dragged a little, the contact
 //! sticks but at its two ends (the tangential force below `mu_f` times the
 //! normal force, the particles moving with the tool), and the supports
-//! carry the tool's force in both cases.
+//! carry the tool's force in both cases. Sliding, Newton converges
+//! quadratically with the consistent (non-symmetric) slip tangent.
 
 use crate::support::{grid, Mesh, MAT};
 use pfem::mechanics::contact::{gap, Keyframe, StepContact, ToolPath};
@@ -69,8 +70,8 @@ fn step(
         .with_mesh(xi, &m.tris);
     let presc = clamped_bottom(m);
     let mut p = StepProblem::new(xi, &m.tris, f_old, MAT, &presc).with_contact(Some(&tool));
-    // Slipping particles converge linearly (the assembled tangent leaves out
-    // the non-symmetric slip part, docs/method.md §7.5): more iterations.
+    // The partial-slip case switches particles between stick and slip over
+    // its iterations (29 of them): room for that.
     p.options.max_iter = 100;
     let mut sol = solve_step(&p, &mut Reuse::default()).expect("step converges");
     let rep = sol.contact.as_mut().unwrap();
@@ -88,6 +89,8 @@ struct Dragged {
     sticking: usize,
     /// Largest tangential displacement of a sticking particle relative to the tool point it started the drag on.
     max_slip: f64,
+    /// The drag step's Newton log.
+    log: Vec<pfem::mechanics::newton::NewtonIter>,
 }
 
 fn press_and_drag(d: f64, drag: f64, mu_f: f64) -> Dragged {
@@ -128,6 +131,7 @@ fn press_and_drag(d: f64, drag: f64, mu_f: f64) -> Dragged {
         slipping,
         sticking,
         max_slip,
+        log: s2.log.clone(),
     }
 }
 
@@ -146,6 +150,35 @@ fn dragged_far_the_block_slides_at_mu_times_the_normal_force() {
     // The tool drags +x; the body holds it back: force on the tool -x.
     let ratio = -r.force[0] / r.force[1];
     assert!((ratio - mu_f).abs() < 1e-9, "tangential / normal {ratio}");
+    // The consistent slip tangent (not symmetric, solved by LU) converges
+    // quadratically: in the last sub-increment, the order estimated from
+    // three successive residuals above the round-off floor (1e-9 here) is
+    // near 2 (measured 2.26; the symmetric stick part alone converged
+    // linearly, by 0.15 per iteration, in 14 iterations against 6).
+    // The consistent slip tangent (not symmetric, solved by LU) converges
+    // quadratically: in the sub-increment that iterates (the first; the
+    // later ones start converged from the predictor), the order estimated
+    // from its three residuals above the round-off floor (1e-9 here) is
+    // near 2 (measured 2.26: 1.27, 5.2e-3, 2.1e-8; the symmetric stick part
+    // alone converged linearly, by 0.15 per iteration, in 14 iterations
+    // against 6). Every solve of the drag is LU.
+    let res: Vec<f64> = r
+        .log
+        .iter()
+        .filter(|l| l.sub_increment == 0 && l.residual_norm > 1e-9)
+        .map(|l| l.residual_norm)
+        .collect();
+    assert!(res.len() >= 3, "{:?}", r.log);
+    let k = res.len() - 3;
+    let order = (res[k + 2] / res[k + 1]).ln() / (res[k + 1] / res[k]).ln();
+    assert!(order > 1.8, "convergence order {order}: {res:?}");
+    assert!(r.log.len() <= 8, "{} iterations", r.log.len());
+    assert!(
+        r.log
+            .iter()
+            .all(|l| l.factorization == pfem::mechanics::linear_solver::Factorization::Lu),
+        "sliding: LU"
+    );
     for k in 0..2 {
         assert!(
             (r.reactions[k] - r.force[k]).abs() < 1e-6 * r.force[1],
