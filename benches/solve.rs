@@ -732,7 +732,6 @@ fn main() {
         Some("nd") => FillOrdering::NestedDissection,
         Some("node-amd") => FillOrdering::NodeAmd,
         Some("metis") => FillOrdering::Metis,
-        Some("auto") => FillOrdering::Auto,
         Some(o) => panic!("--ordering {o}: expected amd, node-amd, nd or metis"),
     };
     let threads: usize = get("--threads").map_or(1, |s| s.parse().expect("--threads N"));

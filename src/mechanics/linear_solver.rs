@@ -66,15 +66,7 @@ pub enum FillOrdering {
     /// METIS' multilevel nested dissection of the node graph
     /// ([`crate::mechanics::ordering::node_metis`]).
     Metis,
-    /// [`FillOrdering::Metis`] for a graph of at least [`METIS_FROM`] nodes
-    /// with equations, [`FillOrdering::Amd`] below.
-    Auto,
 }
-
-/// The size (nodes with equations) from which [`FillOrdering::Auto`] orders
-/// by METIS: below it AMD's factorisation is as fast and AMD itself cheaper
-/// than METIS (docs/benchmarks-step.md).
-pub const METIS_FROM: usize = 50_000;
 
 impl FillOrdering {
     /// The lower-case name (`amd`, `nd`).
@@ -84,23 +76,6 @@ impl FillOrdering {
             FillOrdering::NestedDissection => "nd",
             FillOrdering::NodeAmd => "node-amd",
             FillOrdering::Metis => "metis",
-            FillOrdering::Auto => "auto",
-        }
-    }
-
-    /// The ordering [`FillOrdering::Auto`] stands for with the equation
-    /// numbering `eq` (`eq[2 v + c]`, [`crate::mechanics::assembly::NONE`]
-    /// for none); every other ordering itself.
-    pub fn resolve(self, eq: &[u32]) -> FillOrdering {
-        if self != FillOrdering::Auto {
-            return self;
-        }
-        let none = crate::mechanics::assembly::NONE;
-        let nodes = eq.chunks(2).filter(|e| e.iter().any(|&x| x != none)).count();
-        if nodes >= METIS_FROM {
-            FillOrdering::Metis
-        } else {
-            FillOrdering::Amd
         }
     }
 
@@ -112,7 +87,6 @@ impl FillOrdering {
             FillOrdering::NestedDissection => Some(crate::mechanics::ordering::nested_dissection(triangles, eq, n_eq)),
             FillOrdering::NodeAmd => Some(crate::mechanics::ordering::node_amd(triangles, eq, n_eq)),
             FillOrdering::Metis => Some(crate::mechanics::ordering::node_metis(triangles, eq, n_eq)),
-            FillOrdering::Auto => self.resolve(eq).permutation(triangles, eq, n_eq),
             FillOrdering::Amd => None,
         }
     }
@@ -275,14 +249,11 @@ impl Reuse {
             self.key_patches = patches;
             self.solver.reset();
             self.stats.pattern_builds += 1;
-            // `Auto` is resolved here, so below its threshold the path is
-            // AMD's, the same bits as `Amd`.
-            let ordering = self.ordering.resolve(eq);
             if background {
                 // The ordering too runs on the symbolic factorisation's thread.
-                let order = (ordering != FillOrdering::Amd).then(|| {
+                let order = (self.ordering != FillOrdering::Amd).then(|| {
                     std::sync::Arc::new(OrderingInput {
-                        ordering,
+                        ordering: self.ordering,
                         triangles: triangles.to_vec(),
                         eq: eq.to_vec(),
                         n_eq,
@@ -291,7 +262,7 @@ impl Reuse {
                 let p = self.pattern.as_ref().unwrap();
                 self.solver.start_symbolic(p, order);
             } else {
-                self.solver.perm = ordering.permutation(triangles, eq, n_eq);
+                self.solver.perm = self.ordering.permutation(triangles, eq, n_eq);
             }
         }
     }
@@ -896,7 +867,7 @@ pub fn time_factorization(
     let t_num = t0.elapsed().as_secs_f64();
     let (nnz_l, flops) = fill(p, &s);
     Ok(FactorTiming {
-        ordering: ordering.resolve(eq),
+        ordering,
         symbolic: t_sym,
         numeric: t_num,
         nnz_l,

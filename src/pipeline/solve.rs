@@ -342,7 +342,6 @@ pub fn run(
         crate::scene::OrderingChoice::Nd => crate::mechanics::linear_solver::FillOrdering::NestedDissection,
         crate::scene::OrderingChoice::NodeAmd => crate::mechanics::linear_solver::FillOrdering::NodeAmd,
         crate::scene::OrderingChoice::Metis => crate::mechanics::linear_solver::FillOrdering::Metis,
-        crate::scene::OrderingChoice::Auto => crate::mechanics::linear_solver::FillOrdering::Auto,
     });
     let before = reuse.stats;
     let sol = crate::mechanics::newton::solve_step(&problem, reuse).map_err(|e| {

@@ -549,8 +549,8 @@ pub struct SolverSpec {
     /// The fill-reducing ordering of the sparse Cholesky factorisation
     /// (docs/method.md §4.4): `"amd"` (the default, not stored), `"nd"`
     /// (nested dissection of the node graph), `"node-amd"` (AMD on the
-    /// node graph), `"metis"` (METIS' multilevel nested dissection of the
-    /// node graph) or `"auto"` (METIS from 50,000 nodes, AMD below). The same answer to round-off; which is faster depends on
+    /// node graph) or `"metis"` (METIS' multilevel nested dissection of the
+    /// node graph). The same answer to round-off; which is faster depends on
     /// the mesh (docs/benchmarks-step.md).
     #[serde(skip_serializing_if = "OrderingChoice::is_amd")]
     pub ordering: OrderingChoice,
@@ -572,9 +572,6 @@ pub enum OrderingChoice {
     /// METIS' multilevel nested dissection of the node graph.
     #[serde(rename = "metis")]
     Metis,
-    /// METIS from 50,000 nodes with equations, AMD below.
-    #[serde(rename = "auto")]
-    Auto,
 }
 
 impl OrderingChoice {

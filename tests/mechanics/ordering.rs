@@ -8,7 +8,7 @@
 
 use crate::support::{add, fix, grid, nodes_where, problem, Mesh};
 use pfem::mechanics::assembly::{Pattern, NONE};
-use pfem::mechanics::linear_solver::{time_factorization, FactorTiming, FillOrdering, METIS_FROM};
+use pfem::mechanics::linear_solver::{time_factorization, FactorTiming, FillOrdering};
 use pfem::mechanics::newton::{solve_step, Reuse};
 use pfem::mechanics::ordering::{nested_dissection, node_amd, node_metis, postorder, NodeGraph};
 use pfem::Mat2;
@@ -425,39 +425,4 @@ fn same_answer(
     let (ra, rn) = (reaction(a), reaction(n));
     assert!((ra - rn).abs() <= 1e-10 * ra.abs(), "{ra} vs {rn}");
     println!("AMD vs {o:?}: max |du| {du:.2e} (umax {umax}), reactions {ra} {rn}");
-}
-
-/// `Auto` is AMD below `METIS_FROM` nodes with equations and METIS from
-/// there (a node with one free component counts, a fully fixed one does
-/// not); below the threshold its factorisation is AMD's, the same bits.
-#[test]
-fn auto_is_amd_below_the_threshold_and_metis_from_it() {
-    let n = METIS_FROM;
-    let (eq, _) = numbering(n, &[]);
-    assert_eq!(FillOrdering::Auto.resolve(&eq), FillOrdering::Metis);
-    let (eq, _) = numbering(n, &[0]);
-    assert_eq!(
-        FillOrdering::Auto.resolve(&eq),
-        FillOrdering::Metis,
-        "one free dof keeps the node"
-    );
-    let (eq, _) = numbering(n, &[0, 1]);
-    assert_eq!(FillOrdering::Auto.resolve(&eq), FillOrdering::Amd);
-    for o in [
-        FillOrdering::Amd,
-        FillOrdering::Metis,
-        FillOrdering::NodeAmd,
-        FillOrdering::NestedDissection,
-    ] {
-        assert_eq!(o.resolve(&eq), o);
-    }
-    let m = grid(30, 20, 1.0, 1.0, 0.2, 9);
-    let (eq, n_eq) = numbering(m.x.len(), &[]);
-    let p = Pattern::new(&m.tris, &eq, n_eq);
-    let (a, b) = (
-        time_factorization(&m.tris, &eq, &p, &spd_values(&p), FillOrdering::Amd, 1).unwrap(),
-        time_factorization(&m.tris, &eq, &p, &spd_values(&p), FillOrdering::Auto, 1).unwrap(),
-    );
-    assert_eq!(b.ordering, FillOrdering::Amd);
-    assert_eq!((a.nnz_l, a.stored, a.flops), (b.nnz_l, b.stored, b.flops));
 }

@@ -171,7 +171,6 @@ fn ordering_defaults_to_amd_and_is_stored_only_when_another() {
         ("nd", OrderingChoice::Nd),
         ("node-amd", OrderingChoice::NodeAmd),
         ("metis", OrderingChoice::Metis),
-        ("auto", OrderingChoice::Auto),
     ] {
         let s = parse(&format!("{BASE}[solver]\nordering = \"{name}\"\n")).unwrap();
         assert_eq!(s.solver.ordering, o);
