@@ -201,6 +201,116 @@ pub fn project_lumped(
         .collect()
 }
 
+/// `solver.f_mean = "polar"` (docs/method.md §5.1): the polar parts of
+/// `F = V R` (`det F > 0`), `log V = 1/2 log(F F^T)` as `[xx, xy, yy]` and
+/// the rotation `R` as `[cos theta, sin theta]`. For `F = [[a, b], [c, d]]`
+/// and `V = [[p, q], [q, r]]` symmetric positive definite,
+/// `F = V R(theta)` gives `a + d = (p + r) cos theta` and
+/// `c - b = (p + r) sin theta` with `p + r > 0`, so
+/// `theta = atan2(c - b, a + d)`. Not finite when `det F <= 0`.
+fn polar_log(f: &Mat2) -> ([f64; 3], [f64; 2]) {
+    let b = f * f.transpose();
+    let l = sym_fn(&[b[(0, 0)], 0.5 * (b[(0, 1)] + b[(1, 0)]), b[(1, 1)], 1.0], |e| 0.5 * e.ln());
+    let (a, bb, c, d) = (f[(0, 0)], f[(0, 1)], f[(1, 0)], f[(1, 1)]);
+    let (sn, cs) = (c - bb).atan2(a + d).sin_cos();
+    (l, [cs, sn])
+}
+
+/// The weighted polar mean of deformation gradients (docs/method.md §5.1):
+///
+/// `F_bar = exp(sum_k w_k log V_k / sum_k w_k) R_bar`, with `R_bar` the
+/// rotation of `sum_k w_k R_k` (the circular mean of the angles; the
+/// identity when that sum is 0), for `F_k = V_k R_k` and weights `w_k > 0`.
+///
+/// Why (the failure it removes): the component-wise mean of rotated
+/// gradients is not a gradient of the same strain: `(R(0) + R(phi)) / 2 =
+/// cos(phi/2) R(phi/2)`, a stress-free pair averaging to a compression of
+/// area ratio `cos^2(phi/2)` (0 at `phi = 180 deg`, and `det < 0` is
+/// possible for three). Measured in the turning plunge: a new triangle
+/// joining the curled chip (particles rotated ~145 deg) to the workpiece got
+/// `det F_old = 0.26` from nodes with `det F` of 0.97 .. 1.0, 176 N mm per mm
+/// of elastic energy out of nothing (docs/cutting-failures.md).
+///
+/// Guarantees (proofs):
+/// 1. *Stretches bounded by the inputs'.* `L_bar = sum w_k L_k / sum w_k` is a
+///    convex combination of symmetric matrices; by the Rayleigh quotient its
+///    eigenvalues lie in `[min_k l_min(L_k), max_k l_max(L_k)]`, and `exp` is
+///    monotone, so every principal stretch of `F_bar` lies between the
+///    smallest and the largest principal stretch of the `F_k`. In particular
+///    `det F_bar = exp(tr L_bar)` (tr linear) is the weighted geometric mean
+///    of the `det F_k`: positive, between their min and max, and exact for a
+///    field of uniform `J`.
+/// 2. *No energy created (neo-Hooke, per reference volume).* The plane-strain
+///    neo-Hooke energy (§4.2) as a function of the principal log-stretches
+///    `e_1, e_2`, `W = mu/2 (e^(2 e_1) + e^(2 e_2) - 2) + lambda/4
+///    (e^(2(e_1 + e_2)) - 1) - (lambda/2 + mu)(e_1 + e_2)`, has the Hessian
+///    `diag(2 mu e^(2 e_1), 2 mu e^(2 e_2)) + lambda e^(2(e_1 + e_2)) [[1, 1], [1, 1]]`,
+///    positive definite, so `W` is convex and symmetric in `(e_1, e_2)`; by
+///    Davis' theorem (C. Davis, Arch. Math. 8 (1957) 276; A. S. Lewis, SIAM
+///    J. Optim. 6 (1996) 164) `L -> W(eig L)` is then convex on symmetric
+///    matrices. `W` is objective, `W(F) = W(V)` = that function of `log V`,
+///    so Jensen's inequality gives `W(F_bar) <= sum w_k W(F_k) / sum w_k`.
+/// 3. *Consistency.* Equal `F_k = F` give `F` back (to round-off); rigid
+///    rotations `F_k = R_k` give a rotation (`log V_k = 0`), stress-free;
+///    `F_k -> Q F_k` (a rigid rotation of the whole field) gives `Q F_bar`.
+///
+/// The rotation only matters for what is reported (`/particles/F`, the
+/// eigenvectors of `C`): the stress of an isotropic material depends on
+/// `F_act F_old` through `b = F_act V_old^2 F_act^T` only.
+fn polar_mean<'a>(items: impl Iterator<Item = (f64, &'a Mat2)>) -> Option<Mat2> {
+    let (mut l, mut r, mut wsum) = ([0.0f64; 3], [0.0f64; 2], 0.0f64);
+    for (w, f) in items {
+        let (lk, rk) = polar_log(f);
+        for k in 0..3 {
+            l[k] += w * lk[k];
+        }
+        r[0] += w * rk[0];
+        r[1] += w * rk[1];
+        wsum += w;
+    }
+    if !(wsum > 0.0) {
+        return None;
+    }
+    let v = sym_fn(&[l[0] / wsum, l[1] / wsum, l[2] / wsum, 0.0], f64::exp);
+    let norm = r[0].hypot(r[1]);
+    let (cs, sn) = if norm > 0.0 { (r[0] / norm, r[1] / norm) } else { (1.0, 0.0) };
+    let v = Mat2::new(v[0], v[1], v[1], v[2]);
+    Some(v * Mat2::new(cs, -sn, sn, cs))
+}
+
+/// Eqs. 17–18 with the polar mean (`solver.f_mean = "polar"`,
+/// docs/method.md §5.1): `F_I` = [`polar_mean`] of the Gauss-point `F_e` of
+/// the triangles at `I` with the weights `A_e / 3` of [`project_lumped`]
+/// (current area; triangles of non-positive area skipped); particles in no
+/// triangle keep `nodal_f_prev`.
+pub fn project_polar(x_current: &[Point], triangles: &[[u32; 3]], gauss_f: &[Mat2], nodal_f_prev: &[Mat2]) -> Vec<Mat2> {
+    let w = lumped_weights(x_current, triangles);
+    let mut at: Vec<Vec<usize>> = vec![Vec::new(); x_current.len()];
+    for (t, tri) in triangles.iter().enumerate() {
+        if w[t] > 0.0 {
+            for &i in tri {
+                at[i as usize].push(t);
+            }
+        }
+    }
+    at.iter()
+        .zip(nodal_f_prev)
+        .map(|(ts, prev)| polar_mean(ts.iter().map(|&t| (w[t], &gauss_f[t]))).unwrap_or(*prev))
+        .collect()
+}
+
+/// Eq. 19 with the polar mean (`solver.f_mean = "polar"`, docs/method.md
+/// §5.1): `F_old(GP)` = [`polar_mean`] of the three nodal `F` with equal weights.
+pub fn interpolate_f_old_polar(triangles: &[[u32; 3]], nodal_f: &[Mat2]) -> Vec<Mat2> {
+    triangles
+        .iter()
+        .map(|t| {
+            polar_mean(t.iter().map(|&i| (1.0, &nodal_f[i as usize])))
+                .expect("three weights of 1")
+        })
+        .collect()
+}
+
 /// Eigen analysis of `C = F^T F` per Gauss point (larger eigenvalue first,
 /// unit eigenvector of the larger one).
 pub fn eig_c(gauss_f: &[Mat2]) -> Vec<SymEig> {
@@ -384,6 +494,92 @@ mod tests {
         let nh = project_history_lumped(&x, &tris, &vec![b; nt], &eps_lin, &NodalHistory::virgin(x.len()));
         for (e, f) in nh.eps_p.iter().zip(&nf).take(25) {
             assert_eq!(*e, f[(0, 0)]);
+        }
+    }
+
+    /// `R(theta) diag(l1, l2) R(theta)^T` as a matrix, times the rotation `R(phi)`.
+    fn gradient(theta: f64, l1: f64, l2: f64, phi: f64) -> Mat2 {
+        let s = stretch(theta, l1, l2, 1.0);
+        let (sn, c) = phi.sin_cos();
+        Mat2::new(s[0], s[1], s[1], s[2]) * Mat2::new(c, -sn, sn, c)
+    }
+
+    fn random_gradient(rng: &mut Rng) -> Mat2 {
+        let pi = std::f64::consts::PI;
+        gradient(pi * rng.s(), (0.4 * rng.s()).exp(), (0.4 * rng.s()).exp(), pi * rng.s())
+    }
+
+    /// The failure the polar mean removes (docs/method.md §5.1): rigid
+    /// rotations of random angles, stress-free, average component-wise to a
+    /// compression (here down to `det = 0.1` or below) and to a rotation,
+    /// stress-free to round-off, with the polar mean.
+    #[test]
+    fn polar_mean_of_rotations_is_a_rotation() {
+        let nh = crate::mechanics::material::NeoHooke { mu: 925.0, lambda: 2160.0 };
+        let mut rng = Rng(145);
+        let mut worst_linear = f64::INFINITY;
+        for _ in 0..200 {
+            let f: Vec<Mat2> = (0..3).map(|_| gradient(0.0, 1.0, 1.0, std::f64::consts::PI * rng.s())).collect();
+            let tris = [[0u32, 1, 2]];
+            let p = interpolate_f_old_polar(&tris, &f)[0];
+            assert!((p.transpose() * p - Mat2::identity()).norm() < 1e-14, "{p}");
+            assert!(nh.energy(&p).unwrap().abs() < 1e-10);
+            worst_linear = worst_linear.min(interpolate_f_old(&tris, &f)[0].determinant());
+        }
+        assert!(worst_linear < 0.1, "the linear mean compresses: det {worst_linear}");
+    }
+
+    /// Guarantees 1 and 2 of [`polar_mean`] on random gradients and weights:
+    /// the principal stretches of the mean lie within the inputs', its
+    /// determinant is their weighted geometric mean, and the neo-Hooke energy
+    /// density of the mean is at most the weighted mean of the inputs'
+    /// (Jensen); a rigid rotation `Q` of the inputs rotates the mean.
+    #[test]
+    fn polar_mean_bounds_stretches_and_energy() {
+        let nh = crate::mechanics::material::NeoHooke { mu: 925.0, lambda: 2160.0 };
+        let mut rng = Rng(2026);
+        let sv = |f: &Mat2| {
+            let e = sym_eig(&(f * f.transpose()));
+            (e.l2.sqrt(), e.l1.sqrt())
+        };
+        let q = gradient(0.0, 1.0, 1.0, 2.1);
+        for _ in 0..500 {
+            let k = 1 + rng.below(6);
+            let f: Vec<Mat2> = (0..k).map(|_| random_gradient(&mut rng)).collect();
+            let w: Vec<f64> = (0..k).map(|_| 0.05 + rng.f()).collect();
+            let m = polar_mean(w.iter().copied().zip(&f)).unwrap();
+            let (lo, hi) = f.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), g| {
+                let (a, b) = sv(g);
+                (lo.min(a), hi.max(b))
+            });
+            let (a, b) = sv(&m);
+            assert!(a >= lo * (1.0 - 1e-13) && b <= hi * (1.0 + 1e-13), "{a} {b} not in [{lo}, {hi}]");
+            let wsum: f64 = w.iter().sum();
+            let lnj: f64 = w.iter().zip(&f).map(|(w, g)| w * g.determinant().ln()).sum::<f64>() / wsum;
+            assert!((m.determinant().ln() - lnj).abs() < 1e-13);
+            let mean_w: f64 = w.iter().zip(&f).map(|(w, g)| w * nh.energy(g).unwrap()).sum::<f64>() / wsum;
+            let wm = nh.energy(&m).unwrap();
+            assert!(wm <= mean_w * (1.0 + 1e-12) + 1e-12, "W(mean) {wm} > mean W {mean_w}");
+            let qf: Vec<Mat2> = f.iter().map(|g| q * g).collect();
+            let qm = polar_mean(w.iter().copied().zip(&qf)).unwrap();
+            assert!((qm - q * m).norm() < 1e-13 * m.norm());
+        }
+    }
+
+    /// A uniform `F` is projected and interpolated back to round-off; a
+    /// free particle keeps its own.
+    #[test]
+    fn polar_transfer_reproduces_a_uniform_field() {
+        let mut rng = Rng(5);
+        let (mut x, tris) = mesh(&mut rng);
+        x.push([50.0, 50.0]);
+        let f = gradient(0.4, 1.3, 0.8, 2.9);
+        let mut prev = vec![Mat2::identity(); x.len()];
+        prev[25] = Mat2::new(1.0, 2.0, 3.0, 4.0);
+        let nodal = project_polar(&x, &tris, &vec![f; tris.len()], &prev);
+        assert_eq!(nodal[25], prev[25]);
+        for g in nodal[..25].iter().chain(&interpolate_f_old_polar(&tris, &nodal)) {
+            assert!((g - f).norm() < 1e-14, "{g} vs {f}");
         }
     }
 

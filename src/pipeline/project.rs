@@ -12,7 +12,9 @@ use crate::state::Attr;
 /// over the current configuration (eqs. 13–18):
 /// `F_I = sum_e (A_e/3) F_e / sum_e (A_e/3)` over the triangles touching `I`;
 /// free particles keep their `F`. The result is the next step's `F_old`
-/// (eq. 19). With `transfer = "carry"` the Gauss-point `F` and the triangles
+/// (eq. 19). With `solver.f_mean = "polar"` both means are the polar mean
+/// of docs/method.md §5.1 (`project_polar`, `interpolate_f_old_polar`).
+/// With `transfer = "carry"` the Gauss-point `F` and the triangles
 /// are kept too, for an exact carry-over when the next mesh is the same.
 ///
 /// J2 (docs/method.md §12.5): the converged history `/gauss/be`,
@@ -31,8 +33,15 @@ pub fn run(input: Loaded) -> Result<(Loaded, Report)> {
     let tris = input.field(mesh::TRIANGLES, n).map_err(Error::Input)?;
     let gauss_f = input.field(gauss::F, 0).map_err(Error::Input)?;
     let prev = input.field(particles::F, 0).map_err(Error::Input)?;
-    let nodal = crate::mechanics::projection::project_lumped(&x, &tris, &gauss_f, &prev);
-    let back = crate::mechanics::projection::interpolate_f_old(&tris, &nodal);
+    let (nodal, back) = if scene.solver.f_mean == crate::scene::FMean::Polar {
+        let nodal = crate::mechanics::projection::project_polar(&x, &tris, &gauss_f, &prev);
+        let back = crate::mechanics::projection::interpolate_f_old_polar(&tris, &nodal);
+        (nodal, back)
+    } else {
+        let nodal = crate::mechanics::projection::project_lumped(&x, &tris, &gauss_f, &prev);
+        let back = crate::mechanics::projection::interpolate_f_old(&tris, &nodal);
+        (nodal, back)
+    };
     let smoothing = gauss_f
         .iter()
         .zip(&back)

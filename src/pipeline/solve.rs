@@ -25,7 +25,8 @@ pub struct SolveOptions {
     pub max_cuts: Option<u32>,
 }
 
-/// `F_old` at the Gauss points of `tris` (eq. 19), and how it was obtained.
+/// `F_old` at the Gauss points of `tris` (eq. 19; with `solver.f_mean =
+/// "polar"` the polar mean of docs/method.md §5.1), and how it was obtained.
 ///
 /// With `solver.transfer = "carry"` every triangle that was already in the
 /// mesh of the previous step (same three particles, kept in `/transfer`)
@@ -39,7 +40,11 @@ fn f_old_of(
     tris: &[[u32; 3]],
     nodal: &[Mat2],
 ) -> Result<(Vec<Mat2>, &'static str, usize, Vec<Option<usize>>)> {
-    let mut f_old = crate::mechanics::projection::interpolate_f_old(tris, nodal);
+    let mut f_old = if scene.solver.f_mean == crate::scene::FMean::Polar {
+        crate::mechanics::projection::interpolate_f_old_polar(tris, nodal)
+    } else {
+        crate::mechanics::projection::interpolate_f_old(tris, nodal)
+    };
     let mut carried = 0;
     let mut from = vec![None; tris.len()];
     if matches!(scene.solver.transfer, crate::scene::Transfer::Carry) && st.has_key(transfer::GAUSS_F) {

@@ -553,6 +553,31 @@ pub struct SolverSpec {
     /// the mesh (docs/benchmarks-step.md).
     #[serde(skip_serializing_if = "OrderingChoice::is_amd")]
     pub ordering: OrderingChoice,
+    /// How `F` is averaged when it is projected to the particles and
+    /// interpolated to the Gauss points of the next mesh (docs/method.md
+    /// §5.1): `"linear"` (the default, not stored: component by component,
+    /// eqs. 17–19) or `"polar"` (the log of the left stretch and the rotation
+    /// averaged apart, so that rotated material is not compressed by the mean).
+    #[serde(skip_serializing_if = "FMean::is_linear")]
+    pub f_mean: FMean,
+}
+
+/// `solver.f_mean`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FMean {
+    /// Component-wise weighted mean of `F` (eqs. 17–19, the paper's).
+    #[default]
+    Linear,
+    /// `exp(mean log V) R(mean)` of `F = V R`
+    /// ([`crate::mechanics::projection::project_polar`]).
+    Polar,
+}
+
+impl FMean {
+    fn is_linear(&self) -> bool {
+        *self == FMean::Linear
+    }
 }
 
 /// `solver.ordering`.
@@ -650,6 +675,7 @@ impl Default for SolverSpec {
             min_fraction: 0.0,
             line_search: LineSearch::Residual,
             ordering: OrderingChoice::Amd,
+            f_mean: FMean::Linear,
         }
     }
 }

@@ -926,6 +926,26 @@ mod tests {
         assert!(!plain.contact_pieces && !plain.release_material);
     }
 
+    /// `solver.f_mean`: `linear` by default and then not stored (the scene
+    /// text and its hash stay as before the key), `polar` stored; another
+    /// value is refused by name with the two choices.
+    #[test]
+    fn solver_f_mean() {
+        let base =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/contact_scenes/press.toml")).unwrap();
+        let with = |v: &str| Scene::from_str(&format!("{base}\n[solver]\nf_mean = {v}\n"), "s.toml", std::path::Path::new("."));
+        let plain = Scene::from_str(&base, "s.toml", std::path::Path::new(".")).unwrap();
+        assert_eq!(plain.solver.f_mean, crate::scene::FMean::Linear);
+        assert!(!plain.to_toml().contains("f_mean"));
+        let lin = with("\"linear\"").unwrap();
+        assert_eq!(lin.to_toml(), plain.to_toml());
+        let polar = with("\"polar\"").unwrap();
+        assert_eq!(polar.solver.f_mean, crate::scene::FMean::Polar);
+        assert!(polar.to_toml().contains("f_mean = \"polar\""), "{}", polar.to_toml());
+        let e = with("\"log\"").unwrap_err().to_string();
+        assert!(e.contains("f_mean") && e.contains("linear") && e.contains("polar"), "{e}");
+    }
+
     /// `[[tool.keyframe]]` and `tool.friction`: the accepted form, and one
     /// error per rule naming its key.
     #[test]
