@@ -10,7 +10,8 @@
 //! (`state_trust`), the results table of `pfem results` and summary.jsonl
 //! (`results`), the per-step progress line (`progress`) and the XDMF
 //! sidecars (`xdmf`), the tool's cut of the mesh (`tool_cut`), J2
-//! plasticity's history across steps and remeshing (`plasticity`). Helpers in `support`.
+//! plasticity's history across steps and remeshing (`plasticity`), the
+//! polar mean of `F` in the turning plunge (`f_mean`). Helpers in `support`.
 
 mod support;
 
@@ -18,6 +19,7 @@ mod cli_trust;
 mod contact_pieces;
 mod dynamics;
 mod errors;
+mod f_mean;
 mod files;
 mod init_trust;
 mod keep_apart;
