@@ -17,3 +17,10 @@ $(call FIG,turning.gif,animate.py,$(OUT) --frames 20 --zoom 2.5)
 .PHONY: metal
 metal:
 	$(MAKE) -f metal.mk all separation summary
+
+# The plunge and the 90 deg pass (plunge.toml, issue 14): `make plunge`
+# (spacing 0.25: every step, the figures figures/plunge-*), `make plunge
+# SMALL=1` (spacing 0.5). See plunge.mk.
+.PHONY: plunge
+plunge:
+	$(MAKE) -f plunge.mk all
