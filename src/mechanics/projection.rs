@@ -210,7 +210,9 @@ pub fn project_lumped(
 /// `theta = atan2(c - b, a + d)`. Not finite when `det F <= 0`.
 fn polar_log(f: &Mat2) -> ([f64; 3], [f64; 2]) {
     let b = f * f.transpose();
-    let l = sym_fn(&[b[(0, 0)], 0.5 * (b[(0, 1)] + b[(1, 0)]), b[(1, 1)], 1.0], |e| 0.5 * e.ln());
+    let l = sym_fn(&[b[(0, 0)], 0.5 * (b[(0, 1)] + b[(1, 0)]), b[(1, 1)], 1.0], |e| {
+        0.5 * e.ln()
+    });
     let (a, bb, c, d) = (f[(0, 0)], f[(0, 1)], f[(1, 0)], f[(1, 1)]);
     let (sn, cs) = (c - bb).atan2(a + d).sin_cos();
     (l, [cs, sn])
@@ -257,7 +259,7 @@ fn polar_log(f: &Mat2) -> ([f64; 3], [f64; 2]) {
 /// The rotation only matters for what is reported (`/particles/F`, the
 /// eigenvectors of `C`): the stress of an isotropic material depends on
 /// `F_act F_old` through `b = F_act V_old^2 F_act^T` only.
-fn polar_mean<'a>(items: impl Iterator<Item = (f64, &'a Mat2)>) -> Option<Mat2> {
+pub fn polar_mean<'a>(items: impl Iterator<Item = (f64, &'a Mat2)>) -> Option<Mat2> {
     let (mut l, mut r, mut wsum) = ([0.0f64; 3], [0.0f64; 2], 0.0f64);
     for (w, f) in items {
         let (lk, rk) = polar_log(f);
@@ -273,7 +275,11 @@ fn polar_mean<'a>(items: impl Iterator<Item = (f64, &'a Mat2)>) -> Option<Mat2> 
     }
     let v = sym_fn(&[l[0] / wsum, l[1] / wsum, l[2] / wsum, 0.0], f64::exp);
     let norm = r[0].hypot(r[1]);
-    let (cs, sn) = if norm > 0.0 { (r[0] / norm, r[1] / norm) } else { (1.0, 0.0) };
+    let (cs, sn) = if norm > 0.0 {
+        (r[0] / norm, r[1] / norm)
+    } else {
+        (1.0, 0.0)
+    };
     let v = Mat2::new(v[0], v[1], v[1], v[2]);
     Some(v * Mat2::new(cs, -sn, sn, cs))
 }
@@ -283,7 +289,12 @@ fn polar_mean<'a>(items: impl Iterator<Item = (f64, &'a Mat2)>) -> Option<Mat2> 
 /// the triangles at `I` with the weights `A_e / 3` of [`project_lumped`]
 /// (current area; triangles of non-positive area skipped); particles in no
 /// triangle keep `nodal_f_prev`.
-pub fn project_polar(x_current: &[Point], triangles: &[[u32; 3]], gauss_f: &[Mat2], nodal_f_prev: &[Mat2]) -> Vec<Mat2> {
+pub fn project_polar(
+    x_current: &[Point],
+    triangles: &[[u32; 3]],
+    gauss_f: &[Mat2],
+    nodal_f_prev: &[Mat2],
+) -> Vec<Mat2> {
     let w = lumped_weights(x_current, triangles);
     let mut at: Vec<Vec<usize>> = vec![Vec::new(); x_current.len()];
     for (t, tri) in triangles.iter().enumerate() {
@@ -304,10 +315,7 @@ pub fn project_polar(x_current: &[Point], triangles: &[[u32; 3]], gauss_f: &[Mat
 pub fn interpolate_f_old_polar(triangles: &[[u32; 3]], nodal_f: &[Mat2]) -> Vec<Mat2> {
     triangles
         .iter()
-        .map(|t| {
-            polar_mean(t.iter().map(|&i| (1.0, &nodal_f[i as usize])))
-                .expect("three weights of 1")
-        })
+        .map(|t| polar_mean(t.iter().map(|&i| (1.0, &nodal_f[i as usize]))).expect("three weights of 1"))
         .collect()
 }
 
@@ -515,11 +523,16 @@ mod tests {
     /// stress-free to round-off, with the polar mean.
     #[test]
     fn polar_mean_of_rotations_is_a_rotation() {
-        let nh = crate::mechanics::material::NeoHooke { mu: 925.0, lambda: 2160.0 };
+        let nh = crate::mechanics::material::NeoHooke {
+            mu: 925.0,
+            lambda: 2160.0,
+        };
         let mut rng = Rng(145);
         let mut worst_linear = f64::INFINITY;
         for _ in 0..200 {
-            let f: Vec<Mat2> = (0..3).map(|_| gradient(0.0, 1.0, 1.0, std::f64::consts::PI * rng.s())).collect();
+            let f: Vec<Mat2> = (0..3)
+                .map(|_| gradient(0.0, 1.0, 1.0, std::f64::consts::PI * rng.s()))
+                .collect();
             let tris = [[0u32, 1, 2]];
             let p = interpolate_f_old_polar(&tris, &f)[0];
             assert!((p.transpose() * p - Mat2::identity()).norm() < 1e-14, "{p}");
@@ -536,7 +549,10 @@ mod tests {
     /// (Jensen); a rigid rotation `Q` of the inputs rotates the mean.
     #[test]
     fn polar_mean_bounds_stretches_and_energy() {
-        let nh = crate::mechanics::material::NeoHooke { mu: 925.0, lambda: 2160.0 };
+        let nh = crate::mechanics::material::NeoHooke {
+            mu: 925.0,
+            lambda: 2160.0,
+        };
         let mut rng = Rng(2026);
         let sv = |f: &Mat2| {
             let e = sym_eig(&(f * f.transpose()));
@@ -553,7 +569,10 @@ mod tests {
                 (lo.min(a), hi.max(b))
             });
             let (a, b) = sv(&m);
-            assert!(a >= lo * (1.0 - 1e-13) && b <= hi * (1.0 + 1e-13), "{a} {b} not in [{lo}, {hi}]");
+            assert!(
+                a >= lo * (1.0 - 1e-13) && b <= hi * (1.0 + 1e-13),
+                "{a} {b} not in [{lo}, {hi}]"
+            );
             let wsum: f64 = w.iter().sum();
             let lnj: f64 = w.iter().zip(&f).map(|(w, g)| w * g.determinant().ln()).sum::<f64>() / wsum;
             assert!((m.determinant().ln() - lnj).abs() < 1e-13);

@@ -933,7 +933,13 @@ mod tests {
     fn solver_f_mean() {
         let base =
             std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/contact_scenes/press.toml")).unwrap();
-        let with = |v: &str| Scene::from_str(&format!("{base}\n[solver]\nf_mean = {v}\n"), "s.toml", std::path::Path::new("."));
+        let with = |v: &str| {
+            Scene::from_str(
+                &format!("{base}\n[solver]\nf_mean = {v}\n"),
+                "s.toml",
+                std::path::Path::new("."),
+            )
+        };
         let plain = Scene::from_str(&base, "s.toml", std::path::Path::new(".")).unwrap();
         assert_eq!(plain.solver.f_mean, crate::scene::FMean::Linear);
         assert!(!plain.to_toml().contains("f_mean"));
@@ -943,7 +949,10 @@ mod tests {
         assert_eq!(polar.solver.f_mean, crate::scene::FMean::Polar);
         assert!(polar.to_toml().contains("f_mean = \"polar\""), "{}", polar.to_toml());
         let e = with("\"log\"").unwrap_err().to_string();
-        assert!(e.contains("f_mean") && e.contains("linear") && e.contains("polar"), "{e}");
+        assert!(
+            e.contains("f_mean") && e.contains("linear") && e.contains("polar"),
+            "{e}"
+        );
     }
 
     /// `[[tool.keyframe]]` and `tool.friction`: the accepted form, and one

@@ -82,7 +82,17 @@ fn polar_mean_creates_no_energy_density_in_the_turning_plunge() {
         pfem(
             p,
             &[
-                "run", scene, "-o", out, "-q", "--until", "40", "--set", "particles.spacing=0.5", "--set", &set,
+                "run",
+                scene,
+                "-o",
+                out,
+                "-q",
+                "--until",
+                "40",
+                "--set",
+                "particles.spacing=0.5",
+                "--set",
+                &set,
             ],
         )
         .ok();
