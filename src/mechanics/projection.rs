@@ -227,8 +227,8 @@ fn polar_log(f: &Mat2) -> ([f64; 3], [f64; 2]) {
 /// Why (the failure it removes): the component-wise mean of rotated
 /// gradients is not a gradient of the same strain: `(R(0) + R(phi)) / 2 =
 /// cos(phi/2) R(phi/2)`, a stress-free pair averaging to a compression of
-/// area ratio `cos^2(phi/2)` (0 at `phi = 180 deg`, and `det < 0` is
-/// possible for three). Measured in the turning plunge: a new triangle
+/// area ratio `cos^2(phi/2)` (0 at `phi = 180 deg`; with stretches as well
+/// the mean can have `det < 0`, measured in the plunge with `rho_inf = 0.5`). Measured in the turning plunge: a new triangle
 /// joining the curled chip (particles rotated ~145 deg) to the workpiece got
 /// `det F_old = 0.26` from nodes with `det F` of 0.97 .. 1.0, 176 N mm per mm
 /// of elastic energy out of nothing (docs/cutting-failures.md).
