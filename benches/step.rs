@@ -10,7 +10,7 @@
 //! `benches/solve.rs --export-matrix`, for scripts/bench_cholmod.sh);
 //! `--threads T` sizes the thread pool as `pfem --threads T` does;
 //! `--factor-threads T` sets the factorisation's threads as
-//! `pfem --factor-threads T` does (default: the pool's);
+//! `pfem --factor-threads T` does (default 1);
 //! `--malloc-default` leaves glibc's malloc settings as they are (`pfem` and
 //! the bench otherwise keep freed memory: `pfem::cli::keep_freed_memory`).
 //!

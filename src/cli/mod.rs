@@ -41,14 +41,13 @@ pub use stage::{finish, Out};
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
-    /// Threads for the numerics (element loops, the sparse factorisation);
-    /// default: all cores. One count always gives the same results; above
-    /// about 1e4 particles different counts differ by round-off (faer's
-    /// parallel factorisation), within the Newton tolerance.
+    /// Threads for the element loops (and the symbolic factorisation's own
+    /// thread); default: all cores. Every count gives the same results.
     #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
     pub threads: Option<u16>,
     /// Threads for the sparse factorisation and its triangular solves only;
-    /// default: the same as --threads. The element loops keep --threads.
+    /// default 1 (faer's parallel factorisation measured slower,
+    /// docs/benchmarks-step.md). The element loops keep --threads.
     #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
     pub factor_threads: Option<u16>,
 }

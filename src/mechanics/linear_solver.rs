@@ -7,7 +7,8 @@
 //!
 //! **Threads.** The numeric factorisations and triangular solves run on
 //! faer's `Par::Seq` for one thread and `Par::rayon(n)` for `n > 1`
-//! (`LinearSolver::set_threads`; `pfem --threads N`, default all cores).
+//! (`LinearSolver::set_threads`; `pfem --factor-threads N`, default 1:
+//! measured faster than 2 on the 2-core machine, docs/benchmarks-step.md).
 //! faer 0.24's supernodal LL^T walks the supernodes in one fixed order on
 //! every thread count; only its dense kernels (the update products above
 //! `32^3` multiply-adds, the diagonal blocks' Cholesky, the triangular

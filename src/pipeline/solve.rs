@@ -983,22 +983,31 @@ fn work_lists(
 }
 
 /// Threads of the sparse factorisation and its triangular solves, set by
-/// `pfem --factor-threads N`; 0 (the default): the pool's count
-/// (`--threads`, default all cores).
+/// `pfem --factor-threads N`; 0: not set, and then one thread
+/// ([`factor_threads`]).
 static FACTOR_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
 /// Sets the factorisation's thread count for the solves of this process
-/// (`pfem --factor-threads N`); 0 restores the default, the pool's count.
+/// (`pfem --factor-threads N`); 0 restores the default, one thread.
 /// The element loops keep the pool's count. One count gives the same bits
 /// every time; two counts agree to round-off (`mechanics::linear_solver`).
 pub fn set_factor_threads(n: usize) {
     FACTOR_THREADS.store(n, std::sync::atomic::Ordering::Relaxed);
 }
 
-/// The factorisation's thread count: [`set_factor_threads`]'s, or the pool's.
+/// The factorisation's thread count: [`set_factor_threads`]'s, or one.
+///
+/// One by default, whatever `--threads` says: on the 2-core machine pfem is
+/// measured on, faer's parallel factorisation (it splits only the dense
+/// kernels of the supernodes) is slower than the sequential one at every
+/// size measured: the factorisation 0.70-0.76x as fast on the punched strip at 100,316 particles with
+/// every ordering, 0.94x on the clamped block at 1e6 nodes
+/// (docs/benchmarks-step.md, "Orderings and the factorisation's threads").
+/// The element loops keep the pool's threads, and the symbolic
+/// factorisation its own thread.
 pub fn factor_threads() -> usize {
     match FACTOR_THREADS.load(std::sync::atomic::Ordering::Relaxed) {
-        0 => rayon::current_num_threads(),
+        0 => 1,
         n => n,
     }
 }
