@@ -14,8 +14,145 @@
 //! has a label of its own. So no piece of the new mesh holds particles of two
 //! labels ([`welding`]): pieces may split, never join, and a free particle
 //! stays free. Purely combinatorial (no geometry): the labels are integers.
+//!
+//! # Faces of one piece far apart along its boundary (`tool.self_contact`)
+//! The labels cannot keep apart two faces of **one** piece: an off-cut still
+//! hanging on its ligament that swings into the clamped part, a kerf that
+//! closes behind a blade. Such faces are far apart along the piece's
+//! boundary and near in space. [`far_boundary_pairs`] lists, from the mesh
+//! the step starts from, the pairs of its boundary particles in one piece,
+//! within `reach` (the alpha radius' `2 r`: an alpha-complex edge is no
+//! longer) of each other at the current positions, not joined by an edge of
+//! that mesh, and more than [`FAR_STEPS`] boundary steps apart
+//! ([`boundary_steps`]: the breadth-first distance over the boundary's
+//! edges, so a pinch vertex joins its loops); [`joins_far_pair`] flags the
+//! triangles of the new complex with an edge on such a pair. A notch of a few
+//! particles that the alpha shape closes (a boundary particle between its
+//! neighbours, the root of a crack) is within [`FAR_STEPS`] and is meshed as
+//! before.
 
 use super::NONE;
+use crate::Point;
+
+/// Boundary steps beyond which two boundary particles of one piece are far
+/// apart along its boundary ([`far_boundary_pairs`]): 8, four spacings
+/// each way from a notch's deepest particle. Measured on the dynamic
+/// vertical cut at spacing 0.125 (docs/cutting-failures.md, self-contact):
+/// no new edge of the alpha shape joined boundary particles more than 3
+/// steps apart before the off-cut reached the clamped part; then 25 joined
+/// particles hundreds of steps apart.
+pub const FAR_STEPS: u32 = 8;
+
+/// The boundary edges of `triangles` (the edges of exactly one triangle) as
+/// sorted pairs `[min, max]`, sorted.
+pub fn boundary_edges(triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut e: Vec<[u32; 2]> = triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |k| [t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])]))
+        .collect();
+    e.sort_unstable();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < e.len() {
+        let mut j = i + 1;
+        while j < e.len() && e[j] == e[i] {
+            j += 1;
+        }
+        if j == i + 1 {
+            out.push(e[i]);
+        }
+        i = j;
+    }
+    out
+}
+
+/// For each of `n` particles, the particles within `k` steps of it over the
+/// `edges` (breadth-first distance `<= k`, itself included), sorted; empty
+/// for a particle on no edge.
+pub fn boundary_steps(n: usize, edges: &[[u32; 2]], k: u32) -> Vec<Vec<u32>> {
+    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for &[a, b] in edges {
+        adj[a as usize].push(b);
+        adj[b as usize].push(a);
+    }
+    (0..n)
+        .map(|p| {
+            if adj[p].is_empty() {
+                return Vec::new();
+            }
+            let mut seen = vec![p as u32];
+            let mut front = vec![p as u32];
+            for _ in 0..k {
+                let mut next = Vec::new();
+                for &q in &front {
+                    for &r in &adj[q as usize] {
+                        if !seen.contains(&r) {
+                            seen.push(r);
+                            next.push(r);
+                        }
+                    }
+                }
+                front = next;
+            }
+            seen.sort_unstable();
+            seen
+        })
+        .collect()
+}
+
+/// The pairs `[i, j]` (`i < j`, sorted) of boundary particles of the mesh
+/// `triangles` in one of its pieces, within `reach` of each other at the
+/// positions `x`, not joined by an edge of `triangles`, and more than `k`
+/// boundary steps apart (module doc).
+pub fn far_boundary_pairs(x: &[Point], triangles: &[[u32; 3]], reach: f64, k: u32) -> Vec<[u32; 2]> {
+    let n = x.len();
+    let label = particle_labels(n, triangles);
+    let edges = boundary_edges(triangles);
+    let mut all_edges: Vec<[u32; 2]> = triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |m| [t[m].min(t[(m + 1) % 3]), t[m].max(t[(m + 1) % 3])]))
+        .collect();
+    all_edges.sort_unstable();
+    all_edges.dedup();
+    let near = boundary_steps(n, &edges, k);
+    let mut on: Vec<u32> = (0..n as u32).filter(|&i| !near[i as usize].is_empty()).collect();
+    // Sweep in x: candidates within reach in x of each other.
+    on.sort_by(|&a, &b| x[a as usize][0].total_cmp(&x[b as usize][0]).then(a.cmp(&b)));
+    let mut pairs = Vec::new();
+    for (m, &i) in on.iter().enumerate() {
+        let xi = x[i as usize];
+        for &j in &on[m + 1..] {
+            let xj = x[j as usize];
+            if xj[0] - xi[0] > reach {
+                break;
+            }
+            let pair = [i.min(j), i.max(j)];
+            if label[i as usize] == label[j as usize]
+                && super::dist(xi, xj) <= reach
+                && near[i as usize].binary_search(&j).is_err()
+                && all_edges.binary_search(&pair).is_err()
+            {
+                pairs.push(pair);
+            }
+        }
+    }
+    pairs.sort_unstable();
+    pairs
+}
+
+/// For each triangle, whether one of its edges is one of the sorted `pairs`
+/// ([`far_boundary_pairs`]).
+pub fn joins_far_pair(triangles: &[[u32; 3]], pairs: &[[u32; 2]]) -> Vec<bool> {
+    triangles
+        .iter()
+        .map(|t| {
+            (0..3).any(|k| {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                pairs.binary_search(&[a.min(b), a.max(b)]).is_ok()
+            })
+        })
+        .collect()
+}
 
 /// The label of each of `n` particles in the mesh `triangles`: the
 /// connected pieces of the mesh through shared vertices (a union-find over
@@ -158,6 +295,115 @@ mod tests {
                 assert!(w, "{t:?} holds the free particle and welds");
             }
         }
+    }
+
+    /// A U of particles (a square lattice of spacing h, arms 3 wide and 8
+    /// high over a base 4 high, 3 columns missing between the arms: a slot 4
+    /// h wide) meshed, then the right arm turned rigidly about the foot of
+    /// its inner face until its top is 0.9 h from the left arm: the new
+    /// alpha-complex has triangles across the slot. The far pairs are all
+    /// between the two arms' inner faces; every triangle across the slot
+    /// joins a far pair and is dropped, every dropped
+    /// triangle is across the slot, and the triangles of the unmoved part
+    /// are all kept. Unmoved, no pair is within reach; on the U's outline
+    /// every particle has its two neighbours one step away.
+    #[test]
+    fn a_u_whose_arms_touch_is_not_welded() {
+        let h = 1.0;
+        let r = 0.8 * h;
+        let mut x: Vec<Point> = Vec::new();
+        for j in 0..12 {
+            for i in 0..9 {
+                let slot = j >= 4 && (3..6).contains(&i);
+                if !slot {
+                    x.push([i as f64 * h, j as f64 * h]);
+                }
+            }
+        }
+        let before = alpha_shape(&x, r, Method::Delaunay).unwrap().triangles;
+        assert_eq!(connected_pieces(x.len(), &before).iter().max(), Some(&0), "one piece");
+        assert!(far_boundary_pairs(&x, &before, 2.0 * r, FAR_STEPS).is_empty());
+        let sin = 3.1 / 7.0;
+        let cos = (1.0f64 - sin * sin).sqrt();
+        let moved: Vec<Point> = x
+            .iter()
+            .map(|p| {
+                if p[0] >= 6.0 * h && p[1] >= 4.0 * h {
+                    let (dx, dy) = (p[0] - 6.0 * h, p[1] - 4.0 * h);
+                    [6.0 * h + cos * dx - sin * dy, 4.0 * h + sin * dx + cos * dy]
+                } else {
+                    *p
+                }
+            })
+            .collect();
+        let pairs = far_boundary_pairs(&moved, &before, 2.0 * r, FAR_STEPS);
+        assert!(pairs.len() >= 3, "{} pairs", pairs.len());
+        for &[i, j] in &pairs {
+            let (a, b) = (x[i as usize], x[j as usize]);
+            let faces = [a[0], b[0]];
+            assert!(faces.contains(&(2.0 * h)) && faces.contains(&(6.0 * h)), "{a:?} {b:?}");
+            assert!(a[1] >= 4.0 * h && b[1] >= 4.0 * h, "{a:?} {b:?}");
+        }
+        let after = alpha_shape(&moved, r, Method::Delaunay).unwrap().triangles;
+        let join = joins_far_pair(&after, &pairs);
+        let canon = |t: &[u32; 3]| {
+            let mut t = *t;
+            t.sort_unstable();
+            t
+        };
+        let across = |t: &[u32; 3]| {
+            let left = t.iter().filter(|&&p| x[p as usize][0] <= 2.0 * h).count();
+            let right = t.iter().filter(|&&p| x[p as usize][0] >= 6.0 * h).count();
+            left > 0 && right > 0
+        };
+        let (mut n_across, mut n_dropped) = (0, 0);
+        let mut kept: Vec<[u32; 3]> = Vec::new();
+        for (t, &j) in after.iter().zip(&join) {
+            if across(t) {
+                n_across += 1;
+                assert!(j, "{t:?} welds the arms and is kept");
+            }
+            if j {
+                n_dropped += 1;
+                assert!(across(t), "{t:?} dropped but not across the slot");
+            } else {
+                kept.push(canon(t));
+            }
+        }
+        assert!(
+            n_across >= 2 && n_dropped >= n_across,
+            "{n_across} across, {n_dropped} dropped"
+        );
+        kept.sort_unstable();
+        for t in &before {
+            if t.iter().all(|&p| moved[p as usize] == x[p as usize]) {
+                assert!(kept.binary_search(&canon(t)).is_ok(), "{t:?} of the unmoved part lost");
+            }
+        }
+        let edges = boundary_edges(&before);
+        let near = boundary_steps(x.len(), &edges, 1);
+        for (i, nb) in near.iter().enumerate() {
+            assert!(nb.is_empty() || nb.len() == 3, "particle {i}: {nb:?}");
+        }
+    }
+
+    /// Boundary edges and steps on small cases: one triangle (its three edges,
+    /// every particle within one step of the others), two triangles sharing
+    /// an edge (the shared edge is not on the boundary; the far corners are
+    /// two steps apart), and a particle on no edge.
+    #[test]
+    fn boundary_edges_and_steps() {
+        assert_eq!(boundary_edges(&[[2, 0, 1]]), vec![[0, 1], [0, 2], [1, 2]]);
+        let two = [[0, 1, 2], [1, 3, 2]];
+        assert_eq!(boundary_edges(&two), vec![[0, 1], [0, 2], [1, 3], [2, 3]]);
+        let s1 = boundary_steps(5, &boundary_edges(&two), 1);
+        assert_eq!(s1[0], vec![0, 1, 2]);
+        assert_eq!(s1[3], vec![1, 2, 3]);
+        assert!(s1[4].is_empty());
+        let s2 = boundary_steps(5, &boundary_edges(&two), 2);
+        assert_eq!(s2[0], vec![0, 1, 2, 3]);
+        assert!(joins_far_pair(&two, &[[0, 3]]) == vec![false, false]);
+        assert!(joins_far_pair(&two, &[[1, 2]]) == vec![true, true]);
     }
 
     /// The invariant on random meshes: after removing the welding triangles

@@ -58,12 +58,41 @@
 //! Pieces are the node-connected components of the step's mesh
 //! ([`particle_labels`]); with `tool.keep_apart` they are the pieces that
 //! came apart and stay apart, so their boundaries face each other.
+//!
+//! # Self-contact (`tool.self_contact`)
+//! [`PieceContact::with_self_contact`] also pairs a boundary particle `p`
+//! with the boundary segments `a -> b` of its **own** piece, except its
+//! neighbours: the segment's triangle holding `p` (`p` is `a`, `b` or `c`:
+//! with `p = c` the activity test above holds, `p` on the closed triangle,
+//! and the gap would be the triangle's height), and every segment with an
+//! end within [`SELF_NEIGHBOUR_STEPS`] step of `p` along the boundary (the
+//! two segments at `p` and the next one on each side: four segments of a
+//! boundary vertex, [`crate::geometry::apart::boundary_steps`] over the
+//! boundary's edges). Why this is enough: a pair is active only with `p`
+//! strictly behind the segment's line and inside the segment's triangle, and
+//! in a mesh with no inverted or overlapping triangle no particle of the
+//! piece other than `c` lies there, so a pair of one piece acts only where
+//! the piece overlaps itself: a straight or curved boundary in tension never
+//! makes contact. The step exclusion keeps a particle from acting on the
+//! segments next to it through a triangle inverted in a Newton iterate (the
+//! element check rejects such an iterate anyway). The energy, residual and
+//! tangent are those of the pairs between pieces. For the sub-increments the
+//! travel of a pair of one piece is the **normal** part `|(d_p - d_q) . n|`
+//! (`n` the segment's unit normal, `q` its ends): a piece turning as a rigid
+//! body moves two of its faces that face each other along each other, which
+//! cannot pass a particle through the segment's triangle; the reach takes the
+//! whole travel, as between pieces.
 
-use crate::geometry::apart::particle_labels;
+use crate::geometry::apart::{boundary_steps, particle_labels};
 use crate::geometry::predicates::orient2d;
 use crate::mechanics::assembly::{Pattern, NONE};
 use crate::mechanics::contact::BodyBoundary;
 use crate::Point;
+
+/// Boundary steps within which a boundary particle's own segments are its
+/// neighbours and never a self-contact pair (module doc, self-contact): the
+/// segments with an end at most this many steps from the particle.
+pub const SELF_NEIGHBOUR_STEPS: u32 = 1;
 
 /// The gap of particle `p` against the segment `a -> b` of triangle
 /// `(a, b, c)` (body on the left) and the projection `s`: `Some((g, s))` when
@@ -135,6 +164,24 @@ impl PieceContact {
     /// step (e.g. `dt v + dt^2/2 a`, or the previous step's increment);
     /// `sub_increments = ceil(t_max / (h/4))` over the pairs, in `[1, 1024]`.
     pub fn new(xi: &[Point], triangles: &[[u32; 3]], eps: f64, h: f64, travel: &[Point]) -> PieceContact {
+        Self::build(xi, triangles, eps, h, travel, false)
+    }
+
+    /// [`PieceContact::new`] with the pairs of each piece with itself as
+    /// well (module doc, self-contact): a boundary particle against the
+    /// boundary segments of its own piece that are not its neighbours.
+    pub fn with_self_contact(xi: &[Point], triangles: &[[u32; 3]], eps: f64, h: f64, travel: &[Point]) -> PieceContact {
+        Self::build(xi, triangles, eps, h, travel, true)
+    }
+
+    fn build(
+        xi: &[Point],
+        triangles: &[[u32; 3]],
+        eps: f64,
+        h: f64,
+        travel: &[Point],
+        self_contact: bool,
+    ) -> PieceContact {
         let n = xi.len();
         let label = particle_labels(n, triangles);
         let body = BodyBoundary::of_mesh(xi, triangles);
@@ -144,6 +191,10 @@ impl PieceContact {
             on_boundary[s[1] as usize] = true;
         }
         let particles: Vec<u32> = (0..n as u32).filter(|&i| on_boundary[i as usize]).collect();
+        let near = self_contact.then(|| {
+            let edges: Vec<[u32; 2]> = body.segments.iter().map(|s| [s[0], s[1]]).collect();
+            boundary_steps(n, &edges, SELF_NEIGHBOUR_STEPS)
+        });
         let dist = |p: Point, q: Point| (p[0] - q[0]).hypot(p[1] - q[1]);
         let t_max = travel.iter().map(|d| d[0].hypot(d[1])).fold(0.0, f64::max);
         let mut pairs = Vec::new();
@@ -160,8 +211,13 @@ impl PieceContact {
                 a[1].max(b[1]) + grow,
             ];
             for &p in &particles {
-                if label[p as usize] == label[s[0] as usize] {
-                    continue;
+                let own = label[p as usize] == label[s[0] as usize];
+                if own {
+                    let Some(near) = &near else { continue };
+                    let close = &near[p as usize];
+                    if s.contains(&p) || close.binary_search(&s[0]).is_ok() || close.binary_search(&s[1]).is_ok() {
+                        continue;
+                    }
                 }
                 let x = xi[p as usize];
                 if x[0] < bb[0] || x[0] > bb[2] || x[1] < bb[1] || x[1] > bb[3] {
@@ -175,7 +231,19 @@ impl PieceContact {
                 let d = dist(x, [a[0] + sp * ex, a[1] + sp * ey]);
                 if d <= 0.5 * h + 2.0 * t {
                     pairs.push([p, s[0], s[1], s[2]]);
-                    worst = worst.max(t);
+                    worst = worst.max(if own {
+                        // The normal part of the relative travel (module doc, self-contact).
+                        let l = l2.sqrt();
+                        [s[0], s[1]]
+                            .iter()
+                            .map(|&q| {
+                                let (dp, dq) = (travel[p as usize], travel[q as usize]);
+                                ((dp[0] - dq[0]) * ey - (dp[1] - dq[1]) * ex).abs() / l
+                            })
+                            .fold(0.0, f64::max)
+                    } else {
+                        t
+                    });
                 }
             }
         }
@@ -325,6 +393,7 @@ impl<'a> PieceTerm<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::apart::boundary_steps;
     use crate::mechanics::contact::segment_fd;
     use crate::testing::Rng;
 
@@ -385,6 +454,99 @@ mod tests {
         assert!(node_segment_gap([-0.01, 0.1], a, b, c).is_none(), "s < 0");
         assert!(node_segment_gap([0.5, 0.5], a, b, c).is_some(), "on edge b -> c");
         assert!(node_segment_gap([0.5, 0.1], a, a, c).is_none(), "degenerate segment");
+    }
+
+    /// Self-contact's pairs on one block (a 6 x 4 lattice, two triangles a
+    /// cell) with a wide predicted travel: pairs of the piece with itself
+    /// exist (none without the switch), none has its particle on the
+    /// segment's triangle or within one boundary step of the segment's ends,
+    /// and at the lattice's positions none is active. A block's own lattice
+    /// with the reach widened by a travel of the spacing alternating in sign.
+    #[test]
+    fn self_pairs_skip_the_neighbours() {
+        let h = 0.25;
+        let (nx, ny) = (6usize, 4usize);
+        let x: Vec<Point> = (0..=ny)
+            .flat_map(|j| (0..=nx).map(move |i| [i as f64 * h, j as f64 * h]))
+            .collect();
+        let id = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
+        let mut tris = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                tris.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                tris.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        let travel: Vec<Point> = (0..x.len())
+            .map(|i| if i % 2 == 0 { [h, 0.0] } else { [0.0, -h] })
+            .collect();
+        assert!(PieceContact::new(&x, &tris, 1.0, h, &travel).pairs.is_empty());
+        let pc = PieceContact::with_self_contact(&x, &tris, 1.0, h, &travel);
+        assert!(pc.pairs.len() > 30, "{} pairs", pc.pairs.len());
+        let body = BodyBoundary::of_mesh(&x, &tris);
+        let edges: Vec<[u32; 2]> = body.segments.iter().map(|s| [s[0], s[1]]).collect();
+        let near = boundary_steps(x.len(), &edges, 1);
+        for q in &pc.pairs {
+            let [p, a, b, c] = *q;
+            assert!(p != a && p != b && p != c, "{q:?}");
+            assert!(
+                !near[p as usize].contains(&a) && !near[p as usize].contains(&b),
+                "{q:?}"
+            );
+            // On a straight side two steps away the segment is a spacing from p or more.
+            let (pa, pb) = (x[p as usize], x[a as usize]);
+            assert!((pa[0] - pb[0]).hypot(pa[1] - pb[1]) >= h - 1e-12, "{q:?}");
+        }
+        assert_eq!(pc.state(&x).n_active, 0);
+        // The lattice's positions moved by a rigid turn of 40 deg: still none active.
+        let (co, si) = (40f64.to_radians().cos(), 40f64.to_radians().sin());
+        let turned: Vec<Point> = x
+            .iter()
+            .map(|p| [co * p[0] - si * p[1] + 3.0, si * p[0] + co * p[1]])
+            .collect();
+        assert_eq!(pc.state(&turned).n_active, 0);
+    }
+
+    /// The term of a pair of one piece is the same function as between
+    /// pieces: at the pairs of the folded lattice (the top row pushed down
+    /// through the row below it) the active pairs' residual and tangent match
+    /// central differences.
+    #[test]
+    fn self_pair_term_matches_finite_differences() {
+        let h = 1.0;
+        // A strip 6 long, 2 high, its top-right particles folded back over the
+        // strip's top: (5,2) and (6,2) moved to (2.5, 1.9) and (1.5, 1.9).
+        let mut x: Vec<Point> = (0..=2)
+            .flat_map(|j| (0..=6).map(move |i| [i as f64 * h, j as f64 * h]))
+            .collect();
+        let id = |i: usize, j: usize| (j * 7 + i) as u32;
+        let mut tris = Vec::new();
+        for j in 0..2 {
+            for i in 0..6 {
+                tris.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                tris.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        let mut travel = vec![[0.0; 2]; x.len()];
+        travel[id(6, 2) as usize] = [-4.6, -0.15];
+        let pc_wide = PieceContact::with_self_contact(&x, &tris, 1.0, h, &travel);
+        x[id(6, 2) as usize] = [1.6, 1.85];
+        let eps = 7.0e2;
+        let mut n = 0;
+        for q in &pc_wide.pairs {
+            let [p, a, b, c] = q.map(|i| x[i as usize]);
+            if node_segment_gap(p, a, b, c).is_none() {
+                continue;
+            }
+            n += 1;
+            let (_, r, k) = node_segment_term(p, a, b, eps);
+            let u = [a[0], a[1], b[0], b[1], p[0], p[1]];
+            segment_fd::check_term(u, r, k, eps, |u| {
+                node_segment_term([u[4], u[5]], [u[0], u[1]], [u[2], u[3]], eps)
+            });
+        }
+        assert!(n >= 1, "the folded particle is in a triangle of its own piece");
+        assert!(PieceContact { eps, ..pc_wide }.state(&x).n_active >= 1);
     }
 
     /// A unit square beside a taller one with a gap: the pairs join

@@ -175,6 +175,7 @@ pub fn run(input: &Loaded, opts: &DetectOptions, cache: &mut GeomCache) -> Resul
         previous_mesh_area: area_before,
     }
     .write(&mut out);
+    self_apart(input, &mut out, &scene, &x, r)?;
 
     let max_stretch = stretch.iter().copied().fold(f64::NAN, f64::max);
     let report = Report {
@@ -296,6 +297,30 @@ fn piece_before(input: &State, out: &mut State, scene: &Scene, n: usize) -> Resu
     let label = crate::geometry::apart::particle_labels(n, &tris);
     let label: Vec<i64> = label.into_iter().map(i64::from).collect();
     out.set_i64(boundary::PIECE_BEFORE.path, &label);
+    Ok(())
+}
+
+/// With `tool.self_contact` (docs/method.md §7 (self-contact)): the pairs of
+/// boundary particles of one piece of the input's mesh (the mesh the step
+/// starts from) within `2 r` of each other at the positions `x`, not joined
+/// by an edge of it and more than [`crate::geometry::apart::FAR_STEPS`]
+/// boundary steps apart ([`crate::geometry::apart::far_boundary_pairs`]), as
+/// `/boundary/self_apart`, for the mesh stage to drop the triangles that
+/// would join them. Nothing without the switch or without an input mesh.
+fn self_apart(input: &State, out: &mut State, scene: &Scene, x: &[Point], r: f64) -> Result<()> {
+    if !scene.tool.as_ref().is_some_and(|t| t.self_contact) || !input.has_key(mesh::TRIANGLES) {
+        return Ok(());
+    }
+    let n = x.len();
+    let tris = input.field(mesh::TRIANGLES, n).map_err(Error::Input)?;
+    if tris.iter().flatten().any(|&i| i as usize >= n) {
+        return Err(Error::Input(format!(
+            "{} does not match {n} particles",
+            mesh::TRIANGLES.path
+        )));
+    }
+    let pairs = crate::geometry::apart::far_boundary_pairs(x, &tris, 2.0 * r, crate::geometry::apart::FAR_STEPS);
+    out.set_index_rows(boundary::SELF_APART.path, &pairs);
     Ok(())
 }
 

@@ -50,6 +50,7 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
     } = built?;
     let (tris, neighbors, cut_off) = tool_cut(&scene, step as u32, &x, tris, neighbors)?;
     let (tris, neighbors, kept_apart) = keep_apart(input, &scene, x.len(), tris, neighbors)?;
+    let (tris, neighbors, kept_apart) = self_apart(input, x.len(), tris, neighbors, kept_apart)?;
     let released = release(input, x.len(), &tris)?;
     let figures = topology::triangle_figures(&x, &tris);
     let rep = topology::mesh_report_with_figures(&x, &tris, &neighbors, &figures, &segs);
@@ -92,6 +93,7 @@ pub fn run(input: Loaded, cache: &GeomCache) -> Result<(Loaded, Report)> {
         out.set_index_rows(mesh::KEPT_APART.path, welds);
         out.set_attr(mesh::GROUP, mesh::N_KEPT_APART, Attr::I64(welds.len() as i64));
     }
+    out.remove_group(boundary::SELF_APART.path);
     if let Some(v) = &released {
         out.set_points(particles::V.path, v);
         out.remove_group(boundary::V_MATERIAL.path);
@@ -247,6 +249,39 @@ fn keep_apart(input: &State, scene: &Scene, n: usize, tris: Vec<[u32; 3]>, neigh
     let weld = apart::welding(&tris, &label);
     let (kept, kept_neighbors, removed) = remove_flagged(tris, &neighbors, &weld);
     Ok((kept, kept_neighbors, Some(removed)))
+}
+
+/// Faces of one piece far apart along its boundary are not welded
+/// (docs/method.md §7 (self-contact), `tool.self_contact`): with
+/// `/boundary/self_apart` (written by detect), the triangles with an edge on
+/// one of its pairs are removed ([`apart::joins_far_pair`]) and added to the
+/// kept-apart triangles `kept`. Without the dataset everything as it is.
+fn self_apart(
+    input: &State,
+    n: usize,
+    tris: Vec<[u32; 3]>,
+    neighbors: Vec<[u32; 3]>,
+    kept: Option<Vec<[u32; 3]>>,
+) -> Result<Cut> {
+    if !input.has_key(boundary::SELF_APART) {
+        return Ok((tris, neighbors, kept));
+    }
+    let mut pairs = input.field(boundary::SELF_APART, n).map_err(Error::Input)?;
+    if pairs.iter().flatten().any(|&i| i as usize >= n) {
+        return Err(Error::Input(format!(
+            "{}: a particle index outside 0 .. {n}",
+            boundary::SELF_APART.path
+        )));
+    }
+    for p in pairs.iter_mut() {
+        *p = [p[0].min(p[1]), p[0].max(p[1])];
+    }
+    pairs.sort_unstable();
+    let join = apart::joins_far_pair(&tris, &pairs);
+    let (kept_tris, kept_neighbors, removed) = remove_flagged(tris, &neighbors, &join);
+    let mut all = kept.unwrap_or_default();
+    all.extend(removed);
+    Ok((kept_tris, kept_neighbors, Some(all)))
 }
 
 /// A particle that leaves the mesh keeps the velocity of the material

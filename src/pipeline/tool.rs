@@ -78,7 +78,9 @@ pub fn predicted_travel(n: usize, dt: Option<f64>, v: Option<&[Point]>, previous
 /// Contact between the pieces of a step's mesh (docs/method.md §7 (contact between pieces)) with
 /// `tool.contact_pieces`: the pairs of the mesh `triangles` at `xi` with the
 /// tool's penalty and spacing ([`StepContact::eps`], [`StepContact::spacing`])
-/// and the predicted `travel` ([`predicted_travel`]); `None` without the switch.
+/// and the predicted `travel` ([`predicted_travel`]), with the pairs of a
+/// piece with itself under `tool.self_contact` (docs/method.md §7
+/// (self-contact)); `None` without the switch.
 pub fn piece_contact(
     tool: &scene::Tool,
     c: &StepContact,
@@ -86,6 +88,11 @@ pub fn piece_contact(
     triangles: &[[u32; 3]],
     travel: &[Point],
 ) -> Option<PieceContact> {
-    tool.contact_pieces
-        .then(|| PieceContact::new(xi, triangles, c.eps, c.spacing, travel))
+    tool.contact_pieces.then(|| {
+        if tool.self_contact {
+            PieceContact::with_self_contact(xi, triangles, c.eps, c.spacing, travel)
+        } else {
+            PieceContact::new(xi, triangles, c.eps, c.spacing, travel)
+        }
+    })
 }

@@ -695,6 +695,13 @@ pub struct Tool {
     /// another, frictionless penalty. Needs `keep_apart`. Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub contact_pieces: bool,
+    /// Contact of a piece with itself (docs/method.md §7 (self-contact)):
+    /// with `contact_pieces`, a boundary particle also against the boundary
+    /// segments of its own piece more than two boundary steps away, and the
+    /// mesh stage drops the triangles that would join two faces of one piece
+    /// far apart along its boundary. Needs `contact_pieces`. Default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub self_contact: bool,
     /// A particle that leaves the mesh keeps the velocity of the material
     /// around it (docs/method.md §13 (released particles)) instead of its own last Newmark
     /// velocity. Needs `solver.dynamics = "bossak"`. Default false.

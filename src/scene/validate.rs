@@ -694,6 +694,12 @@ fn validate_tool(c: &Check, t: &Tool) -> Result<(), SceneError> {
             "needs tool.keep_apart = true (without it the pieces that touch are meshed into one)",
         ));
     }
+    if t.self_contact && !t.contact_pieces {
+        return Err(c.err(
+            "tool.self_contact",
+            "needs tool.contact_pieces = true (self-contact is the contact between pieces within one piece)",
+        ));
+    }
     validate_keyframes(c, t)?;
     Ok(())
 }
@@ -923,7 +929,20 @@ mod tests {
         let e = parse("release_material = \"yes\"", "").unwrap_err().to_string();
         assert!(e.contains("release_material"), "{e}");
         let plain = parse("", "").unwrap().tool.unwrap();
-        assert!(!plain.contact_pieces && !plain.release_material);
+        assert!(!plain.contact_pieces && !plain.release_material && !plain.self_contact);
+        let t = parse("keep_apart = true\ncontact_pieces = true\nself_contact = true", "")
+            .unwrap_or_else(|e| panic!("{e}"))
+            .tool
+            .unwrap();
+        assert!(t.self_contact);
+        let e = parse("keep_apart = true\nself_contact = true", "")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("tool.self_contact") && e.contains("contact_pieces"), "{e}");
+        let e = parse("keep_apart = true\ncontact_pieces = true\nself_contact = 2", "")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("self_contact"), "{e}");
     }
 
     /// `[[tool.keyframe]]` and `tool.friction`: the accepted form, and one

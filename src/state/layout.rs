@@ -211,6 +211,11 @@ pub mod boundary {
     /// mesh (mesh removes it): per particle, the velocity of the material
     /// around it in the mesh the step starts from (docs/method.md §13 (released particles)).
     pub const V_MATERIAL: Key<Point> = Key::new("/boundary/v_material");
+    /// Scenes with `tool.self_contact` only, between detect and mesh (mesh
+    /// removes it): the pairs of boundary particles of one piece of the mesh
+    /// the step starts from that are far apart along its boundary and within
+    /// `2 r` of each other (docs/method.md §7 (self-contact)).
+    pub const SELF_APART: Key<Rows<2>> = Key::new("/boundary/self_apart");
 }
 
 /// `/mesh`: the alpha-complex.

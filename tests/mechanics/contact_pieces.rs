@@ -44,7 +44,7 @@ fn pressed(x: &[Point], na: usize, d: f64) -> Vec<Prescribed> {
 
 /// The largest depth of a particle of one block inside a triangle of the
 /// other (distance to that block's nearest boundary edge), by brute force.
-fn largest_depth(x: &[Point], tris: &[[u32; 3]], na: usize) -> f64 {
+pub(crate) fn largest_depth(x: &[Point], tris: &[[u32; 3]], na: usize) -> f64 {
     let block = |i: u32| (i as usize) < na;
     let orient = |a: Point, b: Point, p: Point| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
     let mut edges: Vec<[u32; 2]> = Vec::new();

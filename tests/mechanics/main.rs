@@ -3,7 +3,7 @@
 //! and the multi-step projection error (`convergence`), Newton's behaviour
 //! and robustness (`robust`), a size/timing probe (`perf`), rigid-tool
 //! contact on a block (`contact_block`) and through `pfem run`
-//! (`contact_run`). Helpers in `support`.
+//! (`contact_run`), contact of a piece with itself (`contact_self`). Helpers in `support`.
 
 mod support;
 
@@ -14,6 +14,7 @@ mod contact_friction;
 mod contact_hertz;
 mod contact_pieces;
 mod contact_run;
+mod contact_self;
 mod convergence;
 mod dynamics;
 mod fbar;
