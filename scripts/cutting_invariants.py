@@ -9,10 +9,16 @@ both also as a fraction of the spacing h. Between the mesh's pieces (its
 node-connected components; tool.contact_pieces, docs/method.md §7.6): the
 number of pieces, of free particles (in no triangle), and the largest depth
 of a particle inside a triangle of another piece (its distance to that
-piece's nearest boundary segment; 0 if none).
+piece's nearest boundary segment; 0 if none). Self-welds
+(tool.self_contact, docs/method.md §7): the edges of a step's mesh that
+were not edges of the step before and join two particles that were on the
+boundary of one piece of it more than 8 boundary steps apart (the
+breadth-first distance over its boundary edges): two faces of one piece
+meshed together.
 
     cutting_invariants.py RUN_DIR --spacing 0.25 [--csv]
 """
+import collections
 import argparse
 import glob
 import os
@@ -116,6 +122,40 @@ def piece_penetration(x, tris):
     return n_pieces, int((label < 0).sum()), worst
 
 
+FAR_STEPS = 8
+
+
+def self_welds(prev_tris, tris, far=FAR_STEPS):
+    """Edges of `tris` not in `prev_tris` joining boundary particles of one
+    piece of `prev_tris` more than `far` boundary steps apart, as (a, b) rows."""
+    if not prev_tris.size or not tris.size:
+        return np.zeros((0, 2), np.int64)
+    n = int(max(prev_tris.max(), tris.max())) + 1
+    label = pieces_of(n, prev_tris)
+    adj = collections.defaultdict(list)
+    for a, b in boundary_segments(prev_tris):
+        adj[int(a)].append(int(b))
+        adj[int(b)].append(int(a))
+
+    def edges(t):
+        return np.unique(np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1), axis=0)
+
+    old = set(map(tuple, edges(prev_tris).tolist()))
+    near = {}
+    out = []
+    for a, b in edges(tris).tolist():
+        if (a, b) in old or a not in adj or b not in adj or label[a] != label[b]:
+            continue
+        if a not in near:
+            seen, front = {a}, [a]
+            for _ in range(far):
+                front = [r for q in front for r in adj[q] if r not in seen and not seen.add(r)]
+            near[a] = seen
+        if b not in near[a]:
+            out.append((a, b))
+    return np.array(out, np.int64).reshape(-1, 2)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run")
@@ -126,6 +166,7 @@ def main():
     if not files:
         sys.exit(f"{args.run}: no step files")
     rows = []
+    prev = np.zeros((0, 3), np.int64)
     for f in files:
         with h5py.File(f, "r") as h:
             if "contact/polygon" not in h:
@@ -135,11 +176,12 @@ def main():
             poly = h["contact/polygon"][()]
             gap = float(h["contact/gap"][()].max()) if h["contact/gap"].size else 0.0
         step = int(os.path.basename(f)[5:9])
-        rows.append((step, gap, corner_depth(poly, x, tris)) + piece_penetration(x, tris))
+        rows.append((step, gap, corner_depth(poly, x, tris)) + piece_penetration(x, tris) + (len(self_welds(prev, tris)),))
+        prev = tris
     if args.csv:
-        print("step,max_penetration,max_corner_depth,pieces,free,max_piece_penetration")
+        print("step,max_penetration,max_corner_depth,pieces,free,max_piece_penetration,self_welds")
         for r in rows:
-            print(f"{r[0]},{r[1]:.6e},{r[2]:.6e},{r[3]},{r[4]},{r[5]:.6e}")
+            print(f"{r[0]},{r[1]:.6e},{r[2]:.6e},{r[3]},{r[4]},{r[5]:.6e},{r[6]}")
     h = args.spacing
     gmax = max(rows, key=lambda r: r[1])
     cmax = max(rows, key=lambda r: r[2])
@@ -151,7 +193,9 @@ def main():
         f"steps with a corner deeper than 1 % of h: {len(inside)}"
         + (f" (first {inside[0]})" if inside else "")
         + f"; largest penetration between pieces {pmax[5]:.3e} ({100 * pmax[5] / h:.2f} % of h) at step {pmax[0]}; "
-        f"most pieces {max(r[3] for r in rows)}, most free particles {max(r[4] for r in rows)}"
+        f"most pieces {max(r[3] for r in rows)}, most free particles {max(r[4] for r in rows)}; "
+        f"self-welds {sum(r[6] for r in rows)} (in {sum(1 for r in rows if r[6])} steps"
+        + (f", first at step {next(r[0] for r in rows if r[6])})" if any(r[6] for r in rows) else ")")
     )
 
 

@@ -62,26 +62,49 @@
 //! # Self-contact (`tool.self_contact`)
 //! [`PieceContact::with_self_contact`] also pairs a boundary particle `p`
 //! with the boundary segments `a -> b` of its **own** piece, except its
-//! neighbours: the segment's triangle holding `p` (`p` is `a`, `b` or `c`:
-//! with `p = c` the activity test above holds, `p` on the closed triangle,
-//! and the gap would be the triangle's height), and every segment with an
-//! end within [`SELF_NEIGHBOUR_STEPS`] step of `p` along the boundary (the
-//! two segments at `p` and the next one on each side: four segments of a
-//! boundary vertex, [`crate::geometry::apart::boundary_steps`] over the
-//! boundary's edges). Why this is enough: a pair is active only with `p`
-//! strictly behind the segment's line and inside the segment's triangle, and
-//! in a mesh with no inverted or overlapping triangle no particle of the
-//! piece other than `c` lies there, so a pair of one piece acts only where
-//! the piece overlaps itself: a straight or curved boundary in tension never
-//! makes contact. The step exclusion keeps a particle from acting on the
+//! neighbours: the segments of the triangle holding `p` (`p` one of `a`,
+//! `b`, `c`) and every segment with an end within [`SELF_NEIGHBOUR_STEPS`]
+//! (1) step of `p` along the boundary
+//! ([`crate::geometry::apart::boundary_steps`], the breadth-first distance
+//! over the boundary's edges): the two segments at `p` and the next one on
+//! each side. Why this is enough: a pair is active only with `p` strictly
+//! behind the segment's line and inside the segment's triangle, and in a
+//! mesh with no inverted or overlapping triangle no particle of the piece
+//! but `c` lies there (with `p = c` the closed-triangle test holds and the
+//! gap would be the triangle's height), so a pair of one piece acts only
+//! where the piece overlaps itself, and a boundary in tension, straight or
+//! curved, never makes contact. The step beyond keeps a particle off the
 //! segments next to it through a triangle inverted in a Newton iterate (the
-//! element check rejects such an iterate anyway). The energy, residual and
-//! tangent are those of the pairs between pieces. For the sub-increments the
-//! travel of a pair of one piece is the **normal** part `|(d_p - d_q) . n|`
-//! (`n` the segment's unit normal, `q` its ends): a piece turning as a rigid
-//! body moves two of its faces that face each other along each other, which
-//! cannot pass a particle through the segment's triangle; the reach takes the
-//! whole travel, as between pieces.
+//! element check rejects such an iterate anyway). A larger exclusion (the
+//! mesh stage's 8 steps, [`crate::geometry::apart::FAR_STEPS`]) would let
+//! the faces of a closed kerf overlap unresisted within 4 spacings of its
+//! root (measured on the U of `tests/mechanics/contact_self.rs`: 1.3e-3
+//! deep against the contact's 3.5e-6). The energy, residual and tangent are
+//! those of the pairs between pieces.
+//!
+//! The reach of a pair of one piece is **swept**: the segment `a -> b`
+//! comes within `h/2` of a path `x_p -> x_p + d_p - d_q` of the particle
+//! relative to one of the segment's ends `q`. Not the distance within
+//! `h/2 + 2 t` of pairs between pieces: the Newmark velocity of a particle
+//! the blade has just moved is noise (`dt v` up to 2.9 mm against the
+//! blade's 0.2 mm a step in the dynamic vertical cut at 0.125), and with
+//! that reach such a particle paired with every segment of its piece within
+//! twice that distance and asked for ~100 sub-increments a step
+//! (docs/cutting-failures.md). For the sub-increments the travel of such a
+//! pair is its **approach**, `max(0, -(d_p - d_q) . n)` (`n` the segment's
+//! outward unit normal, `q` its ends): faces that slide along each other,
+//! or a particle that moves away from the segment's body (out through it
+//! from inside, as a particle of the piece does whose path crosses the
+//! piece), cannot carry it into the segment's triangle. A pair within
+//! [`crate::geometry::apart::FAR_STEPS`] (8) boundary steps asks for no
+//! sub-increment at all: there the two faces are the sides of a notch (the
+//! blade's tip between the kerf's faces, where the tool's cut removed the
+//! triangles), whose particles' noisy velocities (0.2 to 0.6 mm a step
+//! towards each other under the tip, measured) asked for 7 to 20
+//! sub-increments a step, and every extra sub-increment moved the cut at the
+//! tip (the solution with the sharp tool depends on the load path) until the
+//! run's kinetic energy grew thirty-fold; the pairs still act when the faces
+//! overlap, and the alpha shape may weld a notch within those steps anyway.
 
 use crate::geometry::apart::{boundary_steps, particle_labels};
 use crate::geometry::predicates::orient2d;
@@ -91,8 +114,33 @@ use crate::Point;
 
 /// Boundary steps within which a boundary particle's own segments are its
 /// neighbours and never a self-contact pair (module doc, self-contact): the
-/// segments with an end at most this many steps from the particle.
+/// segments with an end at most this many steps from the particle: the
+/// two segments at a boundary particle and the next one on each side.
 pub const SELF_NEIGHBOUR_STEPS: u32 = 1;
+
+/// The distance between the segments `p -> q` and `a -> b` (0 when they
+/// cross): the smallest of the four end-to-segment distances otherwise.
+fn segment_distance(p: Point, q: Point, a: Point, b: Point) -> f64 {
+    let cross = |o: Point, u: Point, v: Point| (u[0] - o[0]) * (v[1] - o[1]) - (u[1] - o[1]) * (v[0] - o[0]);
+    let (d1, d2, d3, d4) = (cross(a, b, p), cross(a, b, q), cross(p, q, a), cross(p, q, b));
+    if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+        return 0.0;
+    }
+    let to_segment = |v: Point, s0: Point, s1: Point| {
+        let (ex, ey) = (s1[0] - s0[0], s1[1] - s0[1]);
+        let l2 = ex * ex + ey * ey;
+        let t = if l2 > 0.0 {
+            (((v[0] - s0[0]) * ex + (v[1] - s0[1]) * ey) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (s0[0] + t * ex - v[0]).hypot(s0[1] + t * ey - v[1])
+    };
+    to_segment(p, a, b)
+        .min(to_segment(q, a, b))
+        .min(to_segment(a, p, q))
+        .min(to_segment(b, p, q))
+}
 
 /// The gap of particle `p` against the segment `a -> b` of triangle
 /// `(a, b, c)` (body on the left) and the projection `s`: `Some((g, s))` when
@@ -193,7 +241,10 @@ impl PieceContact {
         let particles: Vec<u32> = (0..n as u32).filter(|&i| on_boundary[i as usize]).collect();
         let near = self_contact.then(|| {
             let edges: Vec<[u32; 2]> = body.segments.iter().map(|s| [s[0], s[1]]).collect();
-            boundary_steps(n, &edges, SELF_NEIGHBOUR_STEPS)
+            (
+                boundary_steps(n, &edges, SELF_NEIGHBOUR_STEPS),
+                boundary_steps(n, &edges, crate::geometry::apart::FAR_STEPS),
+            )
         });
         let dist = |p: Point, q: Point| (p[0] - q[0]).hypot(p[1] - q[1]);
         let t_max = travel.iter().map(|d| d[0].hypot(d[1])).fold(0.0, f64::max);
@@ -212,12 +263,17 @@ impl PieceContact {
             ];
             for &p in &particles {
                 let own = label[p as usize] == label[s[0] as usize];
+                let mut far = true;
                 if own {
-                    let Some(near) = &near else { continue };
-                    let close = &near[p as usize];
-                    if s.contains(&p) || close.binary_search(&s[0]).is_ok() || close.binary_search(&s[1]).is_ok() {
+                    let Some((near, within)) = &near else { continue };
+                    let has = |v: &Vec<Vec<u32>>| {
+                        let v = &v[p as usize];
+                        v.binary_search(&s[0]).is_ok() || v.binary_search(&s[1]).is_ok()
+                    };
+                    if s.contains(&p) || has(near) {
                         continue;
                     }
+                    far = !has(within);
                 }
                 let x = xi[p as usize];
                 if x[0] < bb[0] || x[0] > bb[2] || x[1] < bb[1] || x[1] > bb[3] {
@@ -229,16 +285,31 @@ impl PieceContact {
                     .fold(0.0, f64::max);
                 let sp = (((x[0] - a[0]) * ex + (x[1] - a[1]) * ey) / l2).clamp(0.0, 1.0);
                 let d = dist(x, [a[0] + sp * ex, a[1] + sp * ey]);
-                if d <= 0.5 * h + 2.0 * t {
+                let reach = if own {
+                    // The swept reach of a pair of one piece (module doc, self-contact).
+                    let dp = travel[p as usize];
+                    [s[0], s[1]].iter().any(|&q| {
+                        let dq = travel[q as usize];
+                        let end = [x[0] + dp[0] - dq[0], x[1] + dp[1] - dq[1]];
+                        segment_distance(x, end, a, b) <= 0.5 * h
+                    })
+                } else {
+                    d <= 0.5 * h + 2.0 * t
+                };
+                if reach {
                     pairs.push([p, s[0], s[1], s[2]]);
-                    worst = worst.max(if own {
+                    worst = worst.max(if !far {
+                        // Near a notch's root: no sub-increments (module doc, self-contact).
+                        0.0
+                    } else if own {
                         // The normal part of the relative travel (module doc, self-contact).
                         let l = l2.sqrt();
                         [s[0], s[1]]
                             .iter()
                             .map(|&q| {
                                 let (dp, dq) = (travel[p as usize], travel[q as usize]);
-                                ((dp[0] - dq[0]) * ey - (dp[1] - dq[1]) * ex).abs() / l
+                                // Against the outward normal (ey, -ex) / l: towards the body.
+                                (-((dp[0] - dq[0]) * ey - (dp[1] - dq[1]) * ex) / l).max(0.0)
                             })
                             .fold(0.0, f64::max)
                     } else {
@@ -456,16 +527,21 @@ mod tests {
         assert!(node_segment_gap([0.5, 0.1], a, a, c).is_none(), "degenerate segment");
     }
 
-    /// Self-contact's pairs on one block (a 6 x 4 lattice, two triangles a
-    /// cell) with a wide predicted travel: pairs of the piece with itself
-    /// exist (none without the switch), none has its particle on the
-    /// segment's triangle or within one boundary step of the segment's ends,
-    /// and at the lattice's positions none is active. A block's own lattice
-    /// with the reach widened by a travel of the spacing alternating in sign.
+    /// Self-contact's pairs on one block (a 12 x 4 lattice of spacing h,
+    /// two triangles a cell; 32 boundary steps around). Still: no pair (no
+    /// segment within h/2 of a particle more than one step away). With the top
+    /// row's particles predicted to travel down through the block: pairs of
+    /// the piece with itself (none without the switch), each a top particle
+    /// against a bottom segment or the reverse (the travel is relative), none within 8 boundary steps or on the
+    /// segment's triangle, and no sub-increment (the paths cross the block
+    /// from inside); none active at the lattice's positions, nor after
+    /// a rigid turn. A particle predicted to travel far along the top face
+    /// (the noise of a Newmark velocity) asks for no sub-increment (its
+    /// travel is along the segments its path meets).
     #[test]
     fn self_pairs_skip_the_neighbours() {
         let h = 0.25;
-        let (nx, ny) = (6usize, 4usize);
+        let (nx, ny) = (12usize, 4usize);
         let x: Vec<Point> = (0..=ny)
             .flat_map(|j| (0..=nx).map(move |i| [i as f64 * h, j as f64 * h]))
             .collect();
@@ -477,15 +553,21 @@ mod tests {
                 tris.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
             }
         }
-        let travel: Vec<Point> = (0..x.len())
-            .map(|i| if i % 2 == 0 { [h, 0.0] } else { [0.0, -h] })
+        let still = vec![[0.0; 2]; x.len()];
+        assert!(PieceContact::with_self_contact(&x, &tris, 1.0, h, &still)
+            .pairs
+            .is_empty());
+        let top = |i: u32| x[i as usize][1] == ny as f64 * h;
+        let bottom = |i: u32| x[i as usize][1] == 0.0;
+        let travel: Vec<Point> = (0..x.len() as u32)
+            .map(|i| if top(i) { [0.0, -1.2] } else { [0.0, 0.0] })
             .collect();
         assert!(PieceContact::new(&x, &tris, 1.0, h, &travel).pairs.is_empty());
         let pc = PieceContact::with_self_contact(&x, &tris, 1.0, h, &travel);
-        assert!(pc.pairs.len() > 30, "{} pairs", pc.pairs.len());
+        assert!(pc.pairs.len() >= 5, "{} pairs", pc.pairs.len());
         let body = BodyBoundary::of_mesh(&x, &tris);
         let edges: Vec<[u32; 2]> = body.segments.iter().map(|s| [s[0], s[1]]).collect();
-        let near = boundary_steps(x.len(), &edges, 1);
+        let near = boundary_steps(x.len(), &edges, SELF_NEIGHBOUR_STEPS);
         for q in &pc.pairs {
             let [p, a, b, c] = *q;
             assert!(p != a && p != b && p != c, "{q:?}");
@@ -493,18 +575,24 @@ mod tests {
                 !near[p as usize].contains(&a) && !near[p as usize].contains(&b),
                 "{q:?}"
             );
-            // On a straight side two steps away the segment is a spacing from p or more.
-            let (pa, pb) = (x[p as usize], x[a as usize]);
-            assert!((pa[0] - pb[0]).hypot(pa[1] - pb[1]) >= h - 1e-12, "{q:?}");
         }
+        let across =
+            |q: &&[u32; 4]| (top(q[0]) && bottom(q[1]) && bottom(q[2])) || (bottom(q[0]) && top(q[1]) && top(q[2]));
+        assert!(pc.pairs.iter().filter(across).count() >= 5);
+        // Every path runs through the block from inside: no approach from
+        // outside, no sub-increment.
+        assert_eq!(pc.sub_increments, 1);
         assert_eq!(pc.state(&x).n_active, 0);
-        // The lattice's positions moved by a rigid turn of 40 deg: still none active.
         let (co, si) = (40f64.to_radians().cos(), 40f64.to_radians().sin());
         let turned: Vec<Point> = x
             .iter()
             .map(|p| [co * p[0] - si * p[1] + 3.0, si * p[0] + co * p[1]])
             .collect();
         assert_eq!(pc.state(&turned).n_active, 0);
+        let mut noise = still.clone();
+        noise[id(6, ny) as usize] = [2.9, 0.0];
+        let along = PieceContact::with_self_contact(&x, &tris, 1.0, h, &noise);
+        assert_eq!(along.sub_increments, 1);
     }
 
     /// The term of a pair of one piece is the same function as between
@@ -514,23 +602,24 @@ mod tests {
     #[test]
     fn self_pair_term_matches_finite_differences() {
         let h = 1.0;
-        // A strip 6 long, 2 high, its top-right particles folded back over the
-        // strip's top: (5,2) and (6,2) moved to (2.5, 1.9) and (1.5, 1.9).
+        // A strip 14 long, 2 high, its top-right particle predicted to travel
+        // back over the strip's top and put there, at (1.6, 1.85), inside a
+        // triangle of the top face 12 boundary steps away.
         let mut x: Vec<Point> = (0..=2)
-            .flat_map(|j| (0..=6).map(move |i| [i as f64 * h, j as f64 * h]))
+            .flat_map(|j| (0..=14).map(move |i| [i as f64 * h, j as f64 * h]))
             .collect();
-        let id = |i: usize, j: usize| (j * 7 + i) as u32;
+        let id = |i: usize, j: usize| (j * 15 + i) as u32;
         let mut tris = Vec::new();
         for j in 0..2 {
-            for i in 0..6 {
+            for i in 0..14 {
                 tris.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
                 tris.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
             }
         }
         let mut travel = vec![[0.0; 2]; x.len()];
-        travel[id(6, 2) as usize] = [-4.6, -0.15];
-        let pc_wide = PieceContact::with_self_contact(&x, &tris, 1.0, h, &travel);
-        x[id(6, 2) as usize] = [1.6, 1.85];
+        travel[id(14, 2) as usize] = [-12.4, -0.15];
+        let pc_wide = PieceContact::with_self_contact(&x, &tris, 1.0, 0.5 * h, &travel);
+        x[id(14, 2) as usize] = [1.6, 1.85];
         let eps = 7.0e2;
         let mut n = 0;
         for q in &pc_wide.pairs {
@@ -546,6 +635,9 @@ mod tests {
             });
         }
         assert!(n >= 1, "the folded particle is in a triangle of its own piece");
+        // It approaches the top face from outside by 0.15: 2 sub-increments of
+        // a quarter of the spacing 0.5 given to the search.
+        assert_eq!(pc_wide.sub_increments, 2);
         assert!(PieceContact { eps, ..pc_wide }.state(&x).n_active >= 1);
     }
 

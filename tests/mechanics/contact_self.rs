@@ -146,10 +146,12 @@ fn a_boundary_in_tension_makes_no_contact() {
     ];
     for (name, x, tris, presc) in cases {
         let f_old = vec![Mat2::identity(); tris.len()];
-        // A travel of a spacing per particle, alternating in sign: relative
-        // travel 2 h, the reach h/2 + 4 h takes in many pairs of one piece.
+        // A predicted travel alternating in sign from particle to particle,
+        // across the kerf (the U) or the block's height (the block), so
+        // that the swept reach takes in pairs of one piece.
+        let amp = if name == "U pulled apart" { [H, 0.0] } else { [0.0, 0.6] };
         let travel: Vec<Point> = (0..x.len())
-            .map(|i| if i % 2 == 0 { [H, 0.0] } else { [-H, 0.0] })
+            .map(|i| if i % 2 == 0 { amp } else { [-amp[0], -amp[1]] })
             .collect();
         let pc = PieceContact::with_self_contact(x, tris, eps, H, &travel);
         assert!(pc.pairs.len() > 20, "{name}: {} pairs", pc.pairs.len());
