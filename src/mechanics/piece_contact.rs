@@ -90,7 +90,12 @@
 //! blade's 0.2 mm a step in the dynamic vertical cut at 0.125), and with
 //! that reach such a particle paired with every segment of its piece within
 //! twice that distance and asked for ~100 sub-increments a step
-//! (docs/cutting-failures.md). For the sub-increments the travel of such a
+//! (docs/cutting-failures.md). The travel of these pairs is its own
+//! argument, `own_travel`: the pipeline gives the previous step's increment
+//! (`/particles/u_prev`, else the travel between pieces). Measured at the
+//! blade's tip at 0.125: `dt v` of (0.28, -0.56) and (-0.39, 0.09) mm where
+//! the same particles had moved by (-0.04, 0.07) and (0.20, -0.08) in the
+//! step before: the Newmark velocity there oscillates about the motion. For the sub-increments the travel of such a
 //! pair is its **approach**, `max(0, -(d_p - d_q) . n)` (`n` the segment's
 //! outward unit normal, `q` its ends): faces that slide along each other,
 //! or a particle that moves away from the segment's body (out through it
@@ -212,14 +217,23 @@ impl PieceContact {
     /// step (e.g. `dt v + dt^2/2 a`, or the previous step's increment);
     /// `sub_increments = ceil(t_max / (h/4))` over the pairs, in `[1, 1024]`.
     pub fn new(xi: &[Point], triangles: &[[u32; 3]], eps: f64, h: f64, travel: &[Point]) -> PieceContact {
-        Self::build(xi, triangles, eps, h, travel, false)
+        Self::build(xi, triangles, eps, h, travel, None)
     }
 
     /// [`PieceContact::new`] with the pairs of each piece with itself as
     /// well (module doc, self-contact): a boundary particle against the
-    /// boundary segments of its own piece that are not its neighbours.
-    pub fn with_self_contact(xi: &[Point], triangles: &[[u32; 3]], eps: f64, h: f64, travel: &[Point]) -> PieceContact {
-        Self::build(xi, triangles, eps, h, travel, true)
+    /// boundary segments of its own piece that are not its neighbours, with
+    /// the travel `own_travel` predicted for those pairs (module doc: the
+    /// previous step's increment in a dynamic step, not `dt v`).
+    pub fn with_self_contact(
+        xi: &[Point],
+        triangles: &[[u32; 3]],
+        eps: f64,
+        h: f64,
+        travel: &[Point],
+        own_travel: &[Point],
+    ) -> PieceContact {
+        Self::build(xi, triangles, eps, h, travel, Some(own_travel))
     }
 
     fn build(
@@ -228,8 +242,10 @@ impl PieceContact {
         eps: f64,
         h: f64,
         travel: &[Point],
-        self_contact: bool,
+        own_travel: Option<&[Point]>,
     ) -> PieceContact {
+        let self_contact = own_travel.is_some();
+        let own_travel = own_travel.unwrap_or(travel);
         let n = xi.len();
         let label = particle_labels(n, triangles);
         let body = BodyBoundary::of_mesh(xi, triangles);
@@ -247,7 +263,11 @@ impl PieceContact {
             )
         });
         let dist = |p: Point, q: Point| (p[0] - q[0]).hypot(p[1] - q[1]);
-        let t_max = travel.iter().map(|d| d[0].hypot(d[1])).fold(0.0, f64::max);
+        let t_max = travel
+            .iter()
+            .chain(if self_contact { own_travel } else { &[] })
+            .map(|d| d[0].hypot(d[1]))
+            .fold(0.0, f64::max);
         let mut pairs = Vec::new();
         let mut worst: f64 = 0.0;
         for s in &body.segments {
@@ -287,9 +307,9 @@ impl PieceContact {
                 let d = dist(x, [a[0] + sp * ex, a[1] + sp * ey]);
                 let reach = if own {
                     // The swept reach of a pair of one piece (module doc, self-contact).
-                    let dp = travel[p as usize];
+                    let dp = own_travel[p as usize];
                     [s[0], s[1]].iter().any(|&q| {
-                        let dq = travel[q as usize];
+                        let dq = own_travel[q as usize];
                         let end = [x[0] + dp[0] - dq[0], x[1] + dp[1] - dq[1]];
                         segment_distance(x, end, a, b) <= 0.5 * h
                     })
@@ -307,7 +327,7 @@ impl PieceContact {
                         [s[0], s[1]]
                             .iter()
                             .map(|&q| {
-                                let (dp, dq) = (travel[p as usize], travel[q as usize]);
+                                let (dp, dq) = (own_travel[p as usize], own_travel[q as usize]);
                                 // Against the outward normal (ey, -ex) / l: towards the body.
                                 (-((dp[0] - dq[0]) * ey - (dp[1] - dq[1]) * ex) / l).max(0.0)
                             })
@@ -554,7 +574,7 @@ mod tests {
             }
         }
         let still = vec![[0.0; 2]; x.len()];
-        assert!(PieceContact::with_self_contact(&x, &tris, 1.0, h, &still)
+        assert!(PieceContact::with_self_contact(&x, &tris, 1.0, h, &still, &still)
             .pairs
             .is_empty());
         let top = |i: u32| x[i as usize][1] == ny as f64 * h;
@@ -563,7 +583,7 @@ mod tests {
             .map(|i| if top(i) { [0.0, -1.2] } else { [0.0, 0.0] })
             .collect();
         assert!(PieceContact::new(&x, &tris, 1.0, h, &travel).pairs.is_empty());
-        let pc = PieceContact::with_self_contact(&x, &tris, 1.0, h, &travel);
+        let pc = PieceContact::with_self_contact(&x, &tris, 1.0, h, &still, &travel);
         assert!(pc.pairs.len() >= 5, "{} pairs", pc.pairs.len());
         let body = BodyBoundary::of_mesh(&x, &tris);
         let edges: Vec<[u32; 2]> = body.segments.iter().map(|s| [s[0], s[1]]).collect();
@@ -591,7 +611,7 @@ mod tests {
         assert_eq!(pc.state(&turned).n_active, 0);
         let mut noise = still.clone();
         noise[id(6, ny) as usize] = [2.9, 0.0];
-        let along = PieceContact::with_self_contact(&x, &tris, 1.0, h, &noise);
+        let along = PieceContact::with_self_contact(&x, &tris, 1.0, h, &still, &noise);
         assert_eq!(along.sub_increments, 1);
     }
 
@@ -618,7 +638,7 @@ mod tests {
         }
         let mut travel = vec![[0.0; 2]; x.len()];
         travel[id(14, 2) as usize] = [-12.4, -0.15];
-        let pc_wide = PieceContact::with_self_contact(&x, &tris, 1.0, 0.5 * h, &travel);
+        let pc_wide = PieceContact::with_self_contact(&x, &tris, 1.0, 0.5 * h, &travel, &travel);
         x[id(14, 2) as usize] = [1.6, 1.85];
         let eps = 7.0e2;
         let mut n = 0;

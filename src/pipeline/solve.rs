@@ -328,7 +328,7 @@ pub fn run(
                 motion.as_ref().map(|(v, _)| v.as_slice()),
                 previous.as_deref(),
             );
-            super::tool::piece_contact(t, c, &xi, &tris, &travel)
+            super::tool::piece_contact(t, c, &xi, &tris, &travel, previous.as_deref())
         }
         _ => None,
     };

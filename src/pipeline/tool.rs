@@ -80,17 +80,19 @@ pub fn predicted_travel(n: usize, dt: Option<f64>, v: Option<&[Point]>, previous
 /// tool's penalty and spacing ([`StepContact::eps`], [`StepContact::spacing`])
 /// and the predicted `travel` ([`predicted_travel`]), with the pairs of a
 /// piece with itself under `tool.self_contact` (docs/method.md §7
-/// (self-contact)); `None` without the switch.
+/// (self-contact)) with their own travel `own_travel` (the previous step's
+/// increment; `travel` without one); `None` without the switch.
 pub fn piece_contact(
     tool: &scene::Tool,
     c: &StepContact,
     xi: &[Point],
     triangles: &[[u32; 3]],
     travel: &[Point],
+    own_travel: Option<&[Point]>,
 ) -> Option<PieceContact> {
     tool.contact_pieces.then(|| {
         if tool.self_contact {
-            PieceContact::with_self_contact(xi, triangles, c.eps, c.spacing, travel)
+            PieceContact::with_self_contact(xi, triangles, c.eps, c.spacing, travel, own_travel.unwrap_or(travel))
         } else {
             PieceContact::new(xi, triangles, c.eps, c.spacing, travel)
         }

@@ -73,7 +73,7 @@ fn u_pressed_together_carries_the_load() {
         PieceContact::new(&x, &tris, eps, H, &still).pairs.is_empty(),
         "one piece: no pairs between pieces"
     );
-    let pc = PieceContact::with_self_contact(&x, &tris, eps, H, &still);
+    let pc = PieceContact::with_self_contact(&x, &tris, eps, H, &still, &still);
     let in_a = |i: u32| (i as usize) < na;
     let across = pc.pairs.iter().filter(|q| in_a(q[0]) != in_a(q[1])).count();
     assert!(across >= 16, "{across} pairs across the kerf");
@@ -153,7 +153,7 @@ fn a_boundary_in_tension_makes_no_contact() {
         let travel: Vec<Point> = (0..x.len())
             .map(|i| if i % 2 == 0 { amp } else { [-amp[0], -amp[1]] })
             .collect();
-        let pc = PieceContact::with_self_contact(x, tris, eps, H, &travel);
+        let pc = PieceContact::with_self_contact(x, tris, eps, H, &travel, &travel);
         assert!(pc.pairs.len() > 20, "{name}: {} pairs", pc.pairs.len());
         let with = StepProblem::new(x, tris, &f_old, MAT, &presc)
             .with_options(tight())
