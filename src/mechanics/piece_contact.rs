@@ -83,8 +83,11 @@
 //! those of the pairs between pieces.
 //!
 //! The reach of a pair of one piece is **swept**: the segment `a -> b`
-//! comes within `h/2` of a path `x_p -> x_p + d_p - d_q` of the particle
-//! relative to one of the segment's ends `q`. Not the distance within
+//! comes within `h/2 + |d_p - d_q|` of the path `x_p -> x_p + d_p - d_q`
+//! of the particle relative to one of the segment's ends `q` (a margin of
+//! the travel itself: the step's motion is not the prediction; with `h/2`
+//! alone the off-cut's corner at 0.125 met the clamped part 0.4 mm from
+//! its predicted path, at a segment not paired, and passed into it). Not the distance within
 //! `h/2 + 2 t` of pairs between pieces: the Newmark velocity of a particle
 //! the blade has just moved is noise (`dt v` up to 2.9 mm against the
 //! blade's 0.2 mm a step in the dynamic vertical cut at 0.125), and with
@@ -98,9 +101,10 @@
 //! step before: the Newmark velocity there oscillates about the motion. For the sub-increments the travel of such a
 //! pair is its **approach**, `max(0, -(d_p - d_q) . n)` (`n` the segment's
 //! outward unit normal, `q` its ends): faces that slide along each other,
-//! or a particle that moves away from the segment's body (out through it
-//! from inside, as a particle of the piece does whose path crosses the
-//! piece), cannot carry it into the segment's triangle. A pair within
+//! or a particle that moves away from the segment's body, cannot carry it
+//! into the segment's triangle; nor can a particle that starts behind the
+//! segment's line (inside the piece: its path crosses the piece, not the
+//! face), which counts for none. A pair within
 //! [`crate::geometry::apart::FAR_STEPS`] (8) boundary steps asks for no
 //! sub-increment at all: there the two faces are the sides of a notch (the
 //! blade's tip between the kerf's faces, where the tool's cut removed the
@@ -311,7 +315,7 @@ impl PieceContact {
                     [s[0], s[1]].iter().any(|&q| {
                         let dq = own_travel[q as usize];
                         let end = [x[0] + dp[0] - dq[0], x[1] + dp[1] - dq[1]];
-                        segment_distance(x, end, a, b) <= 0.5 * h
+                        segment_distance(x, end, a, b) <= 0.5 * h + dist(dp, dq)
                     })
                 } else {
                     d <= 0.5 * h + 2.0 * t
@@ -320,6 +324,9 @@ impl PieceContact {
                     pairs.push([p, s[0], s[1], s[2]]);
                     worst = worst.max(if !far {
                         // Near a notch's root: no sub-increments (module doc, self-contact).
+                        0.0
+                    } else if own && ex * (x[1] - a[1]) - ey * (x[0] - a[0]) > 0.0 {
+                        // Behind the segment's line already: moving in from inside.
                         0.0
                     } else if own {
                         // The normal part of the relative travel (module doc, self-contact).

@@ -21,6 +21,7 @@ mod errors;
 mod files;
 mod init_trust;
 mod keep_apart;
+mod self_contact;
 mod kill;
 mod plasticity;
 mod progress;
