@@ -58,8 +58,8 @@ fn steps(adj: &BTreeMap<u32, Vec<u32>>, a: u32, b: u32, cap: u32) -> Option<u32>
             continue;
         }
         for &r in adj.get(&q).into_iter().flatten() {
-            if !seen.contains_key(&r) {
-                seen.insert(r, d + 1);
+            if let std::collections::btree_map::Entry::Vacant(e) = seen.entry(r) {
+                e.insert(d + 1);
                 queue.push_back(r);
             }
         }
@@ -101,11 +101,20 @@ fn faces_of_one_piece_are_not_welded() {
         let pairs: Vec<[u32; 2]> = detected.index_rows("/boundary/self_apart", n).unwrap();
         for &[a, b] in &pairs {
             let (xa, xb) = (x[a as usize], x[b as usize]);
-            assert!(adj.contains_key(&a) && adj.contains_key(&b), "step {k}: {a} {b} not on the boundary");
+            assert!(
+                adj.contains_key(&a) && adj.contains_key(&b),
+                "step {k}: {a} {b} not on the boundary"
+            );
             assert_eq!(label[a as usize], label[b as usize], "step {k}: {a} {b} in two pieces");
             assert!(!count.contains_key(&(a.min(b), a.max(b))), "step {k}: {a} {b} an edge");
-            assert!((xa[0] - xb[0]).hypot(xa[1] - xb[1]) <= 2.0 * r, "step {k}: {a} {b} beyond 2 r");
-            assert!(steps(&adj, a, b, 8).is_none(), "step {k}: {a} {b} within 8 boundary steps");
+            assert!(
+                (xa[0] - xb[0]).hypot(xa[1] - xb[1]) <= 2.0 * r,
+                "step {k}: {a} {b} beyond 2 r"
+            );
+            assert!(
+                steps(&adj, a, b, 8).is_none(),
+                "step {k}: {a} {b} within 8 boundary steps"
+            );
         }
         n_pairs += pairs.len();
         let set: BTreeSet<(u32, u32)> = pairs.iter().map(|q| (q[0].min(q[1]), q[0].max(q[1]))).collect();
@@ -122,7 +131,10 @@ fn faces_of_one_piece_are_not_welded() {
         let pieces = mesh.attr_i64("/mesh", "n_pieces").unwrap();
         match apart_at {
             None if pieces >= 2 => apart_at = Some(k),
-            Some(_) => assert!(pieces >= 2, "step {k}: the off-cut was meshed into the clamped part again"),
+            Some(_) => assert!(
+                pieces >= 2,
+                "step {k}: the off-cut was meshed into the clamped part again"
+            ),
             None => {}
         }
     }

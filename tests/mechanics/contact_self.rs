@@ -54,6 +54,9 @@ fn pushed(x: &[Point], na: usize, d: f64) -> Vec<Prescribed> {
     p
 }
 
+/// A named mesh with its prescribed motion.
+type Case<'a> = (&'a str, &'a [Point], &'a [[u32; 3]], Vec<Prescribed>);
+
 fn sum(f: &[Point]) -> Point {
     f.iter().fold([0.0; 2], |s, q| [s[0] + q[0], s[1] + q[1]])
 }
@@ -140,7 +143,7 @@ fn a_boundary_in_tension_makes_no_contact() {
         p.extend(fix(&right, 0, 0.05));
         p
     };
-    let cases: [(&str, &[Point], &[[u32; 3]], Vec<Prescribed>); 2] = [
+    let cases: [Case; 2] = [
         ("U pulled apart", &ux, &utris, pushed(&ux, na, -0.02)),
         ("block stretched", &block.x, &block.tris, stretch(&block.x)),
     ];
