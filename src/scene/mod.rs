@@ -697,7 +697,8 @@ pub struct Tool {
     pub contact_pieces: bool,
     /// Contact of a piece with itself (docs/method.md §7 (self-contact)):
     /// with `contact_pieces`, a boundary particle also against the boundary
-    /// segments of its own piece more than two boundary steps away, and the
+    /// segments of its own piece whose ends are more than one boundary step
+    /// away, and the
     /// mesh stage drops the triangles that would join two faces of one piece
     /// far apart along its boundary. Needs `contact_pieces`. Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
