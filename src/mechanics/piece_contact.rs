@@ -58,12 +58,98 @@
 //! Pieces are the node-connected components of the step's mesh
 //! ([`particle_labels`]); with `tool.keep_apart` they are the pieces that
 //! came apart and stay apart, so their boundaries face each other.
+//!
+//! # Self-contact (`tool.self_contact`)
+//! [`PieceContact::with_self_contact`] also pairs a boundary particle `p`
+//! with the boundary segments `a -> b` of its **own** piece, except its
+//! neighbours: the segments of the triangle holding `p` (`p` one of `a`,
+//! `b`, `c`) and every segment with an end within [`SELF_NEIGHBOUR_STEPS`]
+//! (1) step of `p` along the boundary
+//! ([`crate::geometry::apart::boundary_steps`], the breadth-first distance
+//! over the boundary's edges): the two segments at `p` and the next one on
+//! each side. Why this is enough: a pair is active only with `p` strictly
+//! behind the segment's line and inside the segment's triangle, and in a
+//! mesh with no inverted or overlapping triangle no particle of the piece
+//! but `c` lies there (with `p = c` the closed-triangle test holds and the
+//! gap would be the triangle's height), so a pair of one piece acts only
+//! where the piece overlaps itself, and a boundary in tension, straight or
+//! curved, never makes contact. The step beyond keeps a particle off the
+//! segments next to it through a triangle inverted in a Newton iterate (the
+//! element check rejects such an iterate anyway). A larger exclusion (the
+//! mesh stage's 8 steps, [`crate::geometry::apart::FAR_STEPS`]) would let
+//! the faces of a closed kerf overlap unresisted within 4 spacings of its
+//! root (measured on the U of `tests/mechanics/contact_self.rs`: 1.3e-3
+//! deep against the contact's 3.5e-6). The energy, residual and tangent are
+//! those of the pairs between pieces.
+//!
+//! The reach of a pair of one piece is **swept**: the segment `a -> b`
+//! comes within `h/2 + |d_p - d_q|` of the path `x_p -> x_p + d_p - d_q`
+//! of the particle relative to one of the segment's ends `q` (a margin of
+//! the travel itself: the step's motion is not the prediction; with `h/2`
+//! alone the off-cut's corner at 0.125 met the clamped part 0.4 mm from
+//! its predicted path, at a segment not paired, and passed into it). Not the distance within
+//! `h/2 + 2 t` of pairs between pieces: the Newmark velocity of a particle
+//! the blade has just moved is noise (`dt v` up to 2.9 mm against the
+//! blade's 0.2 mm a step in the dynamic vertical cut at 0.125), and with
+//! that reach such a particle paired with every segment of its piece within
+//! twice that distance and asked for ~100 sub-increments a step
+//! (docs/cutting-failures.md). The travel of these pairs is its own
+//! argument, `own_travel`: the pipeline gives the previous step's increment
+//! (`/particles/u_prev`, else the travel between pieces). Measured at the
+//! blade's tip at 0.125: `dt v` of (0.28, -0.56) and (-0.39, 0.09) mm where
+//! the same particles had moved by (-0.04, 0.07) and (0.20, -0.08) in the
+//! step before: the Newmark velocity there oscillates about the motion. For the sub-increments the travel of such a
+//! pair is its **approach**, `max(0, -(d_p - d_q) . n)` (`n` the segment's
+//! outward unit normal, `q` its ends): faces that slide along each other,
+//! or a particle that moves away from the segment's body, cannot carry it
+//! into the segment's triangle; nor can a particle that starts behind the
+//! segment's line (inside the piece: its path crosses the piece, not the
+//! face), which counts for none. A pair within
+//! [`crate::geometry::apart::FAR_STEPS`] (8) boundary steps asks for no
+//! sub-increment at all: there the two faces are the sides of a notch (the
+//! blade's tip between the kerf's faces, where the tool's cut removed the
+//! triangles), whose particles' noisy velocities (0.2 to 0.6 mm a step
+//! towards each other under the tip, measured) asked for 7 to 20
+//! sub-increments a step, and every extra sub-increment moved the cut at the
+//! tip (the solution with the sharp tool depends on the load path) until the
+//! run's kinetic energy grew thirty-fold; the pairs still act when the faces
+//! overlap, and the alpha shape may weld a notch within those steps anyway.
 
-use crate::geometry::apart::particle_labels;
+use crate::geometry::apart::{boundary_steps, particle_labels};
 use crate::geometry::predicates::orient2d;
 use crate::mechanics::assembly::{Pattern, NONE};
 use crate::mechanics::contact::BodyBoundary;
 use crate::Point;
+
+/// Boundary steps within which a boundary particle's own segments are its
+/// neighbours and never a self-contact pair (module doc, self-contact): the
+/// segments with an end at most this many steps from the particle: the
+/// two segments at a boundary particle and the next one on each side.
+pub const SELF_NEIGHBOUR_STEPS: u32 = 1;
+
+/// The distance between the segments `p -> q` and `a -> b` (0 when they
+/// cross): the smallest of the four end-to-segment distances otherwise.
+fn segment_distance(p: Point, q: Point, a: Point, b: Point) -> f64 {
+    let cross = |o: Point, u: Point, v: Point| (u[0] - o[0]) * (v[1] - o[1]) - (u[1] - o[1]) * (v[0] - o[0]);
+    let (d1, d2, d3, d4) = (cross(a, b, p), cross(a, b, q), cross(p, q, a), cross(p, q, b));
+    if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+        return 0.0;
+    }
+    let to_segment = |v: Point, s0: Point, s1: Point| {
+        let (ex, ey) = (s1[0] - s0[0], s1[1] - s0[1]);
+        let l2 = ex * ex + ey * ey;
+        let t = if l2 > 0.0 {
+            (((v[0] - s0[0]) * ex + (v[1] - s0[1]) * ey) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (s0[0] + t * ex - v[0]).hypot(s0[1] + t * ey - v[1])
+    };
+    to_segment(p, a, b)
+        .min(to_segment(q, a, b))
+        .min(to_segment(a, p, q))
+        .min(to_segment(b, p, q))
+}
 
 /// The gap of particle `p` against the segment `a -> b` of triangle
 /// `(a, b, c)` (body on the left) and the projection `s`: `Some((g, s))` when
@@ -135,6 +221,35 @@ impl PieceContact {
     /// step (e.g. `dt v + dt^2/2 a`, or the previous step's increment);
     /// `sub_increments = ceil(t_max / (h/4))` over the pairs, in `[1, 1024]`.
     pub fn new(xi: &[Point], triangles: &[[u32; 3]], eps: f64, h: f64, travel: &[Point]) -> PieceContact {
+        Self::build(xi, triangles, eps, h, travel, None)
+    }
+
+    /// [`PieceContact::new`] with the pairs of each piece with itself as
+    /// well (module doc, self-contact): a boundary particle against the
+    /// boundary segments of its own piece that are not its neighbours, with
+    /// the travel `own_travel` predicted for those pairs (module doc: the
+    /// previous step's increment in a dynamic step, not `dt v`).
+    pub fn with_self_contact(
+        xi: &[Point],
+        triangles: &[[u32; 3]],
+        eps: f64,
+        h: f64,
+        travel: &[Point],
+        own_travel: &[Point],
+    ) -> PieceContact {
+        Self::build(xi, triangles, eps, h, travel, Some(own_travel))
+    }
+
+    fn build(
+        xi: &[Point],
+        triangles: &[[u32; 3]],
+        eps: f64,
+        h: f64,
+        travel: &[Point],
+        own_travel: Option<&[Point]>,
+    ) -> PieceContact {
+        let self_contact = own_travel.is_some();
+        let own_travel = own_travel.unwrap_or(travel);
         let n = xi.len();
         let label = particle_labels(n, triangles);
         let body = BodyBoundary::of_mesh(xi, triangles);
@@ -144,8 +259,19 @@ impl PieceContact {
             on_boundary[s[1] as usize] = true;
         }
         let particles: Vec<u32> = (0..n as u32).filter(|&i| on_boundary[i as usize]).collect();
+        let near = self_contact.then(|| {
+            let edges: Vec<[u32; 2]> = body.segments.iter().map(|s| [s[0], s[1]]).collect();
+            (
+                boundary_steps(n, &edges, SELF_NEIGHBOUR_STEPS),
+                boundary_steps(n, &edges, crate::geometry::apart::FAR_STEPS),
+            )
+        });
         let dist = |p: Point, q: Point| (p[0] - q[0]).hypot(p[1] - q[1]);
-        let t_max = travel.iter().map(|d| d[0].hypot(d[1])).fold(0.0, f64::max);
+        let t_max = travel
+            .iter()
+            .chain(if self_contact { own_travel } else { &[] })
+            .map(|d| d[0].hypot(d[1]))
+            .fold(0.0, f64::max);
         let mut pairs = Vec::new();
         let mut worst: f64 = 0.0;
         for s in &body.segments {
@@ -160,8 +286,18 @@ impl PieceContact {
                 a[1].max(b[1]) + grow,
             ];
             for &p in &particles {
-                if label[p as usize] == label[s[0] as usize] {
-                    continue;
+                let own = label[p as usize] == label[s[0] as usize];
+                let mut far = true;
+                if own {
+                    let Some((near, within)) = &near else { continue };
+                    let has = |v: &Vec<Vec<u32>>| {
+                        let v = &v[p as usize];
+                        v.binary_search(&s[0]).is_ok() || v.binary_search(&s[1]).is_ok()
+                    };
+                    if s.contains(&p) || has(near) {
+                        continue;
+                    }
+                    far = !has(within);
                 }
                 let x = xi[p as usize];
                 if x[0] < bb[0] || x[0] > bb[2] || x[1] < bb[1] || x[1] > bb[3] {
@@ -173,9 +309,39 @@ impl PieceContact {
                     .fold(0.0, f64::max);
                 let sp = (((x[0] - a[0]) * ex + (x[1] - a[1]) * ey) / l2).clamp(0.0, 1.0);
                 let d = dist(x, [a[0] + sp * ex, a[1] + sp * ey]);
-                if d <= 0.5 * h + 2.0 * t {
+                let reach = if own {
+                    // The swept reach of a pair of one piece (module doc, self-contact).
+                    let dp = own_travel[p as usize];
+                    [s[0], s[1]].iter().any(|&q| {
+                        let dq = own_travel[q as usize];
+                        let end = [x[0] + dp[0] - dq[0], x[1] + dp[1] - dq[1]];
+                        segment_distance(x, end, a, b) <= 0.5 * h + dist(dp, dq)
+                    })
+                } else {
+                    d <= 0.5 * h + 2.0 * t
+                };
+                if reach {
                     pairs.push([p, s[0], s[1], s[2]]);
-                    worst = worst.max(t);
+                    worst = worst.max(if !far {
+                        // Near a notch's root: no sub-increments (module doc, self-contact).
+                        0.0
+                    } else if own && ex * (x[1] - a[1]) - ey * (x[0] - a[0]) > 0.0 {
+                        // Behind the segment's line already: moving in from inside.
+                        0.0
+                    } else if own {
+                        // The normal part of the relative travel (module doc, self-contact).
+                        let l = l2.sqrt();
+                        [s[0], s[1]]
+                            .iter()
+                            .map(|&q| {
+                                let (dp, dq) = (own_travel[p as usize], own_travel[q as usize]);
+                                // Against the outward normal (ey, -ex) / l: towards the body.
+                                (-((dp[0] - dq[0]) * ey - (dp[1] - dq[1]) * ex) / l).max(0.0)
+                            })
+                            .fold(0.0, f64::max)
+                    } else {
+                        t
+                    });
                 }
             }
         }
@@ -325,6 +491,7 @@ impl<'a> PieceTerm<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::apart::boundary_steps;
     use crate::mechanics::contact::segment_fd;
     use crate::testing::Rng;
 
@@ -385,6 +552,120 @@ mod tests {
         assert!(node_segment_gap([-0.01, 0.1], a, b, c).is_none(), "s < 0");
         assert!(node_segment_gap([0.5, 0.5], a, b, c).is_some(), "on edge b -> c");
         assert!(node_segment_gap([0.5, 0.1], a, a, c).is_none(), "degenerate segment");
+    }
+
+    /// Self-contact's pairs on one block (a 12 x 4 lattice of spacing h,
+    /// two triangles a cell; 32 boundary steps around). Still: no pair (no
+    /// segment within h/2 of a particle more than one step away). With the top
+    /// row's particles predicted to travel down through the block: pairs of
+    /// the piece with itself (none without the switch), each a top particle
+    /// against a bottom segment or the reverse (the travel is relative), none within 8 boundary steps or on the
+    /// segment's triangle, and no sub-increment (the paths cross the block
+    /// from inside); none active at the lattice's positions, nor after
+    /// a rigid turn. A particle predicted to travel far along the top face
+    /// (the noise of a Newmark velocity) asks for no sub-increment (its
+    /// travel is along the segments its path meets).
+    #[test]
+    fn self_pairs_skip_the_neighbours() {
+        let h = 0.25;
+        let (nx, ny) = (12usize, 4usize);
+        let x: Vec<Point> = (0..=ny)
+            .flat_map(|j| (0..=nx).map(move |i| [i as f64 * h, j as f64 * h]))
+            .collect();
+        let id = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
+        let mut tris = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                tris.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                tris.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        let still = vec![[0.0; 2]; x.len()];
+        assert!(PieceContact::with_self_contact(&x, &tris, 1.0, h, &still, &still)
+            .pairs
+            .is_empty());
+        let top = |i: u32| x[i as usize][1] == ny as f64 * h;
+        let bottom = |i: u32| x[i as usize][1] == 0.0;
+        let travel: Vec<Point> = (0..x.len() as u32)
+            .map(|i| if top(i) { [0.0, -1.2] } else { [0.0, 0.0] })
+            .collect();
+        assert!(PieceContact::new(&x, &tris, 1.0, h, &travel).pairs.is_empty());
+        let pc = PieceContact::with_self_contact(&x, &tris, 1.0, h, &still, &travel);
+        assert!(pc.pairs.len() >= 5, "{} pairs", pc.pairs.len());
+        let body = BodyBoundary::of_mesh(&x, &tris);
+        let edges: Vec<[u32; 2]> = body.segments.iter().map(|s| [s[0], s[1]]).collect();
+        let near = boundary_steps(x.len(), &edges, SELF_NEIGHBOUR_STEPS);
+        for q in &pc.pairs {
+            let [p, a, b, c] = *q;
+            assert!(p != a && p != b && p != c, "{q:?}");
+            assert!(
+                !near[p as usize].contains(&a) && !near[p as usize].contains(&b),
+                "{q:?}"
+            );
+        }
+        let across =
+            |q: &&[u32; 4]| (top(q[0]) && bottom(q[1]) && bottom(q[2])) || (bottom(q[0]) && top(q[1]) && top(q[2]));
+        assert!(pc.pairs.iter().filter(across).count() >= 5);
+        // Every path runs through the block from inside: no approach from
+        // outside, no sub-increment.
+        assert_eq!(pc.sub_increments, 1);
+        assert_eq!(pc.state(&x).n_active, 0);
+        let (co, si) = (40f64.to_radians().cos(), 40f64.to_radians().sin());
+        let turned: Vec<Point> = x
+            .iter()
+            .map(|p| [co * p[0] - si * p[1] + 3.0, si * p[0] + co * p[1]])
+            .collect();
+        assert_eq!(pc.state(&turned).n_active, 0);
+        let mut noise = still.clone();
+        noise[id(6, ny) as usize] = [2.9, 0.0];
+        let along = PieceContact::with_self_contact(&x, &tris, 1.0, h, &still, &noise);
+        assert_eq!(along.sub_increments, 1);
+    }
+
+    /// The term of a pair of one piece is the same function as between
+    /// pieces: at the pairs of the folded lattice (the top row pushed down
+    /// through the row below it) the active pairs' residual and tangent match
+    /// central differences.
+    #[test]
+    fn self_pair_term_matches_finite_differences() {
+        let h = 1.0;
+        // A strip 14 long, 2 high, its top-right particle predicted to travel
+        // back over the strip's top and put there, at (1.6, 1.85), inside a
+        // triangle of the top face 12 boundary steps away.
+        let mut x: Vec<Point> = (0..=2)
+            .flat_map(|j| (0..=14).map(move |i| [i as f64 * h, j as f64 * h]))
+            .collect();
+        let id = |i: usize, j: usize| (j * 15 + i) as u32;
+        let mut tris = Vec::new();
+        for j in 0..2 {
+            for i in 0..14 {
+                tris.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                tris.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        let mut travel = vec![[0.0; 2]; x.len()];
+        travel[id(14, 2) as usize] = [-12.4, -0.15];
+        let pc_wide = PieceContact::with_self_contact(&x, &tris, 1.0, 0.5 * h, &travel, &travel);
+        x[id(14, 2) as usize] = [1.6, 1.85];
+        let eps = 7.0e2;
+        let mut n = 0;
+        for q in &pc_wide.pairs {
+            let [p, a, b, c] = q.map(|i| x[i as usize]);
+            if node_segment_gap(p, a, b, c).is_none() {
+                continue;
+            }
+            n += 1;
+            let (_, r, k) = node_segment_term(p, a, b, eps);
+            let u = [a[0], a[1], b[0], b[1], p[0], p[1]];
+            segment_fd::check_term(u, r, k, eps, |u| {
+                node_segment_term([u[4], u[5]], [u[0], u[1]], [u[2], u[3]], eps)
+            });
+        }
+        assert!(n >= 1, "the folded particle is in a triangle of its own piece");
+        // It approaches the top face from outside by 0.15: 2 sub-increments of
+        // a quarter of the spacing 0.5 given to the search.
+        assert_eq!(pc_wide.sub_increments, 2);
+        assert!(PieceContact { eps, ..pc_wide }.state(&x).n_active >= 1);
     }
 
     /// A unit square beside a taller one with a gap: the pairs join

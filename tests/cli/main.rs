@@ -29,6 +29,7 @@ mod progress;
 mod results;
 mod run_transfer;
 mod run_trust;
+mod self_contact;
 mod separation;
 mod skip;
 mod state_trust;
