@@ -2348,7 +2348,7 @@ impl Newton<'_, '_> {
     /// recorded and timed).
     fn solve(&mut self, it: u32) -> Result<Factorization, AttemptError> {
         // Sliding friction's consistent tangent is not symmetric.
-        let symmetric = self.ctx.contact.as_ref().is_none_or(|c| !c.nonsymmetric());
+        let symmetric = !self.ctx.contact.as_ref().is_some_and(|c| c.nonsymmetric());
         let (r, t) = self
             .solver
             .timed_solve(self.pattern, &self.w.kvals, &mut self.w.rhs, self.stats, symmetric);

@@ -43,10 +43,16 @@ pub const LEAF: usize = 8;
 /// [`crate::mechanics::assembly::NONE`]) of the mesh `triangles`.
 pub fn nested_dissection(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize> {
     let order = node_order(&NodeGraph::new(triangles, eq));
+    equations_of(order.into_iter().map(|v| v as usize), eq, n_eq)
+}
+
+/// The equation permutation (`perm[new] = old`) of mesh nodes eliminated in
+/// the order `nodes`: each node's equations together, x before y.
+fn equations_of(nodes: impl Iterator<Item = usize>, eq: &[u32], n_eq: usize) -> Vec<usize> {
     let mut perm = Vec::with_capacity(n_eq);
-    for v in order {
+    for node in nodes {
         for c in 0..2 {
-            let e = eq[2 * v as usize + c];
+            let e = eq[2 * node + c];
             if e != crate::mechanics::assembly::NONE {
                 perm.push(e as usize);
             }
@@ -82,18 +88,7 @@ pub fn node_amd(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize> {
         MemStack::new(&mut mem),
     )
     .expect("AMD of a valid symmetric pattern");
-    let mut perm = Vec::with_capacity(n_eq);
-    for v in order {
-        let node = g.node[v] as usize;
-        for c in 0..2 {
-            let e = eq[2 * node + c];
-            if e != crate::mechanics::assembly::NONE {
-                perm.push(e as usize);
-            }
-        }
-    }
-    debug_assert_eq!(perm.len(), n_eq);
-    perm
+    equations_of(order.into_iter().map(|v| g.node[v] as usize), eq, n_eq)
 }
 
 /// The equation permutation of METIS' multilevel nested dissection
@@ -168,18 +163,7 @@ pub fn node_metis(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize>
             .map(|v| v as usize)
             .collect();
     }
-    let mut out = Vec::with_capacity(n_eq);
-    for v in order {
-        let node = g.node[v] as usize;
-        for c in 0..2 {
-            let e = eq[2 * node + c];
-            if e != crate::mechanics::assembly::NONE {
-                out.push(e as usize);
-            }
-        }
-    }
-    debug_assert_eq!(out.len(), n_eq);
-    out
+    equations_of(order.into_iter().map(|v| g.node[v] as usize), eq, n_eq)
 }
 
 /// `order` (graph vertices in elimination order) rearranged into a
