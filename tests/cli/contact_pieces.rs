@@ -43,28 +43,13 @@ fn inside_other_piece(x: &[Point], tris: &[[u32; 3]], label: &[u32]) -> usize {
 fn the_off_cut_bounces_off_the_clamped_part() {
     let d = tempfile::tempdir().unwrap();
     let p = d.path();
-    pfem(
-        p,
-        &[
-            "run",
-            SCENE,
-            "-o",
-            "cp",
-            "-q",
-            "--keep-stages",
-            "--set",
-            "steps.count=44",
-            "--set",
-            "tool.translate=[0.0,-8.8]",
-            "--set",
-            "tool.contact_pieces=true",
-            "--set",
-            "tool.release_material=true",
-            "--until",
-            "40",
-        ],
-    )
-    .ok();
+    let sets = [
+        "steps.count=44",
+        "tool.translate=[0.0,-8.8]",
+        "tool.contact_pieces=true",
+        "tool.release_material=true",
+    ];
+    run_scene(p, SCENE, "cp", &sets, "40");
     let run = Path::new(p).join("cp");
     let mut centroid_y = Vec::new();
     let mut released = 0;

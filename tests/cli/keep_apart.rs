@@ -16,25 +16,14 @@ use crate::support::*;
 const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/vertical-cutting/dynamic.toml");
 
 fn run(dir: &Path, out: &str, apart: bool, until: &str) {
-    let mut args = vec![
-        "run",
-        SCENE,
-        "-o",
-        out,
-        "-q",
-        "--keep-stages",
-        "--set",
-        "particles.spacing=0.5",
-        "--set",
-        "steps.count=44",
-        "--set",
-        "tool.translate=[0.0,-8.8]",
-        "--until",
-        until,
-    ];
     let set = format!("tool.keep_apart={apart}");
-    args.extend(["--set", set.as_str()]);
-    pfem(dir, &args).ok();
+    let sets = [
+        "particles.spacing=0.5",
+        "steps.count=44",
+        "tool.translate=[0.0,-8.8]",
+        set.as_str(),
+    ];
+    run_scene(dir, SCENE, out, &sets, until);
 }
 
 /// The oracle of the labels ([`pfem::testing::connected_pieces`]) as i64.

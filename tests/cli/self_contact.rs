@@ -20,29 +20,15 @@ const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/vertical-cut
 
 fn run(dir: &Path, out: &str, on: bool, until: &str) {
     let set = format!("tool.self_contact={on}");
-    let args = vec![
-        "run",
-        SCENE,
-        "-o",
-        out,
-        "-q",
-        "--keep-stages",
-        "--set",
+    let sets = [
         "particles.spacing=0.5",
-        "--set",
         "steps.count=44",
-        "--set",
         "tool.translate=[0.0,-8.8]",
-        "--set",
         "tool.contact_pieces=true",
-        "--set",
         "tool.release_material=true",
-        "--set",
         set.as_str(),
-        "--until",
-        until,
     ];
-    pfem(dir, &args).ok();
+    run_scene(dir, SCENE, out, &sets, until);
 }
 
 /// Boundary steps (breadth-first over the boundary edges) from `a` to `b`, if at most `cap`.

@@ -66,6 +66,19 @@ pub fn pfem(cwd: &Path, args: &[&str]) -> Run {
     Run::from(spawn(cwd, args).wait_with_output().expect("wait for pfem"))
 }
 
+/// `pfem run SCENE -o OUT -q --keep-stages --set S.. --until UNTIL` in
+/// `dir`, each of `sets` a `KEY=VALUE` override: the runs of a pipeline's
+/// scene at a reduced size that the CLI tests make. The outcome is checked
+/// (`Run::ok`).
+pub fn run_scene(dir: &Path, scene: &str, out: &str, sets: &[&str], until: &str) {
+    let mut args = vec!["run", scene, "-o", out, "-q", "--keep-stages"];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    args.extend(["--until", until]);
+    pfem(dir, &args).ok();
+}
+
 /// A temporary folder holding `scene.toml` = `text`.
 pub fn scene_dir(text: &str) -> tempfile::TempDir {
     let d = tempfile::tempdir().unwrap();

@@ -14,24 +14,11 @@ use crate::support::*;
 const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/vertical-cutting/scene.toml");
 
 fn run(dir: &Path, out: &str, cut: bool) {
-    let mut args = vec![
-        "run",
-        SCENE,
-        "-o",
-        out,
-        "-q",
-        "--keep-stages",
-        "--set",
-        "particles.spacing=0.5",
-        "--set",
-        "steps.count=18",
-        "--until",
-        "6",
-    ];
+    let mut sets = vec!["particles.spacing=0.5", "steps.count=18"];
     if cut {
-        args.extend(["--set", "tool.cut=true"]);
+        sets.push("tool.cut=true");
     }
-    pfem(dir, &args).ok();
+    run_scene(dir, SCENE, out, &sets, "6");
 }
 
 fn orient(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
