@@ -190,7 +190,7 @@ fn main() {
         let ft = if step > 1 {
             Some(
                 reuse
-                    .time_last_factorization(pfem::pipeline::solve::factor_threads())
+                    .time_last_factorization(factor_threads)
                     .expect("a kept matrix")
                     .expect("factorisation"),
             )

@@ -46,11 +46,22 @@ pub const FAR_STEPS: u32 = 8;
 /// The boundary edges of `triangles` (the edges of exactly one triangle) as
 /// sorted pairs `[min, max]`, sorted.
 pub fn boundary_edges(triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    singles(&sorted_edges(triangles))
+}
+
+/// Every edge of every triangle as `[min, max]`, sorted (an interior edge
+/// twice).
+fn sorted_edges(triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
     let mut e: Vec<[u32; 2]> = triangles
         .iter()
         .flat_map(|t| (0..3).map(move |k| [t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])]))
         .collect();
     e.sort_unstable();
+    e
+}
+
+/// The entries of the sorted `e` that occur once.
+fn singles(e: &[[u32; 2]]) -> Vec<[u32; 2]> {
     let mut out = Vec::new();
     let mut i = 0;
     while i < e.len() {
@@ -107,12 +118,8 @@ pub fn boundary_steps(n: usize, edges: &[[u32; 2]], k: u32) -> Vec<Vec<u32>> {
 pub fn far_boundary_pairs(x: &[Point], triangles: &[[u32; 3]], reach: f64, k: u32) -> Vec<[u32; 2]> {
     let n = x.len();
     let label = particle_labels(n, triangles);
-    let edges = boundary_edges(triangles);
-    let mut all_edges: Vec<[u32; 2]> = triangles
-        .iter()
-        .flat_map(|t| (0..3).map(move |m| [t[m].min(t[(m + 1) % 3]), t[m].max(t[(m + 1) % 3])]))
-        .collect();
-    all_edges.sort_unstable();
+    let mut all_edges = sorted_edges(triangles);
+    let edges = singles(&all_edges);
     all_edges.dedup();
     let near = boundary_steps(n, &edges, k);
     let mut on: Vec<u32> = (0..n as u32).filter(|&i| !near[i as usize].is_empty()).collect();

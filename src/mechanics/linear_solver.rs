@@ -488,17 +488,16 @@ impl LinearSolver {
             self.last_values.clear();
             self.last_values.extend_from_slice(values);
         }
-        let a = p.matrix(values);
+        // The right-hand side, for a retry and the accuracy check.
+        self.rhs_copy.clear();
+        self.rhs_copy.extend_from_slice(rhs);
         if !symmetric {
-            self.rhs_copy.clear();
-            self.rhs_copy.extend_from_slice(rhs);
             return self.solve_lu(p, values, rhs, stats);
         }
+        let a = p.matrix(values);
         if self.chol.is_none() {
             self.symbolic_cholesky(p, stats)?;
         }
-        self.rhs_copy.clear();
-        self.rhs_copy.extend_from_slice(rhs);
         let sym = self.chol.as_ref().unwrap();
         let stack = MemStack::new(self.mem.as_mut().unwrap());
         let t0 = Instant::now();

@@ -106,13 +106,14 @@ pub fn node_amd(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize> {
 /// the calls are serialised (METIS' random generator is global), so the
 /// order is a function of the graph only: deterministic, and the same for
 /// every thread count. The order is then rearranged into a postorder of its
-/// elimination tree ([`postorder`]), as CHOLMOD does with METIS' orders. The vendored METIS 5.1 of `metis-sys` (32-bit
-/// indices) is compiled with the crate; no system library is needed.
+/// elimination tree ([`postorder`]), as CHOLMOD does with METIS' orders.
+/// The vendored METIS 5.1 of `metis-sys` (32-bit indices) is compiled with
+/// the crate; no system library is needed.
 pub fn node_metis(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize> {
     use metis_sys::{idx_t, METIS_NodeND, METIS_SetDefaultOptions, METIS_NOPTIONS};
     let g = NodeGraph::new(triangles, eq);
     let nv = g.node.len();
-    let mut order: Vec<usize> = (0..nv).collect();
+    let mut order: Vec<u32> = (0..nv as u32).collect();
     // METIS needs at least one edge; a graph without any keeps the node order.
     if nv > 1 && !g.adj.is_empty() {
         let idx = |x: usize| idx_t::try_from(x).expect("node graph larger than METIS' 32-bit indices");
@@ -158,12 +159,9 @@ pub fn node_metis(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec<usize>
             metis_sys::rstatus_et_METIS_OK,
             "METIS_NodeND failed ({rc}) on a valid node graph"
         );
-        order = postorder(&g, &perm.iter().map(|&v| v as u32).collect::<Vec<_>>())
-            .into_iter()
-            .map(|v| v as usize)
-            .collect();
+        order = postorder(&g, &perm.iter().map(|&v| v as u32).collect::<Vec<_>>());
     }
-    equations_of(order.into_iter().map(|v| g.node[v] as usize), eq, n_eq)
+    equations_of(order.into_iter().map(|v| g.node[v as usize] as usize), eq, n_eq)
 }
 
 /// `order` (graph vertices in elimination order) rearranged into a

@@ -260,28 +260,49 @@ fn polar_log(f: &Mat2) -> ([f64; 3], [f64; 2]) {
 /// eigenvectors of `C`): the stress of an isotropic material depends on
 /// `F_act F_old` through `b = F_act V_old^2 F_act^T` only.
 pub fn polar_mean<'a>(items: impl Iterator<Item = (f64, &'a Mat2)>) -> Option<Mat2> {
-    let (mut l, mut r, mut wsum) = ([0.0f64; 3], [0.0f64; 2], 0.0f64);
+    let mut sum = PolarSum::default();
     for (w, f) in items {
-        let (lk, rk) = polar_log(f);
-        for k in 0..3 {
-            l[k] += w * lk[k];
+        sum.add(w, &polar_log(f));
+    }
+    sum.mean()
+}
+
+/// The weighted sums of [`polar_mean`]: `sum w log V`, `sum w R` (as
+/// `[cos, sin]`) and `sum w`.
+#[derive(Clone, Copy, Default)]
+struct PolarSum {
+    l: [f64; 3],
+    r: [f64; 2],
+    w: f64,
+}
+
+impl PolarSum {
+    /// Adds `w` times the polar parts `(log V, R)` of one gradient ([`polar_log`]).
+    fn add(&mut self, w: f64, (lk, rk): &([f64; 3], [f64; 2])) {
+        for (l, lk) in self.l.iter_mut().zip(lk) {
+            *l += w * lk;
         }
-        r[0] += w * rk[0];
-        r[1] += w * rk[1];
-        wsum += w;
+        self.r[0] += w * rk[0];
+        self.r[1] += w * rk[1];
+        self.w += w;
     }
-    if !(wsum > 0.0) {
-        return None;
+
+    /// The mean `exp(L_bar) R_bar`; `None` without positive weight.
+    fn mean(&self) -> Option<Mat2> {
+        let (l, r, wsum) = (self.l, self.r, self.w);
+        if !(wsum > 0.0) {
+            return None;
+        }
+        let v = sym_fn(&[l[0] / wsum, l[1] / wsum, l[2] / wsum, 0.0], f64::exp);
+        let norm = r[0].hypot(r[1]);
+        let (cs, sn) = if norm > 0.0 {
+            (r[0] / norm, r[1] / norm)
+        } else {
+            (1.0, 0.0)
+        };
+        let v = Mat2::new(v[0], v[1], v[1], v[2]);
+        Some(v * Mat2::new(cs, -sn, sn, cs))
     }
-    let v = sym_fn(&[l[0] / wsum, l[1] / wsum, l[2] / wsum, 0.0], f64::exp);
-    let norm = r[0].hypot(r[1]);
-    let (cs, sn) = if norm > 0.0 {
-        (r[0] / norm, r[1] / norm)
-    } else {
-        (1.0, 0.0)
-    };
-    let v = Mat2::new(v[0], v[1], v[1], v[2]);
-    Some(v * Mat2::new(cs, -sn, sn, cs))
 }
 
 /// Eqs. 17–18 with the polar mean (`solver.f_mean = "polar"`,
@@ -295,18 +316,21 @@ pub fn project_polar(
     gauss_f: &[Mat2],
     nodal_f_prev: &[Mat2],
 ) -> Vec<Mat2> {
+    // Each triangle's polar parts once, added to its three particles in
+    // triangle order (the order polar_mean over a particle's triangles adds).
     let w = lumped_weights(x_current, triangles);
-    let mut at: Vec<Vec<usize>> = vec![Vec::new(); x_current.len()];
+    let mut sums = vec![PolarSum::default(); x_current.len()];
     for (t, tri) in triangles.iter().enumerate() {
         if w[t] > 0.0 {
+            let parts = polar_log(&gauss_f[t]);
             for &i in tri {
-                at[i as usize].push(t);
+                sums[i as usize].add(w[t], &parts);
             }
         }
     }
-    at.iter()
+    sums.iter()
         .zip(nodal_f_prev)
-        .map(|(ts, prev)| polar_mean(ts.iter().map(|&t| (w[t], &gauss_f[t]))).unwrap_or(*prev))
+        .map(|(s, prev)| s.mean().unwrap_or(*prev))
         .collect()
 }
 

@@ -223,11 +223,11 @@ pub fn run(
         tol_rel: scene.solver.tol,
         max_iter: scene.solver.max_iter,
         max_cuts: scene.solver.max_cuts,
-        // `pfem --threads N` sets the pool (default: all cores). The element
-        // loops give the same bits for every count; faer's factorisation
-        // runs on the same threads and gives the same bits up to about 1e4
-        // particles, above that one count run twice gives the same bits and
-        // different counts agree to round-off (mechanics::linear_solver).
+        // `pfem --threads N` sets the pool (default: all cores) of the
+        // element loops, which give the same bits for every count. The
+        // factorisation has its own count (`pfem --factor-threads N`,
+        // default 1, [`factor_threads`]): one count gives the same bits every
+        // time, two agree to round-off (mechanics::linear_solver).
         threads: rayon::current_num_threads(),
         factor_threads: factor_threads(),
         growth: scene.solver.growth,
@@ -1000,8 +1000,9 @@ pub fn set_factor_threads(n: usize) {
 /// One by default, whatever `--threads` says: on the 2-core machine pfem is
 /// measured on, faer's parallel factorisation (it splits only the dense
 /// kernels of the supernodes) is slower than the sequential one at every
-/// size measured: the factorisation 0.70-0.76x as fast on the punched strip at 100,316 particles with
-/// every ordering, 0.94x on the clamped block at 1e6 nodes
+/// size measured: the factorisation 0.70-0.76x as fast on the punched
+/// strip at 100,316 particles with every ordering, 0.94x on the clamped
+/// block at 1e6 nodes
 /// (docs/benchmarks-step.md, "Orderings and the factorisation's threads").
 /// The element loops keep the pool's threads, and the symbolic
 /// factorisation its own thread.

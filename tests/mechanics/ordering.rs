@@ -326,6 +326,19 @@ fn band_size(g: &Mesh, eq: &[u32], n_eq: usize) -> (usize, f64) {
     (nnz, flops)
 }
 
+/// The clamped block of benches/solve.rs on the unit square `m`: bottom row
+/// `u_y = 0`, node 0 `u_x = 0`, top row clamped in x and pulled by `pull` in
+/// y; with the top row's nodes.
+fn clamped_block(m: &Mesh, pull: f64) -> (Vec<pfem::mechanics::newton::Prescribed>, Vec<u32>) {
+    let bottom = nodes_where(&m.x, |p| p[1] == 0.0);
+    let top = nodes_where(&m.x, |p| p[1] == 1.0);
+    let mut bc = fix(&bottom, 1, 0.0);
+    bc.extend(fix(&[0], 0, 0.0));
+    bc.extend(fix(&top, 0, 0.0));
+    bc.extend(fix(&top, 1, pull));
+    (bc, top)
+}
+
 /// The clamped block of benches/solve.rs, 40 x 40 cells stretched 10 %: the
 /// load step with nested dissection converges in as many iterations as with
 /// AMD, to the same displacement within the Newton tolerance's reach
@@ -333,12 +346,7 @@ fn band_size(g: &Mesh, eq: &[u32], n_eq: usize) -> (usize, f64) {
 #[test]
 fn a_load_step_with_either_ordering_gives_the_same_answer() {
     let m = grid(40, 40, 1.0, 1.0, 0.0, 1);
-    let bottom = nodes_where(&m.x, |p| p[1] == 0.0);
-    let top = nodes_where(&m.x, |p| p[1] == 1.0);
-    let mut bc = fix(&bottom, 1, 0.0);
-    bc.extend(fix(&[0], 0, 0.0));
-    bc.extend(fix(&top, 0, 0.0));
-    bc.extend(fix(&top, 1, 0.1));
+    let (bc, top) = clamped_block(&m, 0.1);
     let f_old = vec![Mat2::identity(); m.tris.len()];
     let solve = |o: FillOrdering| {
         let pb = problem(&m.x, &m.tris, &f_old, &bc, Default::default());
@@ -365,12 +373,7 @@ fn a_load_step_with_either_ordering_gives_the_same_answer() {
 #[test]
 fn set_ordering_rebuilds_the_factorisation() {
     let m = grid(30, 30, 1.0, 1.0, 0.0, 1);
-    let bottom = nodes_where(&m.x, |p| p[1] == 0.0);
-    let top = nodes_where(&m.x, |p| p[1] == 1.0);
-    let mut bc = fix(&bottom, 1, 0.0);
-    bc.extend(fix(&[0], 0, 0.0));
-    bc.extend(fix(&top, 0, 0.0));
-    bc.extend(fix(&top, 1, 0.05));
+    let (bc, top) = clamped_block(&m, 0.05);
     let f_old = vec![Mat2::identity(); m.tris.len()];
     let pb = problem(&m.x, &m.tris, &f_old, &bc, Default::default());
     let mut reuse = Reuse::default();
