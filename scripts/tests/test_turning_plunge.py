@@ -1,8 +1,10 @@
 """The turning plunge (pipelines/turning/plunge.toml, issue 14) in its
 reduced size, `make plunge SMALL=1` (spacing 0.5, the whole path: a plunge
 to a 0.3 mm depth of cut in 10 steps, then 90 deg at that depth in 360):
-the run reaches its end, and what the README states for it (to the digits
-it quotes), the chip script's figures over the pass.
+the run reaches its end, no tool corner lies inside a triangle deeper than
+1 % of the spacing at any step's end and no particle inside the tool by
+more (issue 14), what the README states for it (to the digits it quotes),
+the chip script's figures over the pass.
 """
 import json
 import subprocess
@@ -12,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import cutting_invariants
 import pfemio
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -40,13 +43,30 @@ def test_reduced_plunge_as_the_readme_states(plunge):
     assert sorted(files) == list(range(371))
     lines = [json.loads(s) for s in (plunge / "summary.jsonl").read_text().splitlines()]
     assert len(lines) == 370
-    assert sum(s["newton_iterations"] for s in lines) == 1305
-    assert max(s["results"]["pieces"] for s in lines) == 2 and max(s["free"] for s in lines) == 1
-    assert quoted(max(s["dynamics"]["kinetic_energy"] for s in lines), "0.028")
+    assert sum(s["newton_iterations"] for s in lines) == 1217
+    assert max(s["results"]["pieces"] for s in lines) == 2 and max(s["free"] for s in lines) == 6
+    assert quoted(max(s["dynamics"]["kinetic_energy"] for s in lines), "0.025")
     force = {s["step"]: float(np.hypot(s["results"]["tool.fx"], s["results"]["tool.fy"])) for s in lines}
-    assert all(quoted(force[k], v) for k, v in [(130, "29"), (250, "84"), (370, "78")])
+    assert all(quoted(force[k], v) for k, v in [(130, "15"), (250, "36"), (370, "60")])
     pen = max(s["results"]["max_penetration"] for s in lines)
     assert quoted(pen, "3.7e-4") and pen < 0.01 * 0.5
+
+
+def test_no_tool_corner_inside_a_triangle(plunge):
+    """At every step's end (the step file's positions, mesh and tool), every
+    convex tool vertex is outside every triangle or inside by less than 1 %
+    of the spacing (cutting_invariants.corner_depth: its smallest distance
+    to the triangle's edge lines)."""
+    import h5py
+    depths = []
+    for k, path in sorted(pfemio.step_files(plunge).items()):
+        if k == 0:
+            continue
+        with h5py.File(path, "r") as f:
+            x, tris, poly = f["/particles/x"][()], f["/mesh/triangles"][()], f["/contact/polygon"][()]
+        depths.append(cutting_invariants.corner_depth(poly, x, tris))
+    assert len(depths) == 370
+    assert max(depths) < 0.01 * 0.5, (max(depths), int(np.argmax(depths)) + 1)
 
 
 def test_chip_script_over_the_pass(plunge, tmp_path):

@@ -100,6 +100,38 @@ impl CutShape {
     }
 }
 
+impl CutShape {
+    /// The cut shape of paths (docs/method.md §3, the tip's path): each
+    /// segment `p -> q` of each polyline a thin counter-clockwise rectangle
+    /// `p - w n, q - w n, q + w n, p + w n` (`n` the unit normal left of
+    /// `p -> q`, `w = half_width > 0`), no corners; segments of zero length
+    /// are skipped. [`overlapping`] then flags the triangles whose interior
+    /// comes within `w` of a path.
+    pub fn of_paths(paths: &[Vec<Point>], half_width: f64) -> CutShape {
+        let mut eroded = Vec::new();
+        for path in paths {
+            for s in path.windows(2) {
+                let (p, q) = (s[0], s[1]);
+                let l = (q[0] - p[0]).hypot(q[1] - p[1]);
+                if l == 0.0 || !l.is_finite() {
+                    continue;
+                }
+                let n = [-(q[1] - p[1]) / l * half_width, (q[0] - p[0]) / l * half_width];
+                eroded.push(vec![
+                    [p[0] - n[0], p[1] - n[1]],
+                    [q[0] - n[0], q[1] - n[1]],
+                    [q[0] + n[0], q[1] + n[1]],
+                    [p[0] + n[0], p[1] + n[1]],
+                ]);
+            }
+        }
+        CutShape {
+            eroded,
+            corners: Vec::new(),
+        }
+    }
+}
+
 /// The convex counter-clockwise polygon `p` with every edge moved inwards
 /// by `d >= 0`: `p` clipped by the half-planes `n_e . (y - a_e) <= -d`
 /// (`n_e` the outward unit normal of edge `a_e -> b_e`), by
@@ -363,5 +395,57 @@ mod tests {
         let cw: Vec<Point> = vec![[0.0, 0.0], [0.0, 1.0], [0.5, 0.5], [1.0, 1.0], [1.0, 0.0]];
         assert!(convex_pieces(&cw).is_none());
         assert!(convex_pieces(&[[0.0, 0.0], [1.0, 0.0]]).is_none());
+    }
+
+    /// A path's cut shape ([`CutShape::of_paths`]) flags a triangle exactly
+    /// when the path meets its interior: against the oracle "an end of a
+    /// segment strictly inside, or a segment crossing an edge properly"
+    /// (general position: random triangles and polylines, the rectangles'
+    /// half-width 1e-9 of the size), and a segment along an edge or
+    /// touching a vertex only flags nothing beyond its half-width.
+    #[test]
+    fn path_cut_flags_the_triangles_a_path_crosses() {
+        let mut rng = Rng(41);
+        let crosses = |p: Point, q: Point, a: Point, b: Point| {
+            let (d1, d2) = (orient2d(p, q, a), orient2d(p, q, b));
+            let (d3, d4) = (orient2d(a, b, p), orient2d(a, b, q));
+            d1 * d2 < 0.0 && d3 * d4 < 0.0
+        };
+        let (mut hits, mut misses) = (0, 0);
+        for _ in 0..3000 {
+            let mut t: Vec<Point> = (0..3).map(|_| [rng.s(), rng.s()]).collect();
+            if area(&t) < 0.0 {
+                t.swap(1, 2);
+            }
+            if area(&t) < 1e-3 {
+                continue;
+            }
+            let path: Vec<Point> = (0..3).map(|_| [1.5 * rng.s(), 1.5 * rng.s()]).collect();
+            let oracle = path.windows(2).any(|s| {
+                let inside = |v: Point| predicates::strictly_in_triangle(t[0], t[1], t[2], v);
+                inside(s[0]) || inside(s[1]) || (0..3).any(|k| crosses(s[0], s[1], t[k], t[(k + 1) % 3]))
+            });
+            let got = overlapping(&t, &[[0, 1, 2]], &CutShape::of_paths(&[path], 1e-9))[0];
+            assert_eq!(got, oracle, "triangle {t:?}");
+            if got {
+                hits += 1;
+            } else {
+                misses += 1;
+            }
+        }
+        assert!(hits > 300 && misses > 300, "{hits} {misses}");
+        // Along an edge, and ending on a vertex from outside: nothing at 1e-9;
+        // through the middle: the triangle.
+        let tri = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        let along = CutShape::of_paths(&[vec![[-0.5, -1e-6], [1.5, -1e-6]]], 1e-9);
+        assert!(!overlapping(&tri, &[[0, 1, 2]], &along)[0]);
+        let to_vertex = CutShape::of_paths(&[vec![[-1.0, -1.0], [0.0, 0.0]]], 1e-9);
+        assert!(!overlapping(&tri, &[[0, 1, 2]], &to_vertex)[0]);
+        let through = CutShape::of_paths(&[vec![[-1.0, 0.2], [0.1, 0.2]]], 1e-9);
+        assert!(overlapping(&tri, &[[0, 1, 2]], &through)[0]);
+        // A zero-length segment has no rectangle.
+        assert!(CutShape::of_paths(&[vec![[0.2, 0.2], [0.2, 0.2]]], 1e-9)
+            .eroded
+            .is_empty());
     }
 }

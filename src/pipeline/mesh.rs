@@ -195,7 +195,11 @@ type Cut = (Vec<[u32; 3]>, Vec<[u32; 3]>, Option<Vec<[u32; 3]>>);
 /// `x`) are removed: those holding a tool corner strictly inside and those
 /// whose interior meets the tool eroded by `delta = `[`super::tool::CUT_TOLERANCE`]` h`
 /// (`h` the spacing, or the median edge length), the contact's tolerance
-/// on penetration ([`cut`]). So the mesh the step solves on is outside the
+/// on penetration ([`cut`]); with `tool.cutting_corners` also those whose
+/// interior the path of each listed corner over the step crosses
+/// ([`super::tool::corner_paths`] of the point `delta` inside the corner,
+/// rectangles of half-width `delta / 4`, [`cut::CutShape::of_paths`]: the
+/// tip's path, docs/method.md §3). So the mesh the step solves on is outside the
 /// tool, every tool corner lies on or outside its boundary, and the edges of
 /// the removed triangles that no kept triangle shares are boundary edges of
 /// the mesh (the contact's segments, docs/method.md §7). The tests are exact
@@ -218,7 +222,14 @@ fn tool_cut(scene: &Scene, step: u32, x: &[Point], tris: Vec<[u32; 3]>, neighbor
             "tool.polygon at the start of step {step} is not a simple counter-clockwise polygon (no ear to split it into convex pieces)"
         ))
     })?;
-    let over = cut::overlapping(x, &tris, &shape);
+    let mut over = cut::overlapping(x, &tris, &shape);
+    let paths = super::tool::corner_paths(tool, step, scene.steps.count, super::tool::CUT_TOLERANCE * h);
+    if !paths.is_empty() {
+        let along = cut::CutShape::of_paths(&paths, 0.25 * super::tool::CUT_TOLERANCE * h);
+        for (o, a) in over.iter_mut().zip(cut::overlapping(x, &tris, &along)) {
+            *o |= a;
+        }
+    }
     let (kept, kept_neighbors, removed) = remove_flagged(tris, &neighbors, &over);
     Ok((kept, kept_neighbors, Some(removed)))
 }

@@ -714,6 +714,12 @@ pub struct Tool {
     /// start (docs/method.md §3, the tool's cut). Default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub cut: bool,
+    /// The vertices of `polygon` (indices) that cut the material: with
+    /// `cut`, the mesh stage also removes the triangles that the path of
+    /// each of these corners over the step crosses (docs/method.md §3, the
+    /// tip's path). Each must be a convex vertex. Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cutting_corners: Vec<usize>,
     /// Material that separated stays separated (docs/method.md §7 (pieces stay apart)): the
     /// mesh stage drops the triangles that would weld particles the previous
     /// step's mesh held in different pieces (or a free particle to anything).

@@ -694,6 +694,7 @@ fn validate_tool(c: &Check, t: &Tool) -> Result<(), SceneError> {
             "needs tool.keep_apart = true (without it the pieces that touch are meshed into one)",
         ));
     }
+    validate_cutting_corners(c, t)?;
     if t.self_contact && !t.contact_pieces {
         return Err(c.err(
             "tool.self_contact",
@@ -701,6 +702,45 @@ fn validate_tool(c: &Check, t: &Tool) -> Result<(), SceneError> {
         ));
     }
     validate_keyframes(c, t)?;
+    Ok(())
+}
+
+/// `tool.cutting_corners`: needs `tool.cut`; each index a vertex of the
+/// polygon, convex (turning left: a reflex vertex has no tip to cut with),
+/// listed once.
+fn validate_cutting_corners(c: &Check, t: &Tool) -> Result<(), SceneError> {
+    if t.cutting_corners.is_empty() {
+        return Ok(());
+    }
+    if !t.cut {
+        return Err(c.err(
+            "tool.cutting_corners",
+            "needs tool.cut = true (the corners' paths are part of the tool's cut of the mesh)",
+        ));
+    }
+    let m = t.polygon.len();
+    for (k, &i) in t.cutting_corners.iter().enumerate() {
+        let key = format!("tool.cutting_corners[{k}]");
+        if i >= m {
+            return Err(c.err(
+                key,
+                format!(
+                    "vertex {i} is not in tool.polygon (it has {m} vertices: 0 to {})",
+                    m - 1
+                ),
+            ));
+        }
+        let (u, v, w) = (t.polygon[(i + m - 1) % m], t.polygon[i], t.polygon[(i + 1) % m]);
+        if (v[0] - u[0]) * (w[1] - v[1]) - (v[1] - u[1]) * (w[0] - v[0]) <= 0.0 {
+            return Err(c.err(
+                key,
+                format!("vertex {i} of tool.polygon is not a convex corner (the polygon does not turn left there)"),
+            ));
+        }
+        if t.cutting_corners[..k].contains(&i) {
+            return Err(c.err(key, format!("vertex {i} is listed twice")));
+        }
+    }
     Ok(())
 }
 
@@ -943,6 +983,54 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("self_contact"), "{e}");
+    }
+
+    /// `tool.cutting_corners`: convex vertices of the polygon, each once,
+    /// with `tool.cut`; every other list is refused by name and index.
+    #[test]
+    fn tool_cutting_corners() {
+        let base =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/contact_scenes/press.toml")).unwrap();
+        // A notched tool: vertex 2 turns right (reflex).
+        let notched = "polygon = [[-5.0, 10.0], [15.0, 10.0], [5.0, 12.0], [15.0, 15.0], [-5.0, 15.0]]";
+        let parse = |keys: &str| {
+            let text: String = base
+                .lines()
+                .map(|l| {
+                    if l.starts_with("polygon") {
+                        format!("{notched}\n{keys}\n")
+                    } else {
+                        format!("{l}\n")
+                    }
+                })
+                .collect();
+            Scene::from_str(&text, "s.toml", std::path::Path::new("."))
+        };
+        let t = parse("cut = true\ncutting_corners = [0, 1]")
+            .unwrap_or_else(|e| panic!("{e}"))
+            .tool
+            .unwrap();
+        assert_eq!(t.cutting_corners, vec![0, 1]);
+        assert!(parse("").unwrap().tool.unwrap().cutting_corners.is_empty());
+        for (keys, want) in [
+            ("cutting_corners = [0]", "needs tool.cut"),
+            (
+                "cut = true\ncutting_corners = [5]",
+                "tool.cutting_corners[0]: vertex 5 is not in tool.polygon",
+            ),
+            (
+                "cut = true\ncutting_corners = [0, 2]",
+                "tool.cutting_corners[1]: vertex 2 of tool.polygon is not a convex",
+            ),
+            (
+                "cut = true\ncutting_corners = [1, 1]",
+                "tool.cutting_corners[1]: vertex 1 is listed twice",
+            ),
+            ("cut = true\ncutting_corners = [-1]", "cutting_corners"),
+        ] {
+            let e = parse(keys).unwrap_err().to_string();
+            assert!(e.contains(want), "{keys}: {e}");
+        }
     }
 
     /// `solver.f_mean`: `linear` by default and then not stored (the scene

@@ -68,6 +68,10 @@ fn worst_excess(run: &Path, nh: &NeoHooke) -> (f64, usize, f64) {
 /// the linear mean (the default) breaks the first bound once the chip has
 /// curled (measured: by 9.6 MPa at step 36, where the run's elastic energy
 /// jumps from 0.10 to 2.9 N mm per mm at the remeshing; 2e-13 with polar).
+/// Both run without the tip's path and corner contact (the plunge as it was
+/// before `tool.cutting_corners`): with them the chip of the first 40 steps
+/// at 0.5 stays flat enough that the linear mean makes no such triangle, and
+/// the counterexample would be lost.
 #[test]
 fn polar_mean_creates_no_energy_density_in_the_turning_plunge() {
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/turning/plunge.toml");
@@ -93,6 +97,10 @@ fn polar_mean_creates_no_energy_density_in_the_turning_plunge() {
                 "particles.spacing=0.5",
                 "--set",
                 &set,
+                "--set",
+                "tool.corners=false",
+                "--set",
+                "tool.cutting_corners=[]",
             ],
         )
         .ok();
