@@ -4,7 +4,8 @@
 # out-metal-small/). See README.md, section "Metal (J2)".
 SCENE         := metal.toml
 # The committed figures (figures/metal-*.png) are those of SMALL=1 as it is
-# (the full size takes hours on 2 cores: not run yet, see README.md); any
+# (the full size: figures/metal-full-*.png, drawn from the run README.md
+# gives, with the energy line search); any
 # other size or override draws into $(OUT)/figures.
 ifeq ($(SMALL)|$(OUT)|$(SET)|$(SPACING)|$(STEPS),1||||)
 FIGDIR ?= figures
