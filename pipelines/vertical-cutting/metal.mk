@@ -3,7 +3,8 @@
 # 18 steps, into out-metal-small/). See README.md, section "Metal (J2)".
 SCENE         := metal.toml
 # The committed figures (figures/metal-*.png) are those of SMALL=1 as it is
-# (the full size takes hours on 2 cores: not run yet, see README.md); any
+# (the full size, with implicit dynamics: figures/metal-full-*.png, drawn
+# from the run README.md gives); any
 # other size or override draws into $(OUT)/figures.
 ifeq ($(SMALL)|$(OUT)|$(SET)|$(SPACING)|$(STEPS),1||||)
 FIGDIR ?= figures
