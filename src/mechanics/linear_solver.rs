@@ -127,13 +127,20 @@ pub struct StepTimings {
     /// Of `setup`: [`Reuse`]'s pattern build (and a nested-dissection
     /// ordering) when the mesh or numbering changed, its key comparison otherwise.
     pub pattern: f64,
-    /// Element loops that assemble the tangent (and residual).
+    /// Element loops that assemble the tangent (and residual): in the
+    /// iteration, or with the evaluation of the state it starts from
+    /// (`fused`).
     pub assembly: f64,
     /// Element loops that only evaluate the residual (the predicted start,
     /// the line search's trials).
     pub residual: f64,
     /// Number of residual-only evaluations in `residual`.
     pub residuals: u32,
+    /// Number of evaluations that assembled the tangent of a state that may
+    /// start the next iteration together with its residual (the predicted
+    /// start, the state after the predictor, line-search trials), timed in
+    /// `assembly` (docs/method.md §4.4).
+    pub fused: u32,
     /// Symbolic factorisations (ordering + structure) on the Newton loop's
     /// thread: with more than one factorisation thread only the wait for the
     /// one started by [`Reuse`] on its own thread.

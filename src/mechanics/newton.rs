@@ -1600,6 +1600,9 @@ impl<'a> Setup<'a> {
             timings: StepTimings::default(),
             predicted_residual: f64::NAN,
             motion: self.start_motion.clone(),
+            fuse: ctx.contact.is_none() && ctx.pieces.is_none(),
+            k_trial: None,
+            k_ready: None,
         };
         newton.solver.set_threads(p.options.factor_threads);
         let mut t_done = 0.0f64;
@@ -2026,6 +2029,29 @@ struct Newton<'s, 'a> {
     /// With dynamics: velocity and acceleration per dof at the start of the
     /// current time sub-step (the last converged one).
     motion: Option<(Vec<f64>, Vec<f64>)>,
+    /// Whether an evaluation of a state that may start the next Newton
+    /// iteration (the predicted start, the state after the predictor, a
+    /// line-search trial) assembles the tangent in the same element loop,
+    /// so that the iteration from it does not evaluate every element again
+    /// (docs/method.md §4.4, "One element loop per iteration"). The residual,
+    /// energy and norms of that evaluation are those of a residual-only one
+    /// bit for bit (the element loop computes them the same way with or
+    /// without the tangent), and the tangent and its round-off floor those
+    /// of a separate assembly at the same state, so the iterations are the
+    /// same. Not with the tool's or the pieces' contact in the step: their
+    /// terms re-evaluate an active set in every evaluation, and the order
+    /// of their evaluations stays as it was. The price is one tangent
+    /// assembled for nothing where a trial ends the iteration (converged)
+    /// or is rejected by the line search.
+    fuse: bool,
+    /// `Some(floor)`: `w.kvals` holds the tangent at the last trial state
+    /// evaluated into `w.x_trial` / `w.r_trial` (its round-off floor
+    /// `floor`).
+    k_trial: Option<f64>,
+    /// `Some(floor)`: `w.kvals` holds the tangent at `w.x` (whose residual
+    /// is `w.r_full`), assembled with its evaluation; the next iteration
+    /// factors it instead of assembling it again.
+    k_ready: Option<f64>,
 }
 
 impl Newton<'_, '_> {
@@ -2050,6 +2076,8 @@ impl Newton<'_, '_> {
                 a.clone(),
             ));
         }
+        self.k_trial = None;
+        self.k_ready = None;
         let (mut ev, mut rnorm) = match start {
             Start::Tangent => self.predictor(dt, target, attempt)?,
             Start::Predicted(s) => self.predicted(s, target)?,
@@ -2115,10 +2143,21 @@ impl Newton<'_, '_> {
             };
         }
         let t_res = Instant::now();
-        let ev = ctx.evaluate(&w.x, &mut w.r_full, None, None);
-        self.timings.residual += t_res.elapsed().as_secs_f64();
-        self.timings.residuals += 1;
+        let ev = if self.fuse {
+            let ev = ctx.evaluate(&w.x, &mut w.r_full, Some((self.pattern, &mut w.kvals)), None);
+            self.timings.assembly += t_res.elapsed().as_secs_f64();
+            self.timings.fused += 1;
+            ev
+        } else {
+            let ev = ctx.evaluate(&w.x, &mut w.r_full, None, None);
+            self.timings.residual += t_res.elapsed().as_secs_f64();
+            self.timings.residuals += 1;
+            ev
+        };
         let ev = ev.map_err(|e| AttemptError::element(0, e))?;
+        if self.fuse {
+            self.k_ready = Some(ev.floor);
+        }
         let rnorm = ctx.residual_norm(&w.r_full);
         self.predicted_residual = rnorm;
         Ok((ev, rnorm))
@@ -2154,9 +2193,19 @@ impl Newton<'_, '_> {
         w.du.copy_from_slice(&w.rhs);
         // x = xi + (t0 + dt) * increment on the prescribed dofs, exactly.
         ctx.trial(w, 1.0, Some(target));
-        let ev = ctx
-            .evaluate(&w.x_trial, &mut w.r_trial, None, None)
-            .map_err(|e| AttemptError::element(0, e))?;
+        let ev = if self.fuse {
+            let t_asm = Instant::now();
+            let ev = ctx.evaluate(&w.x_trial, &mut w.r_trial, Some((self.pattern, &mut w.kvals)), None);
+            self.timings.assembly += t_asm.elapsed().as_secs_f64();
+            self.timings.fused += 1;
+            ev
+        } else {
+            ctx.evaluate(&w.x_trial, &mut w.r_trial, None, None)
+        }
+        .map_err(|e| AttemptError::element(0, e))?;
+        if self.fuse {
+            self.k_ready = Some(ev.floor);
+        }
         std::mem::swap(&mut w.x, &mut w.x_trial);
         std::mem::swap(&mut w.r_full, &mut w.r_trial);
         let rnorm = ctx.residual_norm(&w.r_full);
@@ -2184,18 +2233,23 @@ impl Newton<'_, '_> {
         target: f64,
     ) -> Result<(Eval, f64), AttemptError> {
         let ctx = self.ctx;
-        // Tangent at the current state.
-        let t_asm = Instant::now();
-        self.floor = ctx
-            .evaluate(
-                &self.w.x,
-                &mut self.w.r_full,
-                Some((self.pattern, &mut self.w.kvals)),
-                None,
-            )
-            .map_err(|e| AttemptError::element(it, e))?
-            .floor;
-        self.timings.assembly += t_asm.elapsed().as_secs_f64();
+        // Tangent at the current state: assembled with its evaluation
+        // (`k_ready`, the residual there is `w.r_full`), or here.
+        if let Some(floor) = self.k_ready.take() {
+            self.floor = floor;
+        } else {
+            let t_asm = Instant::now();
+            self.floor = ctx
+                .evaluate(
+                    &self.w.x,
+                    &mut self.w.r_full,
+                    Some((self.pattern, &mut self.w.kvals)),
+                    None,
+                )
+                .map_err(|e| AttemptError::element(it, e))?
+                .floor;
+            self.timings.assembly += t_asm.elapsed().as_secs_f64();
+        }
         for (d, &e) in ctx.eq.iter().enumerate() {
             if e != NONE {
                 self.w.rhs[e as usize] = -self.w.r_full[d];
@@ -2211,6 +2265,9 @@ impl Newton<'_, '_> {
         }
         let energy_norm = energy_norm.abs();
         let (evt, rt, s) = self.line_search(it, ev, rnorm)?;
+        // The accepted trial is the last one evaluated (the line searches
+        // evaluate a step length again before they return it).
+        self.k_ready = self.k_trial.take();
         std::mem::swap(&mut self.w.x, &mut self.w.x_trial);
         std::mem::swap(&mut self.w.r_full, &mut self.w.r_trial);
         self.log.push(NewtonIter {
@@ -2275,11 +2332,24 @@ impl Newton<'_, '_> {
         let ctx = self.ctx;
         ctx.trial(&mut self.w, s, None);
         let t_res = Instant::now();
-        let trial = ctx.evaluate(&self.w.x_trial, &mut self.w.r_trial, None, None);
-        self.timings.residual += t_res.elapsed().as_secs_f64();
-        self.timings.residuals += 1;
+        self.k_trial = None;
+        let trial = if self.fuse {
+            let w = &mut self.w;
+            let trial = ctx.evaluate(&w.x_trial, &mut w.r_trial, Some((self.pattern, &mut w.kvals)), None);
+            self.timings.assembly += t_res.elapsed().as_secs_f64();
+            self.timings.fused += 1;
+            trial
+        } else {
+            let trial = ctx.evaluate(&self.w.x_trial, &mut self.w.r_trial, None, None);
+            self.timings.residual += t_res.elapsed().as_secs_f64();
+            self.timings.residuals += 1;
+            trial
+        };
         let evt = trial.ok()?;
         let rt = ctx.residual_norm(&self.w.r_trial);
+        if self.fuse && rt.is_finite() {
+            self.k_trial = Some(evt.floor);
+        }
         rt.is_finite().then_some((evt, rt))
     }
 
@@ -2288,8 +2358,18 @@ impl Newton<'_, '_> {
     fn reevaluate(&mut self, it: u32, s: f64) -> Result<Eval, AttemptError> {
         let ctx = self.ctx;
         ctx.trial(&mut self.w, s, None);
-        ctx.evaluate(&self.w.x_trial, &mut self.w.r_trial, None, None)
-            .map_err(|e| AttemptError::element(it, e))
+        self.k_trial = None;
+        if self.fuse {
+            let w = &mut self.w;
+            let ev = ctx
+                .evaluate(&w.x_trial, &mut w.r_trial, Some((self.pattern, &mut w.kvals)), None)
+                .map_err(|e| AttemptError::element(it, e))?;
+            self.k_trial = Some(ev.floor);
+            Ok(ev)
+        } else {
+            ctx.evaluate(&self.w.x_trial, &mut self.w.r_trial, None, None)
+                .map_err(|e| AttemptError::element(it, e))
+        }
     }
 
     /// The line search of [`Merit::Energy`] along `w.du` from `w.x` (whose

@@ -6,7 +6,9 @@
 //! - `step-NNNN.h5`: the output of `project` of load step `NNNN`, written
 //!   atomically after the step finished; the next step starts from it (in
 //!   memory: the file is written on a second thread while the next step
-//!   computes, see `StepWriter`; a failed write stops the run, exit 4);
+//!   computes, see `StepWriter`; that thread also computes the file's data
+//!   hash, before it writes, and hands it to the next step's detect record;
+//!   a failed write stops the run, exit 4);
 //! - `stages/step-NNNN-{detect,mesh,solve}.h5`: intermediate states, only with
 //!   `--keep-stages`;
 //! - `summary.jsonl`: one JSON line per finished step (counts, wall times
@@ -688,6 +690,9 @@ fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: O
     // Shared with the writer thread while the next step computes: detect
     // reads it and copies what it keeps; every later stage moves its input.
     let mut st = std::sync::Arc::new(st);
+    // The data hash of the step file in flight, computed on the writer
+    // thread before it writes: the next detect's input hash.
+    let mut step_hash: Option<std::sync::mpsc::Receiver<String>> = None;
     let started = Instant::now();
     let outcome = (|| -> Result<()> {
         for step in from + 1..=until {
@@ -702,7 +707,14 @@ fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: O
                     m.insert("resume_set".into(), Value::from(resume_set.clone()));
                 }
             }
-            stage_out(&mut d, &rd, hash_of(&st.state), keep("detect"), &cl)?;
+            // The previous step's file hash from the writer thread (it hashes
+            // while detect runs); its own if that thread is gone (its error
+            // comes with the wait for its write).
+            let input_hash = match step_hash.take() {
+                Some(rx) => rx.recv().unwrap_or_else(|_| st.state.data_hash()),
+                None => hash_of(&st.state),
+            };
+            stage_out(&mut d, &rd, input_hash, keep("detect"), &cl)?;
             let h = hash_of(&d.state);
             let t = Instant::now();
             let (mut m, rm) = mesh::run(d, &geom)?;
@@ -752,7 +764,9 @@ fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: O
             times.project = t.elapsed().as_secs_f64();
             // Provenance: the step file's history holds detect, mesh and solve of
             // this step (stamped in memory when not kept) and everything before.
-            stamp(&mut p.state, &rp, h, &cl);
+            // Its data hash is computed on the writer thread (below) and written
+            // into the file there; the state in memory keeps `NOT_HASHED`.
+            provenance::stamp_in_memory(&mut p.state, record(&rp, h, &cl));
             // The step's results row, from the state its file will hold.
             let row = match results::row(&p.state, p.scene()?) {
                 Ok(r) => Some(r),
@@ -791,11 +805,23 @@ fn continue_run(st: Loaded, from: u32, dir: &Path, opts: &RunOptions, resumed: O
             // With the first step on disk, a resume's stop marker is out of date
             // and its repaired summary goes in (a resume that fails before changes nothing).
             let (first, fix) = (step == from + 1, summary_fix.take());
+            let (hash_tx, hash_rx) = std::sync::mpsc::channel();
+            step_hash = Some(hash_rx);
             writer.pending = Some((
                 step,
                 std::thread::spawn(move || -> Result<()> {
+                    // The step file's data hash: sent to the next step's detect
+                    // first, then written into the file as `stamp` would have.
+                    let hash = job.state.data_hash();
+                    let _ = hash_tx.send(hash.clone());
                     let t = Instant::now();
-                    job.state.write_as(&file, job.compression())?;
+                    job.state.write_as_replacing(
+                        &file,
+                        job.compression(),
+                        "/provenance",
+                        "data_hash",
+                        &crate::state::Attr::Str(hash),
+                    )?;
                     times.write = t.elapsed().as_secs_f64();
                     if first {
                         run_dir::clear_stopped(&dir)?;

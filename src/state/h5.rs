@@ -698,12 +698,27 @@ fn write_attr(loc: &hdf5::Location, name: &str, a: &Attr) -> hdf5::Result<()> {
 
 /// Every dataset and attribute of `st`, each dataset stored as `storage` says.
 pub(crate) fn write_tree(h: &hdf5::File, st: &State, storage: Storage) -> hdf5::Result<()> {
+    write_tree_replacing(h, st, storage, None)
+}
+
+/// [`write_tree`] with the value of one attribute of `st` (group, name)
+/// replaced by `replace`'s (the tree is not changed).
+pub(crate) fn write_tree_replacing(
+    h: &hdf5::File,
+    st: &State,
+    storage: Storage,
+    replace: Option<(&str, &str, &Attr)>,
+) -> hdf5::Result<()> {
     for (path, d) in &st.data {
         let (parent, name) = split_path(path);
         let g = ensure_group(h, parent)?;
         write_data_c(&g, name, d, storage)?;
     }
     for ((gpath, name), a) in &st.attrs {
+        let a = match replace {
+            Some((g, n, r)) if g == gpath && n == name => r,
+            _ => a,
+        };
         if st.data.contains_key(gpath) {
             let (parent, dname) = split_path(gpath);
             let ds = ensure_group(h, parent)?.dataset(dname)?;

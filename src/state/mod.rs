@@ -77,6 +77,29 @@ impl State {
         }
     }
 
+    /// [`State::write_as`] with the attribute `name` of `group`, which the
+    /// state holds, written with the value `value` instead (the state is not
+    /// changed): `pfem run` writes the step file's
+    /// `/provenance@data_hash` computed on its writer thread this way.
+    pub fn write_as_replacing(
+        &self,
+        file: &Path,
+        compression: bool,
+        group: &str,
+        name: &str,
+        value: &Attr,
+    ) -> Result<(), StateError> {
+        let storage = if compression {
+            h5::Storage::Above(h5::COMPRESS_ABOVE)
+        } else {
+            h5::Storage::Adaptive
+        };
+        h5::write_atomic(file, |h| {
+            h5::write_tree_replacing(h, self, storage, Some((group, name, value)))?;
+            vtkhdf::write_view(h, self, storage)
+        })
+    }
+
     /// Like [`State::write`], with a hook that may add extra groups (the
     /// archive uses it) to the open HDF5 file before it is closed.
     pub fn write_with(

@@ -292,7 +292,11 @@ pub const NOT_HASHED: &str = "";
 /// hands on in memory and never writes: nothing reads their hash (a resume
 /// starts from a step file, whose own data hash and whose detect record's
 /// input hash chain the run), and hashing them cost three passes over the
-/// state per step.
+/// state per step. `pfem run` stamps the output of project (the step file)
+/// this way too and computes its hash on the thread that writes the file,
+/// which writes it into the file's `/provenance@data_hash`
+/// ([`crate::state::State::write_as_replacing`]) and hands it to the next
+/// step's detect record: the file holds what [`stamp`] would have put there.
 pub fn stamp_in_memory(st: &mut State, rec: Record) {
     stamp_with(st, rec, false);
 }
