@@ -12,7 +12,12 @@
 //! `--factor-threads T` sets the factorisation's threads as
 //! `pfem --factor-threads T` does (default 1);
 //! `--malloc-default` leaves glibc's malloc settings as they are (`pfem` and
-//! the bench otherwise keep freed memory: `pfem::cli::keep_freed_memory`).
+//! the bench otherwise keep freed memory: `pfem::cli::keep_freed_memory`);
+//! `--carried` also times, at each warm step, the symbolic and numeric
+//! factorisation of its last matrix with the node order of the previous
+//! step's AMD and with that of step 1's ([`Reuse::last_node_order`],
+//! [`Reuse::time_last_factorization_in`]): what an elimination order carried
+//! from step to step would cost and save (the solve itself is unchanged).
 //!
 //! After each warm step it also times one numeric factorisation of that
 //! step's last matrix ([`Reuse::keep_matrix`], [`Reuse::time_last_factorization`]:
@@ -115,6 +120,9 @@ fn main() {
     let threads = rayon::current_num_threads();
     let factor_threads = pfem::pipeline::solve::factor_threads();
     let fresh = !std::env::args().any(|a| a == "--no-fresh");
+    let carried = std::env::args().any(|a| a == "--carried");
+    // The node orders of the previous step's and step 1's AMD (`--carried`).
+    let (mut prev_order, mut first_order): (Option<Vec<usize>>, Option<Vec<usize>>) = (None, None);
     let spacing = arg("--spacing").unwrap_or_else(|| "0.04255319149".into());
     let steps: u32 = arg("--steps").and_then(|s| s.parse().ok()).unwrap_or(5);
     let count = arg("--count").unwrap_or_else(|| "40".into());
@@ -197,6 +205,33 @@ fn main() {
         } else {
             None
         };
+        if carried {
+            // This step's own AMD order, by nodes: the check that the node
+            // order keeps AMD's fill (ratio 1 up to the grouping of a node's
+            // two equations).
+            let own = reuse.last_node_order();
+            for (what, order) in [
+                ("this step's", &own),
+                ("previous step's", &prev_order),
+                ("step 1's", &first_order),
+            ] {
+                if let (Some(o), Some(f)) = (order, ft) {
+                    let c = reuse
+                        .time_last_factorization_in(o, factor_threads)
+                        .expect("a kept matrix")
+                        .expect("factorisation");
+                    println!(
+                        "       carried order ({what} AMD): symbolic {:.4} s (AMD {:.4}), numeric {:.4} s (AMD {:.4}), nnz(L) {} ({:.4} of AMD's), flops {:.4e} ({:.4} of AMD's)",
+                        c.symbolic, f.symbolic, c.numeric, f.numeric, c.nnz_l, c.nnz_l as f64 / f.nnz_l as f64,
+                        c.flops, c.flops / f.flops
+                    );
+                }
+            }
+            prev_order = own;
+            if first_order.is_none() {
+                first_order = prev_order.clone();
+            }
+        }
         // CPU seconds of the timing's symbolic + numeric factorisation; the
         // numeric part's share of it is taken as its wall-time share.
         let c_fact = ft.map_or(f64::NAN, |f| (cpu() - c0) * f.numeric / (f.numeric + f.symbolic));
@@ -251,10 +286,10 @@ fn main() {
             t_solve - tm.total,
         ];
         println!(
-            "       solve: setup {:.4} (pattern {:.4}) | assembly {:.4} ({} tangents) | residual {:.4} ({} evaluations) | \
+            "       solve: setup {:.4} (pattern {:.4}) | assembly {:.4} ({} tangents, {} with their state's evaluation) | residual {:.4} ({} evaluations) | \
              symbolic {:.4} (own thread {:.4}) | numeric {:.4} | triangular {:.4} | solver other {:.4} | finish {:.4} | newton other {:.4} | \
              stage outside solve_step {:.4}",
-            parts[0], parts[1], parts[2], tm.solves, parts[3], tm.residuals, parts[4], tm.symbolic_background, parts[5], parts[6], parts[7],
+            parts[0], parts[1], parts[2], tm.solves, tm.fused, parts[3], tm.residuals, parts[4], tm.symbolic_background, parts[5], parts[6], parts[7],
             parts[8], parts[9], parts[10]
         );
         println!(

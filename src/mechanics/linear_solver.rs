@@ -320,6 +320,59 @@ impl Reuse {
             threads,
         ))
     }
+
+    /// The node elimination order of the solver's last symbolic Cholesky
+    /// factorisation: the nodes in the order of their first equation in its
+    /// permutation (`None` before one, or when faer kept the identity).
+    /// With [`Reuse::time_last_factorization_in`], what the step bench
+    /// measures of an order carried from one step to the next
+    /// (docs/benchmarks-step.md).
+    pub fn last_node_order(&self) -> Option<Vec<usize>> {
+        let perm = self.solver.chol.as_ref()?.perm()?;
+        let (fwd, _) = perm.arrays();
+        let mut node_of = vec![usize::MAX; fwd.len()];
+        for (d, &e) in self.key_eq.iter().enumerate() {
+            if e != crate::mechanics::assembly::NONE {
+                node_of[e as usize] = d / 2;
+            }
+        }
+        let mut seen = vec![false; self.key_eq.len() / 2];
+        let mut order = Vec::with_capacity(seen.len());
+        for &old in fwd {
+            let v = node_of[old];
+            if !seen[v] {
+                seen[v] = true;
+                order.push(v);
+            }
+        }
+        Some(order)
+    }
+
+    /// [`Reuse::time_last_factorization`] with the equations ordered by the
+    /// node order `nodes` ([`crate::mechanics::ordering::equations_of`]; the
+    /// nodes with equations that `nodes` leaves out, or that are out of
+    /// range, follow in node order) instead of this cache's ordering; the
+    /// report's `ordering` is this cache's.
+    pub fn time_last_factorization_in(
+        &self,
+        nodes: &[usize],
+        threads: usize,
+    ) -> Option<Result<FactorTiming, String>> {
+        let (p, v) = self.last_matrix()?;
+        let n_nodes = self.key_eq.len() / 2;
+        let mut listed = vec![false; n_nodes];
+        let mut order: Vec<usize> = Vec::with_capacity(n_nodes);
+        let has_eq = |v: usize| (0..2).any(|c| self.key_eq[2 * v + c] != crate::mechanics::assembly::NONE);
+        for &v in nodes {
+            if v < n_nodes && !listed[v] && has_eq(v) {
+                listed[v] = true;
+                order.push(v);
+            }
+        }
+        order.extend((0..n_nodes).filter(|&v| !listed[v] && has_eq(v)));
+        let perm = crate::mechanics::ordering::equations_of(order.into_iter(), &self.key_eq, p.n_eq());
+        Some(time_factorization_perm(p, v, self.ordering, Some(perm), threads))
+    }
 }
 
 /// Solves `K x = rhs` in place with the solver of the Newton iteration
@@ -444,6 +497,12 @@ impl LinearSolver {
                 seconds: t0.elapsed().as_secs_f64(),
             })
         }));
+    }
+
+    /// Whether a symbolic factorisation started by
+    /// [`LinearSolver::start_symbolic`] is still running on its thread.
+    pub(crate) fn symbolic_running(&self) -> bool {
+        self.pending.as_ref().is_some_and(|h| !h.is_finished())
     }
 
     /// Drops the factorisations and buffers (a symbolic factorisation still
@@ -846,9 +905,26 @@ pub fn time_factorization(
     ordering: FillOrdering,
     threads: usize,
 ) -> Result<FactorTiming, String> {
+    let t0 = std::time::Instant::now();
+    let perm = ordering.permutation(triangles, eq, p.n_eq());
+    let t_order = t0.elapsed().as_secs_f64();
+    let mut t = time_factorization_perm(p, values, ordering, perm, threads)?;
+    t.symbolic += t_order;
+    Ok(t)
+}
+
+/// [`time_factorization`] with the permutation `perm` (`perm[new] = old`;
+/// `None`: faer's AMD) already computed; `ordering` is what the report
+/// names.
+fn time_factorization_perm(
+    p: &Pattern,
+    values: &[f64],
+    ordering: FillOrdering,
+    perm: Option<Vec<usize>>,
+    threads: usize,
+) -> Result<FactorTiming, String> {
     let n = p.n_eq();
     let t0 = std::time::Instant::now();
-    let perm = ordering.permutation(triangles, eq, n);
     let s = symbolic(p, perm.as_deref())?;
     let t_sym = t0.elapsed().as_secs_f64();
     let par = if threads <= 1 { Par::Seq } else { Par::rayon(threads) };

@@ -714,6 +714,11 @@ struct Ctx<'a> {
     /// With J2: the material points of the last [`Ctx::commit`] (the
     /// converged state: stress, `b_e`), for [`Setup::finish`].
     points: RwLock<Vec<J2State>>,
+    /// Threads of [`Ctx::evaluate`]'s element loop: `options.threads`, or 1
+    /// while the symbolic factorisation runs on its own thread before the
+    /// first solve (the Newton loop sets it, [`Newton::loop_threads`]). The
+    /// loop's sums are the same for every count.
+    loop_threads: std::cell::Cell<usize>,
 }
 
 struct Eval {
@@ -769,7 +774,7 @@ impl Ctx<'_> {
                 let ke = tangent.then(|| element::stiffness(&st));
                 Ok((st, ke))
             };
-            let threads = self.p.options.threads;
+            let threads = self.loop_threads.get();
             let mut chunk = Vec::new();
             for lo in (0..tris.len()).step_by(ASSEMBLY_CHUNK) {
                 let hi = (lo + ASSEMBLY_CHUNK).min(tris.len());
@@ -1549,6 +1554,7 @@ impl<'a> Setup<'a> {
             points: RwLock::new(Vec::new()),
             patches,
             theta0,
+            loop_threads: std::cell::Cell::new(p.options.threads),
         };
         let start_motion = match &p.dynamics {
             Some(dy) => Some(start_motion(&ctx, dy)?),
@@ -1605,6 +1611,7 @@ impl<'a> Setup<'a> {
             k_ready: None,
         };
         newton.solver.set_threads(p.options.factor_threads);
+        newton.loop_threads();
         let mut t_done = 0.0f64;
         let mut dt = 1.0f64 / self.tool_subs as f64;
         let (growth, dt_max) = (p.options.growth, dt);
@@ -2055,6 +2062,18 @@ struct Newton<'s, 'a> {
 }
 
 impl Newton<'_, '_> {
+    /// The element loops' threads ([`Ctx::loop_threads`]): one while the
+    /// symbolic factorisation of a new pattern is still running on its own
+    /// thread (AMD and faer's analysis, about 0.2 s at 2e5 equations, the
+    /// longest chain before the first solve: the work before that solve
+    /// leaves it a core of its own; on the 2-core machine the element loops
+    /// on two threads took half a core from it), else `options.threads`.
+    fn loop_threads(&self) {
+        let pending = self.solver.symbolic_running();
+        let t = if pending { 1 } else { self.ctx.p.options.threads };
+        self.ctx.loop_threads.set(t);
+    }
+
     /// Newton iterations from the converged state `w.x` at load factor `t0`
     /// to `t0 + dt` (attempt number `attempt`), starting with `start`. On
     /// success `w.x` is the new converged state.
@@ -2438,6 +2457,7 @@ impl Newton<'_, '_> {
         self.timings.numeric += t.numeric;
         self.timings.triangular += t.triangular;
         self.timings.solves += 1;
+        self.loop_threads();
         let fact = r.map_err(|e| AttemptError::new(it, e))?;
         self.worst_fact = self.worst_fact.max(fact);
         Ok(fact)

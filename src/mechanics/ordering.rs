@@ -47,8 +47,9 @@ pub fn nested_dissection(triangles: &[[u32; 3]], eq: &[u32], n_eq: usize) -> Vec
 }
 
 /// The equation permutation (`perm[new] = old`) of mesh nodes eliminated in
-/// the order `nodes`: each node's equations together, x before y.
-fn equations_of(nodes: impl Iterator<Item = usize>, eq: &[u32], n_eq: usize) -> Vec<usize> {
+/// the order `nodes`: each node's equations together, x before y (`nodes`
+/// lists every node with an equation once).
+pub fn equations_of(nodes: impl Iterator<Item = usize>, eq: &[u32], n_eq: usize) -> Vec<usize> {
     let mut perm = Vec::with_capacity(n_eq);
     for node in nodes {
         for c in 0..2 {
