@@ -136,6 +136,8 @@ pub struct StepTimings {
     pub residual: f64,
     /// Number of residual-only evaluations in `residual`.
     pub residuals: u32,
+    /// Number of element loops in `assembly` (each assembled a tangent).
+    pub assemblies: u32,
     /// Number of evaluations that assembled the tangent of a state that may
     /// start the next iteration together with its residual (the predicted
     /// start, the state after the predictor, line-search trials), timed in
@@ -353,11 +355,7 @@ impl Reuse {
     /// nodes with equations that `nodes` leaves out, or that are out of
     /// range, follow in node order) instead of this cache's ordering; the
     /// report's `ordering` is this cache's.
-    pub fn time_last_factorization_in(
-        &self,
-        nodes: &[usize],
-        threads: usize,
-    ) -> Option<Result<FactorTiming, String>> {
+    pub fn time_last_factorization_in(&self, nodes: &[usize], threads: usize) -> Option<Result<FactorTiming, String>> {
         let (p, v) = self.last_matrix()?;
         let n_nodes = self.key_eq.len() / 2;
         let mut listed = vec![false; n_nodes];

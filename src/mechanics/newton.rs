@@ -152,6 +152,12 @@ pub struct NewtonOptions {
     /// only with `growth > 1`: the previous step's
     /// [`Growth::next_fraction`]. Default `1`.
     pub first_fraction: f64,
+    /// Assemble the tangent in the element loop that evaluates a state
+    /// which may start the next iteration (the default; docs/method.md §4.4,
+    /// "One element loop per iteration"): the same bits as `false`, one
+    /// element loop less per iteration. Never with a tool in reach or
+    /// contact between pieces.
+    pub fused: bool,
 }
 
 /// The line search's test of a trial step `x + s du` (docs/method.md §4.4).
@@ -216,6 +222,7 @@ impl Default for NewtonOptions {
             growth: 1.0,
             min_fraction: 0.0,
             first_fraction: 1.0,
+            fused: true,
         }
     }
 }
@@ -1606,7 +1613,7 @@ impl<'a> Setup<'a> {
             timings: StepTimings::default(),
             predicted_residual: f64::NAN,
             motion: self.start_motion.clone(),
-            fuse: ctx.contact.is_none() && ctx.pieces.is_none(),
+            fuse: p.options.fused && ctx.contact.is_none() && ctx.pieces.is_none(),
             k_trial: None,
             k_ready: None,
         };
@@ -2165,6 +2172,7 @@ impl Newton<'_, '_> {
         let ev = if self.fuse {
             let ev = ctx.evaluate(&w.x, &mut w.r_full, Some((self.pattern, &mut w.kvals)), None);
             self.timings.assembly += t_res.elapsed().as_secs_f64();
+            self.timings.assemblies += 1;
             self.timings.fused += 1;
             ev
         } else {
@@ -2199,6 +2207,7 @@ impl Newton<'_, '_> {
             .map_err(|e| AttemptError::element(0, e))?
             .floor;
         self.timings.assembly += t_asm.elapsed().as_secs_f64();
+        self.timings.assemblies += 1;
         for (d, &e) in ctx.eq.iter().enumerate() {
             if e != NONE {
                 self.w.rhs[e as usize] += self.w.r_full[d];
@@ -2216,6 +2225,7 @@ impl Newton<'_, '_> {
             let t_asm = Instant::now();
             let ev = ctx.evaluate(&w.x_trial, &mut w.r_trial, Some((self.pattern, &mut w.kvals)), None);
             self.timings.assembly += t_asm.elapsed().as_secs_f64();
+            self.timings.assemblies += 1;
             self.timings.fused += 1;
             ev
         } else {
@@ -2268,6 +2278,7 @@ impl Newton<'_, '_> {
                 .map_err(|e| AttemptError::element(it, e))?
                 .floor;
             self.timings.assembly += t_asm.elapsed().as_secs_f64();
+            self.timings.assemblies += 1;
         }
         for (d, &e) in ctx.eq.iter().enumerate() {
             if e != NONE {
@@ -2356,6 +2367,7 @@ impl Newton<'_, '_> {
             let w = &mut self.w;
             let trial = ctx.evaluate(&w.x_trial, &mut w.r_trial, Some((self.pattern, &mut w.kvals)), None);
             self.timings.assembly += t_res.elapsed().as_secs_f64();
+            self.timings.assemblies += 1;
             self.timings.fused += 1;
             trial
         } else {

@@ -18,6 +18,7 @@ mod contact_self;
 mod convergence;
 mod dynamics;
 mod fbar;
+mod fused;
 mod growth;
 mod j2_solve;
 mod ordering;
