@@ -744,3 +744,44 @@ fn f6_run_into_a_non_utf8_folder() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(steps(&p.join(name)), [0, 1, 2, 3, 4]);
 }
+
+/// `pfem run` hashes each step file on its writer thread and writes the hash
+/// into the file (`State::write_as_replacing`): every step file's
+/// `/provenance@data_hash` is the hash of its data, each step's detect
+/// record names the previous step file's hash as its input, and the files
+/// are those of a run that keeps its stages (which hashes every state on
+/// the main thread) and of the stage commands' chain, data hash for data
+/// hash.
+#[test]
+fn step_files_hashed_on_the_writer_thread_chain_the_run() {
+    let d = scene_dir(&small_with("steps", "count", "3"));
+    let p = d.path();
+    pfem(p, &["run", "scene.toml", "-o", "r", "-q"]).ok();
+    pfem(p, &["run", "scene.toml", "-o", "k", "-q", "--keep-stages"]).ok();
+    let last = chain(p, 3);
+    for k in 0..=3u32 {
+        let name = format!("step-{k:04}.h5");
+        let f = p.join("r").join(&name);
+        let st = read(&f);
+        assert_eq!(data_hash(&f), st.data_hash(), "{name}: the recorded hash is its data's");
+        assert_eq!(data_hash(&f), data_hash(&p.join("k").join(&name)), "{name}");
+        if k == 3 {
+            assert_eq!(data_hash(&f), data_hash(&last), "{name}: the stage commands' file");
+        }
+        if k > 0 {
+            let before = data_hash(&p.join("r").join(format!("step-{:04}.h5", k - 1)));
+            let h = pfem::state::provenance::history(&st);
+            assert_eq!(h[0]["stage"], "detect", "{name}");
+            assert_eq!(
+                h[0]["input_hash"].as_str(),
+                Some(before.as_str()),
+                "{name}: detect's input"
+            );
+            assert_eq!(
+                pfem::state::provenance::step_input_hash(&st).as_deref(),
+                Some(before.as_str()),
+                "{name}"
+            );
+        }
+    }
+}
