@@ -170,6 +170,30 @@ mod tests {
         assert_eq!(r.tensors("/particles/F").unwrap()[1][(0, 1)], 0.5);
     }
 
+    /// `write_as_replacing` writes the file `write_as` writes with the one
+    /// attribute's value replaced, plain and deflated, and leaves the state
+    /// as it was.
+    #[test]
+    fn write_as_replacing_changes_one_attribute_of_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = sample();
+        s.set_attr("/provenance", "data_hash", Attr::Str(String::new()));
+        let before = s.clone();
+        for compression in [false, true] {
+            let p = dir.path().join(format!("r-{compression}.h5"));
+            let h = s.data_hash();
+            s.write_as_replacing(&p, compression, "/provenance", "data_hash", &Attr::Str(h.clone()))
+                .unwrap();
+            assert_eq!(s, before, "the state is not changed");
+            let mut want = s.clone();
+            want.set_attr("/provenance", "data_hash", Attr::Str(h));
+            assert_eq!(State::read(&p).unwrap(), want);
+            let q = dir.path().join(format!("w-{compression}.h5"));
+            want.write_as(&q, compression).unwrap();
+            assert_eq!(State::read(&q).unwrap(), State::read(&p).unwrap());
+        }
+    }
+
     #[test]
     fn hash_ignores_provenance_but_not_data() {
         let a = sample();
