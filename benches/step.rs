@@ -60,7 +60,9 @@ fn cpu() -> f64 {
 /// state's recorded data hash): with the data hash for the step file
 /// (`hashed`, project's output), without it for the states handed on in
 /// memory (detect, mesh, solve: [`pfem::state::provenance::stamp_in_memory`]);
-/// returns the seconds it took (mostly the data hash).
+/// returns the seconds it took (mostly the data hash). `pfem run` computes
+/// the step file's hash on its writer thread, beside the next step's
+/// detect; the bench times it here, on the main thread, as `hash`.
 fn stamp(st: &mut State, rep: &Report, input: &State, hashed: bool) -> f64 {
     let t = Instant::now();
     let input_hash = input.attr_str("/provenance", "data_hash").unwrap_or("").to_string();
