@@ -77,6 +77,29 @@ impl State {
         }
     }
 
+    /// [`State::write_as`] with the attribute `name` of `group`, which the
+    /// state holds, written with the value `value` instead (the state is not
+    /// changed): `pfem run` writes the step file's
+    /// `/provenance@data_hash` computed on its writer thread this way.
+    pub fn write_as_replacing(
+        &self,
+        file: &Path,
+        compression: bool,
+        group: &str,
+        name: &str,
+        value: &Attr,
+    ) -> Result<(), StateError> {
+        let storage = if compression {
+            h5::Storage::Above(h5::COMPRESS_ABOVE)
+        } else {
+            h5::Storage::Adaptive
+        };
+        h5::write_atomic(file, |h| {
+            h5::write_tree_replacing(h, self, storage, Some((group, name, value)))?;
+            vtkhdf::write_view(h, self, storage)
+        })
+    }
+
     /// Like [`State::write`], with a hook that may add extra groups (the
     /// archive uses it) to the open HDF5 file before it is closed.
     pub fn write_with(
@@ -145,6 +168,30 @@ mod tests {
         assert_eq!(r, s);
         assert_eq!(r.data_hash(), s.data_hash());
         assert_eq!(r.tensors("/particles/F").unwrap()[1][(0, 1)], 0.5);
+    }
+
+    /// `write_as_replacing` writes the file `write_as` writes with the one
+    /// attribute's value replaced, plain and deflated, and leaves the state
+    /// as it was.
+    #[test]
+    fn write_as_replacing_changes_one_attribute_of_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = sample();
+        s.set_attr("/provenance", "data_hash", Attr::Str(String::new()));
+        let before = s.clone();
+        for compression in [false, true] {
+            let p = dir.path().join(format!("r-{compression}.h5"));
+            let h = s.data_hash();
+            s.write_as_replacing(&p, compression, "/provenance", "data_hash", &Attr::Str(h.clone()))
+                .unwrap();
+            assert_eq!(s, before, "the state is not changed");
+            let mut want = s.clone();
+            want.set_attr("/provenance", "data_hash", Attr::Str(h));
+            assert_eq!(State::read(&p).unwrap(), want);
+            let q = dir.path().join(format!("w-{compression}.h5"));
+            want.write_as(&q, compression).unwrap();
+            assert_eq!(State::read(&q).unwrap(), State::read(&p).unwrap());
+        }
     }
 
     #[test]
