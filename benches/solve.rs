@@ -15,6 +15,10 @@
 //! (the matrix of the timed iterations) as its lower triangle in CSC,
 //! little-endian: `n`, `nnz` (u64), the column pointers (`n + 1` i64), the
 //! row indices (`nnz` i64, sorted in each column), the values (`nnz` f64).
+//! `--factor-threads N` (default 1, as `pfem --factor-threads`): the
+//! threads of the numeric factorisation and solve; `--threads N` those of
+//! the element loops (and of the faer comparison line `threads`).
+//!
 //! `--factor-matrix PATH --runs K [--threads N] [--perm NAME=FILE]... [--settings A,B,...]`
 //! reads such a file and times faer's numeric LL^T with each setting of its
 //! symbolic parameters (AMD's dense-row threshold and aggressive absorption,
@@ -152,9 +156,14 @@ fn iteration(
     kvals: &mut [f64],
     rhs: &mut [f64],
     threads: usize,
+    factor_threads: usize,
 ) -> (IterTimes, f64) {
     let f_old = Mat2::identity();
-    let par = if threads > 1 { Par::rayon(threads) } else { Par::Seq };
+    let par = if factor_threads > 1 {
+        Par::rayon(factor_threads)
+    } else {
+        Par::Seq
+    };
     let t0 = Instant::now();
     kvals.iter_mut().for_each(|v| *v = 0.0);
     rhs.iter_mut().for_each(|v| *v = 0.0);
@@ -224,6 +233,9 @@ fn iteration(
 struct Opts {
     runs: usize,
     threads: usize,
+    /// Threads of the numeric factorisation and solve (`--factor-threads`,
+    /// default 1 as `pfem --factor-threads`).
+    factor_threads: usize,
     ordering: FillOrdering,
     orderings: bool,
     export: Option<String>,
@@ -474,7 +486,7 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
         body_force: [0.0, 0.0],
         options: NewtonOptions {
             threads,
-            factor_threads: threads,
+            factor_threads: o.factor_threads,
             ..NewtonOptions::default()
         },
         contact: None,
@@ -538,7 +550,11 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
     let t0 = Instant::now();
     let pat = Pattern::new(&tris, &eq, n_eq);
     let t_pattern = t0.elapsed().as_secs_f64();
-    let par = if threads > 1 { Par::rayon(threads) } else { Par::Seq };
+    let par = if o.factor_threads > 1 {
+        Par::rayon(o.factor_threads)
+    } else {
+        Par::Seq
+    };
     let t0 = Instant::now();
     let fwd = o.ordering.permutation(&tris, &eq, n_eq);
     let inv = fwd.as_ref().map(|f| {
@@ -583,6 +599,7 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
             &mut kvals,
             &mut rhs,
             threads,
+            o.factor_threads,
         );
         its_t.push(t);
         checksum = c;
@@ -691,7 +708,7 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
         );
     }
     println!(
-        "ours nodes={} eqs={} tris={} runs={} threads={} ordering={} iter={:.6} asm={:.6} fact={:.6} solve={:.6} \
+        "ours nodes={} eqs={} tris={} runs={} threads={} factor_threads={} ordering={} iter={:.6} asm={:.6} fact={:.6} solve={:.6} \
          sym={:.6} pattern={:.6} step={:.6} its={} step_asm={:.6} step_res={:.6} step_sym={:.6} step_fs={:.6} \
          nnzL={} umax={:.6e} du={:.3e} reaction={:.17e}",
         n,
@@ -699,6 +716,7 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
         tris.len(),
         runs,
         threads,
+        o.factor_threads,
         o.ordering.as_str(),
         iter,
         asm,
@@ -735,6 +753,7 @@ fn main() {
         Some(o) => panic!("--ordering {o}: expected amd, node-amd, nd or metis"),
     };
     let threads: usize = get("--threads").map_or(1, |s| s.parse().expect("--threads N"));
+    let factor_threads: usize = get("--factor-threads").map_or(1, |s| s.parse().expect("--factor-threads N"));
     let orderings = args.iter().any(|a| a == "--orderings");
     if let Some(path) = get("--factor-matrix") {
         let runs: usize = get("--runs").map_or(5, |s| s.parse().expect("--runs K"));
@@ -756,6 +775,7 @@ fn main() {
         let o = Opts {
             runs,
             threads,
+            factor_threads,
             ordering,
             orderings,
             export: get("--export-matrix"),
@@ -770,6 +790,7 @@ fn main() {
         let o = Opts {
             runs,
             threads,
+            factor_threads,
             ordering,
             orderings,
             export: None,

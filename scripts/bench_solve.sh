@@ -15,7 +15,8 @@
 # For each size: our bench writes the mesh, our converged displacement and
 # reaction to a temporary directory; then ROUNDS rounds, each running every
 # contender once in the same order (pfem 1 thread and DOLFINx pinned to core
-# 0 with OMP_NUM_THREADS=OPENBLAS_NUM_THREADS=1; pfem 2 threads; DOLFINx with
+# 0 with OMP_NUM_THREADS=OPENBLAS_NUM_THREADS=1; pfem 2 threads (element loops;
+# the factorisation on 1 thread, pfem's default, and on 2); DOLFINx with
 # 2 BLAS threads; scikit-fem), so all see the same machine load. The table
 # gives the median over the rounds of each round's median, the ratio of
 # DOLFINx-1-core's iteration to each, and the checks.
@@ -49,6 +50,7 @@ for m in $SIZES; do
       two "$BIN" --m "$m" --runs "$RUNS" --threads 2 >"$TMP/p2"
       grep '^threads' "$TMP/p2" >&2
       echo "pfem-2 $(grep '^ours' "$TMP/p2")"
+      echo "pfem-2f2 $(two "$BIN" --m "$m" --runs "$RUNS" --threads 2 --factor-threads 2 | grep '^ours')"
       case " $PEERS " in *" dolfinx "*)
         echo "dolfinx-1 $(one "$DPY" scripts/bench_solve_dolfinx.py "$TMP/m$m" "$RUNS" 2>/dev/null)"
         echo "dolfinx-2 $(two "$DPY" scripts/bench_solve_dolfinx.py "$TMP/m$m" "$RUNS" 2>/dev/null)" ;; esac
@@ -71,11 +73,13 @@ print("| nodes | equations | code | cores | iter [s] | fact [s] | asm [s] | solv
 print("|---:|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 for n in sorted({k[0] for k in rows}):
     ref = med(rows.get((n, "dolfinx-1"), [{}]), "iter") if (n, "dolfinx-1") in rows else float("nan")
-    for who in ["pfem-1", "pfem-2", "dolfinx-1", "dolfinx-2", "skfem-1"]:
+    for who in ["pfem-1", "pfem-2", "pfem-2f2", "dolfinx-1", "dolfinx-2", "skfem-1"]:
         rs = rows.get((n, who))
         if not rs:
             continue
         code, cores = who.split("-")
+        if code == "pfem" and cores != "1":
+            cores = {"2": "2 (factorisation 1)", "2f2": "2 (factorisation 2)"}[cores]
         it = med(rs, "iter")
         fact = med(rs, "fact") if code != "skfem" else med(rs, "splu_fact")
         solve = med(rs, "solve") if code != "skfem" else med(rs, "splu_solve")
@@ -85,7 +89,7 @@ for n in sorted({k[0] for k in rows}):
         print(f"| {n} | {rs[0]['eqs']} | {code} | {cores} | {it:.4f} | {fact:.4f} | {asm:.4f} | {solve:.4f} | "
               f"{med(rs, 'step'):.3f} | {rs[0]['its']} | **{ref / it:.2f}** | "
               f"{'-' if code == 'pfem' else f'{ck:.1e}'} | {'-' if rk != rk else f'{rk:.1e}'} |")
-bad = [(k, r) for k, rs in rows.items() for r in rs if k[1] != "pfem-1" and k[1] != "pfem-2"
+bad = [(k, r) for k, rs in rows.items() for r in rs if not k[1].startswith("pfem-")
        and (float(r.get("check", 1)) > 1e-8 or float(r.get("rcheck", 0)) > 1e-10)]
 if bad:
     sys.exit(f"CHECK FAILED: {bad[0]}")
