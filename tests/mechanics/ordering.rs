@@ -429,3 +429,51 @@ fn same_answer(
     assert!((ra - rn).abs() <= 1e-10 * ra.abs(), "{ra} vs {rn}");
     println!("AMD vs {o:?}: max |du| {du:.2e} (umax {umax}), reactions {ra} {rn}");
 }
+
+/// AMD on the node graph comes out as a postorder of its own elimination
+/// tree (every subtree contiguous): faer groups only consecutive columns
+/// into supernodes, and without the postorder the clamped block's
+/// factorisation took 1.25x as long (docs/benchmarks-solve.md).
+#[test]
+fn node_amd_is_postordered() {
+    for (mx, my, seed) in [(20usize, 15usize, 3u64), (31, 9, 8)] {
+        let m = grid(mx, my, 1.0, 1.0, 0.3, seed);
+        let (eq, n_eq) = numbering(m.x.len(), &[1, 3, 5, 40]);
+        let g = NodeGraph::new(&m.tris, &eq);
+        let perm = node_amd(&m.tris, &eq, n_eq);
+        let mut vertex_of_eq = vec![u32::MAX; n_eq];
+        for (v, &node) in g.node.iter().enumerate() {
+            for c in 0..2 {
+                let e = eq[2 * node as usize + c];
+                if e != u32::MAX {
+                    vertex_of_eq[e as usize] = v as u32;
+                }
+            }
+        }
+        let mut order: Vec<u32> = Vec::new();
+        for &e in &perm {
+            let v = vertex_of_eq[e];
+            if order.last() != Some(&v) {
+                order.push(v);
+            }
+        }
+        assert_eq!(order.len(), g.node.len());
+        let (_, parent) = brute_elimination(&g, &order);
+        let n = order.len();
+        let mut size = vec![1usize; n];
+        for j in 0..n {
+            if let Some(p) = parent[j] {
+                assert!(p > j, "parent before child");
+                size[p] += size[j];
+            }
+        }
+        for (j, p) in parent.iter().enumerate() {
+            if let Some(p) = *p {
+                assert!(
+                    j + size[p] > p && j >= p + 1 - size[p],
+                    "{mx}x{my}: subtree of {p} not contiguous"
+                );
+            }
+        }
+    }
+}
