@@ -2168,24 +2168,11 @@ impl Newton<'_, '_> {
                 ctx.p.xi[i][c]
             };
         }
-        let t_res = Instant::now();
-        let ev = if self.fuse {
-            let ev = ctx.evaluate(&w.x, &mut w.r_full, Some((self.pattern, &mut w.kvals)), None);
-            self.timings.assembly += t_res.elapsed().as_secs_f64();
-            self.timings.assemblies += 1;
-            self.timings.fused += 1;
-            ev
-        } else {
-            let ev = ctx.evaluate(&w.x, &mut w.r_full, None, None);
-            self.timings.residual += t_res.elapsed().as_secs_f64();
-            self.timings.residuals += 1;
-            ev
-        };
-        let ev = ev.map_err(|e| AttemptError::element(0, e))?;
+        let ev = self.evaluate_state(false).map_err(|e| AttemptError::element(0, e))?;
         if self.fuse {
             self.k_ready = Some(ev.floor);
         }
-        let rnorm = ctx.residual_norm(&w.r_full);
+        let rnorm = ctx.residual_norm(&self.w.r_full);
         self.predicted_residual = rnorm;
         Ok((ev, rnorm))
     }
@@ -2221,20 +2208,11 @@ impl Newton<'_, '_> {
         w.du.copy_from_slice(&w.rhs);
         // x = xi + (t0 + dt) * increment on the prescribed dofs, exactly.
         ctx.trial(w, 1.0, Some(target));
-        let ev = if self.fuse {
-            let t_asm = Instant::now();
-            let ev = ctx.evaluate(&w.x_trial, &mut w.r_trial, Some((self.pattern, &mut w.kvals)), None);
-            self.timings.assembly += t_asm.elapsed().as_secs_f64();
-            self.timings.assemblies += 1;
-            self.timings.fused += 1;
-            ev
-        } else {
-            ctx.evaluate(&w.x_trial, &mut w.r_trial, None, None)
-        }
-        .map_err(|e| AttemptError::element(0, e))?;
+        let ev = self.evaluate_state(true).map_err(|e| AttemptError::element(0, e))?;
         if self.fuse {
             self.k_ready = Some(ev.floor);
         }
+        let w = &mut self.w;
         std::mem::swap(&mut w.x, &mut w.x_trial);
         std::mem::swap(&mut w.r_full, &mut w.r_trial);
         let rnorm = ctx.residual_norm(&w.r_full);
@@ -2361,22 +2339,8 @@ impl Newton<'_, '_> {
     fn evaluate_trial(&mut self, s: f64) -> Option<(Eval, f64)> {
         let ctx = self.ctx;
         ctx.trial(&mut self.w, s, None);
-        let t_res = Instant::now();
         self.k_trial = None;
-        let trial = if self.fuse {
-            let w = &mut self.w;
-            let trial = ctx.evaluate(&w.x_trial, &mut w.r_trial, Some((self.pattern, &mut w.kvals)), None);
-            self.timings.assembly += t_res.elapsed().as_secs_f64();
-            self.timings.assemblies += 1;
-            self.timings.fused += 1;
-            trial
-        } else {
-            let trial = ctx.evaluate(&self.w.x_trial, &mut self.w.r_trial, None, None);
-            self.timings.residual += t_res.elapsed().as_secs_f64();
-            self.timings.residuals += 1;
-            trial
-        };
-        let evt = trial.ok()?;
+        let evt = self.evaluate_state(true).ok()?;
         let rt = ctx.residual_norm(&self.w.r_trial);
         if self.fuse && rt.is_finite() {
             self.k_trial = Some(evt.floor);
@@ -2387,20 +2351,40 @@ impl Newton<'_, '_> {
     /// The trial state `w.x + s w.du` of a step length already found
     /// admissible, evaluated again into `w.x_trial` / `w.r_trial`.
     fn reevaluate(&mut self, it: u32, s: f64) -> Result<Eval, AttemptError> {
-        let ctx = self.ctx;
-        ctx.trial(&mut self.w, s, None);
+        self.ctx.trial(&mut self.w, s, None);
         self.k_trial = None;
+        let ev = self.evaluate_state(true).map_err(|e| AttemptError::element(it, e))?;
         if self.fuse {
-            let w = &mut self.w;
-            let ev = ctx
-                .evaluate(&w.x_trial, &mut w.r_trial, Some((self.pattern, &mut w.kvals)), None)
-                .map_err(|e| AttemptError::element(it, e))?;
             self.k_trial = Some(ev.floor);
-            Ok(ev)
-        } else {
-            ctx.evaluate(&self.w.x_trial, &mut self.w.r_trial, None, None)
-                .map_err(|e| AttemptError::element(it, e))
         }
+        Ok(ev)
+    }
+
+    /// Evaluates the current state `w.x` into `w.r_full` (`trial` false) or
+    /// the trial `w.x_trial` into `w.r_trial`, and, when the element loops
+    /// are fused (`NewtonOptions::fused`), its tangent into `w.kvals` in the
+    /// same loop, for an iteration that may start from it. Books the loop:
+    /// a tangent assembly when fused, a residual evaluation when not.
+    fn evaluate_state(&mut self, trial: bool) -> Result<Eval, ElementError> {
+        let (ctx, w) = (self.ctx, &mut self.w);
+        let (x, r) = if trial {
+            (&w.x_trial, &mut w.r_trial)
+        } else {
+            (&w.x, &mut w.r_full)
+        };
+        let t0 = Instant::now();
+        let ev = ctx.evaluate(x, r, self.fuse.then_some((self.pattern, &mut w.kvals[..])), None);
+        let seconds = t0.elapsed().as_secs_f64();
+        let tm = &mut self.timings;
+        if self.fuse {
+            tm.assembly += seconds;
+            tm.assemblies += 1;
+            tm.fused += 1;
+        } else {
+            tm.residual += seconds;
+            tm.residuals += 1;
+        }
+        ev
     }
 
     /// The line search of [`Merit::Energy`] along `w.du` from `w.x` (whose
