@@ -12,7 +12,7 @@
 
 use crate::support::*;
 use pfem::mechanics::element::ElementKind;
-use pfem::mechanics::newton::{solve_step, Merit, NewtonOptions, Reuse, StepSolution};
+use pfem::mechanics::newton::{Merit, NewtonOptions, StepSolution};
 use pfem::{Mat2, Point};
 
 /// `steps` load steps of the plate with the predicted start from step 2;
@@ -29,7 +29,6 @@ fn path_with(
     threads: usize,
     merit: Merit,
 ) -> Vec<StepSolution> {
-    let (m, presc) = plate_problem(5, stretch);
     let opts = NewtonOptions {
         tol_rel: 1e-11,
         fused,
@@ -37,25 +36,7 @@ fn path_with(
         merit,
         ..NewtonOptions::default()
     };
-    let mut x = m.x.clone();
-    let mut f_old = vec![Mat2::identity(); m.tris.len()];
-    let mut out: Vec<StepSolution> = Vec::new();
-    let mut reuse = Reuse::default();
-    for _ in 0..steps {
-        let (u1, u2) = match out.len() {
-            0 => (None, None),
-            1 => (Some(out[0].u.clone()), None),
-            k => (Some(out[k - 1].u.clone()), Some(out[k - 2].u.clone())),
-        };
-        let p = problem(&x, &m.tris, &f_old, &presc, opts)
-            .with_element(element)
-            .with_previous(u1.as_deref(), u2.as_deref());
-        let sol = solve_step(&p, &mut reuse).unwrap_or_else(|e| panic!("{e}"));
-        x = add(&x, &sol.u);
-        f_old = sol.gauss_f.clone();
-        out.push(sol);
-    }
-    out
+    plate_path(5, stretch, steps, opts, element, true)
 }
 
 fn point_bits(v: &[Point]) -> Vec<[u64; 2]> {

@@ -4,35 +4,18 @@
 //! the predicted start fails, and when it is not used.
 
 use crate::support::*;
+use pfem::mechanics::element::ElementKind;
 use pfem::mechanics::newton::{solve_step, NewtonOptions, Prescribed, Reuse, StepSolution};
 use pfem::{Mat2, Point};
 
 /// `steps` load steps on the fixed mesh (positions moved, `F_old` the
 /// previous step's Gauss-point `F`), with or without the predicted start.
 fn path(steps: usize, predictor: bool) -> Vec<StepSolution> {
-    let (m, presc) = plate_problem(6, 0.05);
     let opts = NewtonOptions {
         tol_rel: 1e-10,
         ..NewtonOptions::default()
     };
-    let mut x = m.x.clone();
-    let mut f_old = vec![Mat2::identity(); m.tris.len()];
-    let mut out: Vec<StepSolution> = Vec::new();
-    let mut reuse = Reuse::default();
-    for _ in 0..steps {
-        let (u1, u2) = match out.len() {
-            0 => (None, None),
-            1 => (Some(out[0].u.clone()), None),
-            k => (Some(out[k - 1].u.clone()), Some(out[k - 2].u.clone())),
-        };
-        let (u1, u2) = if predictor { (u1, u2) } else { (None, None) };
-        let p = problem(&x, &m.tris, &f_old, &presc, opts).with_previous(u1.as_deref(), u2.as_deref());
-        let sol = solve_step(&p, &mut reuse).unwrap_or_else(|e| panic!("{e}"));
-        x = add(&x, &sol.u);
-        f_old = sol.gauss_f.clone();
-        out.push(sol);
-    }
-    out
+    plate_path(6, 0.05, steps, opts, ElementKind::Linear, predictor)
 }
 
 fn max_diff(a: &[Point], b: &[Point]) -> f64 {

@@ -1,7 +1,8 @@
 //! Mesh builders and helpers of the `mechanics` tests.
 
+use pfem::mechanics::element::ElementKind;
 use pfem::mechanics::material::NeoHooke;
-use pfem::mechanics::newton::{NewtonOptions, Prescribed, StepProblem};
+use pfem::mechanics::newton::{solve_step, NewtonOptions, Prescribed, Reuse, StepProblem, StepSolution};
 use pfem::testing::Rng;
 use pfem::{Mat2, Point};
 
@@ -161,6 +162,41 @@ pub fn plate_problem(nr: usize, s: f64) -> (Mesh, Vec<Prescribed>) {
         });
     }
     (m, p)
+}
+
+/// `steps` load steps of [`plate_problem`]`(nr, stretch)` on its fixed mesh
+/// (positions moved, `F_old` the previous step's Gauss-point `F`) with
+/// `options` and `element`; from step 2 on, the predicted start from the
+/// previous increments when `predictor`.
+pub fn plate_path(
+    nr: usize,
+    stretch: f64,
+    steps: usize,
+    options: NewtonOptions,
+    element: ElementKind,
+    predictor: bool,
+) -> Vec<StepSolution> {
+    let (m, presc) = plate_problem(nr, stretch);
+    let mut x = m.x.clone();
+    let mut f_old = vec![Mat2::identity(); m.tris.len()];
+    let mut out: Vec<StepSolution> = Vec::new();
+    let mut reuse = Reuse::default();
+    for _ in 0..steps {
+        let (u1, u2) = match out.len() {
+            _ if !predictor => (None, None),
+            0 => (None, None),
+            1 => (Some(out[0].u.clone()), None),
+            k => (Some(out[k - 1].u.clone()), Some(out[k - 2].u.clone())),
+        };
+        let p = problem(&x, &m.tris, &f_old, &presc, options)
+            .with_element(element)
+            .with_previous(u1.as_deref(), u2.as_deref());
+        let sol = solve_step(&p, &mut reuse).unwrap_or_else(|e| panic!("{e}"));
+        x = add(&x, &sol.u);
+        f_old = sol.gauss_f.clone();
+        out.push(sol);
+    }
+    out
 }
 
 /// What [`tangent_fd_error`] measured.
