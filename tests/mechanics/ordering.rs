@@ -232,6 +232,28 @@ fn brute_elimination(g: &NodeGraph, order: &[u32]) -> (Vec<Vec<usize>>, Vec<Opti
     (cols, parent)
 }
 
+/// `parent` (the elimination tree by position) is a postorder of itself:
+/// children before parents, and every subtree contiguous (a vertex's
+/// descendants are the positions just before it).
+fn assert_postorder(parent: &[Option<usize>], what: &str) {
+    let n = parent.len();
+    let mut size = vec![1usize; n];
+    for j in 0..n {
+        if let Some(p) = parent[j] {
+            assert!(p > j, "{what}: parent before child");
+            size[p] += size[j];
+        }
+    }
+    for (j, p) in parent.iter().enumerate() {
+        if let Some(p) = *p {
+            assert!(
+                j + size[p] > p && j >= p + 1 - size[p],
+                "{what}: subtree of {p} not contiguous"
+            );
+        }
+    }
+}
+
 /// `postorder` against brute-force elimination, on seeded random orders of
 /// small jittered grids (with holes from removed nodes): the result is a
 /// permutation of the same vertices; every vertex comes after all its
@@ -269,22 +291,7 @@ fn postorder_is_an_equivalent_reordering() {
             let (cols_post, parent_post) = brute_elimination(&g, &post);
             let nnz = |c: &[Vec<usize>]| c.iter().map(Vec::len).sum::<usize>();
             assert_eq!(nnz(&cols), nnz(&cols_post), "{mx}x{my}: fill changed");
-            // Postorder of its own tree: children before parents, subtrees
-            // contiguous (a vertex's descendants are the positions just
-            // before it).
-            let n = post.len();
-            let mut size = vec![1usize; n];
-            for j in 0..n {
-                if let Some(p) = parent_post[j] {
-                    assert!(p > j, "parent before child");
-                    size[p] += size[j];
-                }
-            }
-            for (j, p) in parent_post.iter().enumerate() {
-                if let Some(p) = *p {
-                    assert!(j + size[p] > p && j >= p + 1 - size[p], "subtree of {p} not contiguous");
-                }
-            }
+            assert_postorder(&parent_post, &format!("{mx}x{my}"));
             // The given order's tree, mapped to vertices, is the same tree.
             let tree = |ord: &[u32], par: &[Option<usize>]| {
                 let mut t: Vec<(u32, Option<u32>)> = (0..ord.len()).map(|j| (ord[j], par[j].map(|p| ord[p]))).collect();
@@ -459,21 +466,6 @@ fn node_amd_is_postordered() {
         }
         assert_eq!(order.len(), g.node.len());
         let (_, parent) = brute_elimination(&g, &order);
-        let n = order.len();
-        let mut size = vec![1usize; n];
-        for j in 0..n {
-            if let Some(p) = parent[j] {
-                assert!(p > j, "parent before child");
-                size[p] += size[j];
-            }
-        }
-        for (j, p) in parent.iter().enumerate() {
-            if let Some(p) = *p {
-                assert!(
-                    j + size[p] > p && j >= p + 1 - size[p],
-                    "{mx}x{my}: subtree of {p} not contiguous"
-                );
-            }
-        }
+        assert_postorder(&parent, &format!("{mx}x{my}"));
     }
 }
