@@ -217,19 +217,17 @@ fn tool_cut(scene: &Scene, step: u32, x: &[Point], tris: Vec<[u32; 3]>, neighbor
         .particles
         .spacing
         .unwrap_or_else(|| crate::mechanics::contact::median_edge_length(x, &tris));
-    let shape = cut::CutShape::new(&poly, super::tool::CUT_TOLERANCE * h).ok_or_else(|| {
+    let mut shape = cut::CutShape::new(&poly, super::tool::CUT_TOLERANCE * h).ok_or_else(|| {
         Error::Input(format!(
             "tool.polygon at the start of step {step} is not a simple counter-clockwise polygon (no ear to split it into convex pieces)"
         ))
     })?;
-    let mut over = cut::overlapping(x, &tris, &shape);
+    // The cutting corners' paths: more convex pieces no triangle may overlap.
     let paths = super::tool::corner_paths(tool, step, scene.steps.count, super::tool::CUT_TOLERANCE * h);
-    if !paths.is_empty() {
-        let along = cut::CutShape::of_paths(&paths, 0.25 * super::tool::CUT_TOLERANCE * h);
-        for (o, a) in over.iter_mut().zip(cut::overlapping(x, &tris, &along)) {
-            *o |= a;
-        }
-    }
+    shape
+        .eroded
+        .extend(cut::CutShape::of_paths(&paths, 0.25 * super::tool::CUT_TOLERANCE * h).eroded);
+    let over = cut::overlapping(x, &tris, &shape);
     let (kept, kept_neighbors, removed) = remove_flagged(tris, &neighbors, &over);
     Ok((kept, kept_neighbors, Some(removed)))
 }

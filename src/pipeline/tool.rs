@@ -42,6 +42,11 @@ pub fn step_start(step: u32, count: u32) -> f64 {
     (step.max(1) - 1) as f64 / count.max(1) as f64
 }
 
+/// Run load factor at the end of load step `step` of `count`: `step / count`.
+pub fn step_end(step: u32, count: u32) -> f64 {
+    step as f64 / count.max(1) as f64
+}
+
 /// The tool polygon at the start of load step `step` of `count`, where the
 /// step's mesh is made (docs/method.md §3, the tool's cut).
 pub fn start_polygon(tool: &scene::Tool, step: u32, count: u32) -> Vec<Point> {
@@ -69,7 +74,7 @@ pub fn corner_paths(tool: &scene::Tool, step: u32, count: u32, inset: f64) -> Ve
         return Vec::new();
     }
     let path = tool_path(tool);
-    let (t0, t1) = (step_start(step, count), step as f64 / count.max(1) as f64);
+    let (t0, t1) = (step_start(step, count), step_end(step, count));
     let mut times = vec![t0];
     times.extend(tool.keyframes.iter().map(|k| k.t).filter(|&t| t0 < t && t < t1));
     times.push(t1);
@@ -104,11 +109,17 @@ pub fn corner_paths(tool: &scene::Tool, step: u32, count: u32, inset: f64) -> Ve
 /// `(mu, lambda)` with particle spacing `h`; the scene's friction
 /// coefficient (none: frictionless) and its `corners` switch.
 pub fn step_contact(tool: &scene::Tool, step: u32, count: u32, mu: f64, lambda: f64, h: f64) -> StepContact {
-    let t1 = step as f64 / count.max(1) as f64;
-    let t0 = step_start(step, count);
-    StepContact::new(tool_path(tool), t0, t1, tool.penalty, mu, lambda, h)
-        .with_friction(tool.friction.unwrap_or(0.0))
-        .with_corners(tool.corners)
+    StepContact::new(
+        tool_path(tool),
+        step_start(step, count),
+        step_end(step, count),
+        tool.penalty,
+        mu,
+        lambda,
+        h,
+    )
+    .with_friction(tool.friction.unwrap_or(0.0))
+    .with_corners(tool.corners)
 }
 
 /// The displacement of every particle predicted for a step, for the reach
