@@ -65,7 +65,7 @@ use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, CholeskySymbol
 use faer::{Conj, MatMut, Par, Side};
 use pfem::mechanics::assembly::{Pattern, NONE};
 use pfem::mechanics::element::{self, RefGeometry};
-use pfem::mechanics::linear_solver::{time_factorization, FillOrdering};
+use pfem::mechanics::linear_solver::{par_of, time_factorization, FillOrdering};
 use pfem::mechanics::material::NeoHooke;
 use pfem::mechanics::newton::{solve_step, NewtonOptions, Prescribed, Reuse, StepProblem};
 use pfem::{Mat2, Point};
@@ -159,11 +159,7 @@ fn iteration(
     factor_threads: usize,
 ) -> (IterTimes, f64) {
     let f_old = Mat2::identity();
-    let par = if factor_threads > 1 {
-        Par::rayon(factor_threads)
-    } else {
-        Par::Seq
-    };
+    let par = par_of(factor_threads);
     let t0 = Instant::now();
     kvals.iter_mut().for_each(|v| *v = 0.0);
     rhs.iter_mut().for_each(|v| *v = 0.0);
@@ -293,7 +289,7 @@ fn factor_file(path: &str, runs: usize, threads: usize, perms: &[(String, String
     use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
     let a = import_lower_csc(path);
     let n = a.nrows();
-    let par = if threads > 1 { Par::rayon(threads) } else { Par::Seq };
+    let par = par_of(threads);
     let perms: Vec<(String, Vec<usize>, Vec<usize>)> = perms
         .iter()
         .map(|(name, file)| {
@@ -550,11 +546,7 @@ fn case(m: usize, o: &Opts, write: Option<&str>) {
     let t0 = Instant::now();
     let pat = Pattern::new(&tris, &eq, n_eq);
     let t_pattern = t0.elapsed().as_secs_f64();
-    let par = if o.factor_threads > 1 {
-        Par::rayon(o.factor_threads)
-    } else {
-        Par::Seq
-    };
+    let par = par_of(o.factor_threads);
     let t0 = Instant::now();
     let fwd = o.ordering.permutation(&tris, &eq, n_eq);
     let inv = fwd.as_ref().map(|f| {

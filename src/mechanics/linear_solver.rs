@@ -373,6 +373,17 @@ impl Reuse {
     }
 }
 
+/// faer's parallelism for `threads` threads: `Par::Seq` for at most one,
+/// `Par::rayon(threads)` otherwise (the module doc says which counts give
+/// the same bits).
+pub fn par_of(threads: usize) -> Par {
+    if threads <= 1 {
+        Par::Seq
+    } else {
+        Par::rayon(threads)
+    }
+}
+
 /// Solves `K x = rhs` in place with the solver of the Newton iteration
 /// (LL^T, then LDL^T, then LU; AMD ordering) on `threads` threads (faer's
 /// `Par::Seq` for 1, `Par::rayon(threads)` otherwise: see the module doc
@@ -522,7 +533,7 @@ impl LinearSolver {
     /// the current rayon pool (the module doc says which counts give the
     /// same bits).
     pub(crate) fn set_threads(&mut self, threads: usize) {
-        let par = if threads <= 1 { Par::Seq } else { Par::rayon(threads) };
+        let par = par_of(threads);
         if par != self.par {
             // Scratch sizes depend on the parallelism: drop the buffers.
             self.par = par;
@@ -925,7 +936,7 @@ fn time_factorization_perm(
     let t0 = std::time::Instant::now();
     let s = symbolic(p, perm.as_deref())?;
     let t_sym = t0.elapsed().as_secs_f64();
-    let par = if threads <= 1 { Par::Seq } else { Par::rayon(threads) };
+    let par = par_of(threads);
     let mut mem = MemBuffer::new(s.factorize_numeric_llt_scratch::<f64>(par, Default::default()));
     let mut l_values = vec![0.0; s.len_val()];
     // Touch the factor's pages before the clock starts: a Newton iteration
