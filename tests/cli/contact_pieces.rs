@@ -15,8 +15,6 @@ use crate::support::*;
 use pfem::state::layout::{mesh, particles};
 use pfem::Point;
 
-const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/vertical-cutting/dynamic.toml");
-
 /// Particles of one piece strictly inside a triangle of another.
 fn inside_other_piece(x: &[Point], tris: &[[u32; 3]], label: &[u32]) -> usize {
     let orient = |a: Point, b: Point, p: Point| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
@@ -43,13 +41,12 @@ fn inside_other_piece(x: &[Point], tris: &[[u32; 3]], label: &[u32]) -> usize {
 fn the_off_cut_bounces_off_the_clamped_part() {
     let d = tempfile::tempdir().unwrap();
     let p = d.path();
-    let sets = [
-        "steps.count=44",
-        "tool.translate=[0.0,-8.8]",
-        "tool.contact_pieces=true",
-        "tool.release_material=true",
-    ];
-    run_scene(p, SCENE, "cp", &sets, "40");
+    run_dynamic_cut(
+        p,
+        "cp",
+        &["tool.contact_pieces=true", "tool.release_material=true"],
+        "40",
+    );
     let run = Path::new(p).join("cp");
     let mut centroid_y = Vec::new();
     let mut released = 0;

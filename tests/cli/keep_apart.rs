@@ -13,17 +13,9 @@ use std::path::Path;
 
 use crate::support::*;
 
-const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/vertical-cutting/dynamic.toml");
-
 fn run(dir: &Path, out: &str, apart: bool, until: &str) {
     let set = format!("tool.keep_apart={apart}");
-    let sets = [
-        "particles.spacing=0.5",
-        "steps.count=44",
-        "tool.translate=[0.0,-8.8]",
-        set.as_str(),
-    ];
-    run_scene(dir, SCENE, out, &sets, until);
+    run_dynamic_cut(dir, out, &["particles.spacing=0.5", set.as_str()], until);
 }
 
 /// The oracle of the labels ([`pfem::testing::connected_pieces`]) as i64.

@@ -16,19 +16,15 @@ use std::path::Path;
 
 use crate::support::*;
 
-const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/vertical-cutting/dynamic.toml");
-
 fn run(dir: &Path, out: &str, on: bool, until: &str) {
     let set = format!("tool.self_contact={on}");
     let sets = [
         "particles.spacing=0.5",
-        "steps.count=44",
-        "tool.translate=[0.0,-8.8]",
         "tool.contact_pieces=true",
         "tool.release_material=true",
         set.as_str(),
     ];
-    run_scene(dir, SCENE, out, &sets, until);
+    run_dynamic_cut(dir, out, &sets, until);
 }
 
 /// Boundary steps (breadth-first over the boundary edges) from `a` to `b`, if at most `cap`.

@@ -79,6 +79,17 @@ pub fn run_scene(dir: &Path, scene: &str, out: &str, sets: &[&str], until: &str)
     pfem(dir, &args).ok();
 }
 
+/// `pfem run` of `pipelines/vertical-cutting/dynamic.toml` cut through the
+/// whole height (the blade 8.8 mm down in 44 steps, 0.2 mm a step as the
+/// scene) with the test's own overrides `sets`, to step `until` (the runs of
+/// the off-cut's tests: pieces apart, contact between them, self-contact).
+pub fn run_dynamic_cut(dir: &Path, out: &str, sets: &[&str], until: &str) {
+    const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/pipelines/vertical-cutting/dynamic.toml");
+    let mut all = vec!["steps.count=44", "tool.translate=[0.0,-8.8]"];
+    all.extend_from_slice(sets);
+    run_scene(dir, SCENE, out, &all, until);
+}
+
 /// A temporary folder holding `scene.toml` = `text`.
 pub fn scene_dir(text: &str) -> tempfile::TempDir {
     let d = tempfile::tempdir().unwrap();
